@@ -1,0 +1,93 @@
+//! Criterion benchmarks of the physics core: one strip, one wing, one 20 ms control step of the
+//! motor-driven tethered bed and one flapping cycle, at the default (converged) fidelity.
+#![allow(missing_docs)]
+
+use std::hint::black_box;
+
+use aifm_core::aero::{CrankMotion, Side, StripInflow, WingModel};
+use aifm_core::aero::{SectionModel, SectionMotion, StripGeometry};
+use aifm_core::kinematics::LinkageGeometry;
+use aifm_core::params::Params;
+use aifm_core::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
+use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::Vector3;
+
+fn strip(c: &mut Criterion) {
+    let p = Params::paper();
+    let m = SectionModel::new(&p.aero, p.wing.aspect_ratio(), p.wing.alpha0, p.wing.c_mac);
+    let g = StripGeometry {
+        r: 0.2,
+        chord: 0.034,
+        dr: 0.05,
+        log10_c_over_nu: (0.034f64 / 15.68e-6).log10(),
+    };
+    let s = SectionMotion {
+        u: 5.0,
+        theta_a: (4f64.to_radians().cos(), 4f64.to_radians().sin()),
+        theta_bar: 3.24f64.to_radians(),
+        pitch_rel: -0.1,
+        twist: -0.09,
+        theta_dot: 1.5,
+        theta_ddot: 30.0,
+        theta_ddot_qdd: 0.1,
+        h_dot: 2.0,
+        h_ddot: 40.0,
+        h_ddot_qdd: -0.05,
+        omega: 25.0,
+    };
+    c.bench_function("strip (one DeLaurier section)", |b| {
+        b.iter(|| m.loads(black_box(&g), black_box(&s)))
+    });
+}
+
+fn wing(c: &mut Criterion) {
+    let p = Params::paper();
+    let w = WingModel::new(&p);
+    let geom = LinkageGeometry::from(&p.linkage);
+    let q1 = 2.0f64;
+    let k = geom.pair(q1.cos(), q1.sin(), 2e-3);
+    let motion = k.right_wing();
+    let frame = w.frame(Side::Right, &motion, Vector3::zeros());
+    let crank = CrankMotion { cos_q1: q1.cos(), sin_q1: q1.sin(), rate: 25.0 };
+    c.bench_function("wing (3 GL strips + twist + wrench)", |b| {
+        b.iter(|| {
+            w.loads(black_box(&frame), black_box(&motion), &crank, |_, _| StripInflow {
+                u: 5.0,
+                theta_a: 0.07,
+                thrust_dir: Vector3::x(),
+                lift_dir: frame.normal,
+            })
+        })
+    });
+}
+
+fn control_step(c: &mut Criterion) {
+    let p = Params::paper();
+    let cfg = TetheredConfig {
+        drive: TetheredDrive::Throttle(0.5424),
+        offset: 2e-3,
+        ..Default::default()
+    };
+    let mut bed = TetheredBed::new(&p, cfg).unwrap();
+    let steps = (0.02 / p.numerics.dt).round() as usize;
+    c.bench_function("tethered control step (20 ms, motor driven)", |b| {
+        b.iter(|| {
+            for _ in 0..steps {
+                bed.step();
+            }
+            black_box(bed.time())
+        })
+    });
+    let cycle_steps = (0.25 / p.numerics.dt).round() as usize;
+    c.bench_function("tethered flapping cycle (~0.25 s at 4 Hz)", |b| {
+        b.iter(|| {
+            for _ in 0..cycle_steps {
+                bed.step();
+            }
+            black_box(bed.time())
+        })
+    });
+}
+
+criterion_group!(benches, strip, wing, control_step);
+criterion_main!(benches);

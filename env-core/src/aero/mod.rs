@@ -1,0 +1,10 @@
+//! Aerodynamics: DeLaurier strip theory of the flapping wings ([`section`], [`wing`]).
+//!
+//! The Penaud tail and body drag of free flight build on the same conventions (FLU body frame,
+//! SI units; physics.md §2 and §3.5).
+
+pub mod section;
+pub mod wing;
+
+pub use section::{SectionLoads, SectionModel, SectionMotion, StripGeometry};
+pub use wing::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel, MAX_STRIPS};

@@ -1,0 +1,354 @@
+//! One flapping wing: strips, twist, plunge and the body-frame wrench (physics.md §2.1, §2.5).
+//!
+//! The wing turns about its hinge E with arm angle q_w (q4 right, q7 left, tip up +); the spar
+//! is set up by the root dihedral Γ, so its direction in the body frame (FLU) is
+//! `s_R = (0, −cos ψ, sin ψ)` / `s_L = (0, cos ψ, sin ψ)` with ψ = q_w + Γ, and the upward
+//! normal `n_R = (0, sin ψ, cos ψ)` / `n_L = (0, −sin ψ, cos ψ)`.
+//!
+//! Strips sit at Gauss–Legendre nodes on [0, R] (2–3 nodes match 48 midpoint strips within
+//! 0.5 % lift and 0.2 mN thrust, `research/perf_limit.md`). Each strip's plunge is
+//! ḣ = −r q̇_w (positive down), its pitch θ = θ_a + θ_w + δθ with the dynamic twist δθ of
+//! [`TwistLaw`]. The local freestream (speed, θ_a and the thrust/lift directions) is supplied per
+//! strip by the caller: uniform for the tethered bed, from the body motion and wind in free
+//! flight (physics.md §2.9).
+//!
+//! Each strip force `dF = dT t̂ + dL l̂` is applied on the spar at `E + r s_w`; the pitching
+//! couples (normal forces behind the leading edge, dM_ac, dM_a) act about the spar. Results are
+//! evaluated at q̈1 = 0 together with their derivative with respect to q̈1 (apparent mass), so
+//! the caller adds `q̈1 × sensitivity` once it has solved the crank equation.
+
+use nalgebra::Vector3;
+
+use super::section::{SectionLoads, SectionModel, SectionMotion, StripGeometry};
+use crate::kinematics::WingMotion;
+use crate::params::{Params, TwistLaw};
+
+/// Largest supported strip count per wing.
+pub const MAX_STRIPS: usize = 8;
+
+/// Which wing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    /// Right wing (body −y), angle q4.
+    Right,
+    /// Left wing (body +y), angle q7.
+    Left,
+}
+
+/// Gauss–Legendre nodes and weights on [−1, 1] for n = 1..=8 (positive half; symmetric).
+fn gauss_legendre(n: usize) -> ([f64; MAX_STRIPS], [f64; MAX_STRIPS]) {
+    let half: &[(f64, f64)] = match n {
+        1 => &[(0.0, 2.0)],
+        2 => &[(0.577_350_269_189_625_8, 1.0)],
+        3 => &[(0.0, 0.888_888_888_888_888_9), (0.774_596_669_241_483_4, 0.555_555_555_555_555_6)],
+        4 => &[
+            (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+            (0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+        ],
+        5 => &[
+            (0.0, 0.568_888_888_888_888_9),
+            (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+            (0.906_179_845_938_664_0, 0.236_926_885_056_189_1),
+        ],
+        6 => &[
+            (0.238_619_186_083_196_9, 0.467_913_934_572_691_0),
+            (0.661_209_386_466_264_5, 0.360_761_573_048_138_6),
+            (0.932_469_514_203_152_0, 0.171_324_492_379_170_3),
+        ],
+        7 => &[
+            (0.0, 0.417_959_183_673_469_4),
+            (0.405_845_151_377_397_2, 0.381_830_050_505_118_9),
+            (0.741_531_185_599_394_4, 0.279_705_391_489_276_7),
+            (0.949_107_912_342_758_5, 0.129_484_966_168_869_7),
+        ],
+        _ => &[
+            (0.183_434_642_495_649_8, 0.362_683_783_378_362_0),
+            (0.525_532_409_916_329_0, 0.313_706_645_877_887_3),
+            (0.796_666_477_413_626_7, 0.222_381_034_453_374_5),
+            (0.960_289_856_497_536_2, 0.101_228_536_290_376_3),
+        ],
+    };
+    let (mut x, mut w) = ([0.0; MAX_STRIPS], [0.0; MAX_STRIPS]);
+    let mut i = 0;
+    // ascending order: negative nodes first, then zero (odd n), then positive
+    for &(xi, wi) in half.iter().rev() {
+        if xi > 0.0 {
+            x[i] = -xi;
+            w[i] = wi;
+            i += 1;
+        }
+    }
+    for &(xi, wi) in half {
+        x[i] = xi;
+        w[i] = wi;
+        i += 1;
+    }
+    debug_assert_eq!(i, n.clamp(1, MAX_STRIPS));
+    (x, w)
+}
+
+/// State of the crank that drives the wings.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CrankMotion {
+    /// cos q1.
+    pub cos_q1: f64,
+    /// sin q1.
+    pub sin_q1: f64,
+    /// q̇1 [rad/s].
+    pub rate: f64,
+}
+
+/// Local freestream at one strip.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StripInflow {
+    /// Speed U of the air relative to the (non-flapping) strip point [m/s].
+    pub u: f64,
+    /// θ_a: pitch of the flapping axis relative to U [rad].
+    pub theta_a: f64,
+    /// Unit vector of section thrust (along the direction of motion through the air).
+    pub thrust_dir: Vector3<f64>,
+    /// Unit vector of section lift (⊥ U, in the section plane).
+    pub lift_dir: Vector3<f64>,
+}
+
+/// Body-frame geometry of one wing at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WingFrame {
+    /// Hinge E relative to the moment reference point [m].
+    pub hinge: Vector3<f64>,
+    /// Unit spar direction s_w (outboard).
+    pub spar: Vector3<f64>,
+    /// Unit upward wing normal n_w.
+    pub normal: Vector3<f64>,
+    /// Axis of a nose-up section couple (s_R for the right wing, −s_L for the left).
+    pub pitch_axis: Vector3<f64>,
+    /// cos ψ of the spar angle ψ = q_w + Γ.
+    pub cos_spar: f64,
+}
+
+/// Integrated loads of one wing, at q̈1 = 0, plus their q̈1-derivatives.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WingLoads {
+    /// Force [N] in the frame of the supplied directions.
+    pub force: Vector3<f64>,
+    /// Moment about the reference point [N m].
+    pub moment: Vector3<f64>,
+    /// ∂force/∂q̈1.
+    pub force_qdd: Vector3<f64>,
+    /// ∂moment/∂q̈1.
+    pub moment_qdd: Vector3<f64>,
+    /// Seed eq. 22 lift Σ cos(ψ) dL [N].
+    pub lift: f64,
+    /// ∂lift/∂q̈1.
+    pub lift_qdd: f64,
+    /// Seed eq. 23 thrust Σ dT [N].
+    pub thrust: f64,
+    /// ∂thrust/∂q̈1.
+    pub thrust_qdd: f64,
+    /// Hinge moment M_w (raises the tip +) [N m].
+    pub hinge: f64,
+    /// ∂M_w/∂q̈1 [kg m²/rad].
+    pub hinge_qdd: f64,
+    /// Mean attached-flow weight over the strips (1 = fully attached).
+    pub attached: f64,
+}
+
+impl WingLoads {
+    /// The loads once the crank acceleration `qdd` [rad/s²] is known.
+    pub fn at(&self, qdd: f64) -> WingLoads {
+        WingLoads {
+            force: self.force + self.force_qdd * qdd,
+            moment: self.moment + self.moment_qdd * qdd,
+            lift: self.lift + self.lift_qdd * qdd,
+            thrust: self.thrust + self.thrust_qdd * qdd,
+            hinge: self.hinge + self.hinge_qdd * qdd,
+            ..*self
+        }
+    }
+}
+
+/// Precomputed wing model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WingModel {
+    section: SectionModel,
+    strips: [StripGeometry; MAX_STRIPS],
+    /// Twist gain per strip: β0 r / G0 (rate law) or β0 r (seed law) [rad].
+    twist_gain: [f64; MAX_STRIPS],
+    n: usize,
+    theta_w: f64,
+    twist: TwistLaw,
+    y_e: f64,
+    cos_dih: f64,
+    sin_dih: f64,
+}
+
+impl WingModel {
+    /// Build from the vehicle parameters.
+    pub fn new(p: &Params) -> Self {
+        let w = &p.wing;
+        let section = SectionModel::new(&p.aero, w.aspect_ratio(), w.alpha0, w.c_mac);
+        let n = w.strips.clamp(1, MAX_STRIPS);
+        let (x, wt) = gauss_legendre(n);
+        let mut strips = [StripGeometry::default(); MAX_STRIPS];
+        let mut twist_gain = [0.0; MAX_STRIPS];
+        for i in 0..n {
+            let r = 0.5 * w.semi_span * (1.0 + x[i]);
+            let chord = w.chord(r);
+            strips[i] = StripGeometry {
+                r,
+                chord,
+                dr: 0.5 * w.semi_span * wt[i],
+                log10_c_over_nu: chord.log10() - section.log10_nu(),
+            };
+            twist_gain[i] = match w.twist {
+                TwistLaw::Rate => w.beta0 * r / w.twist_g0,
+                TwistLaw::Seed => w.beta0 * r,
+            };
+        }
+        Self {
+            section,
+            strips,
+            twist_gain,
+            n,
+            theta_w: w.theta_w,
+            twist: w.twist,
+            y_e: p.linkage.y_e_mm * 1e-3,
+            cos_dih: w.root_dihedral.cos(),
+            sin_dih: w.root_dihedral.sin(),
+        }
+    }
+
+    /// Number of strips per wing.
+    pub fn strip_count(&self) -> usize {
+        self.n
+    }
+
+    /// Strip geometry (first [`Self::strip_count`] entries are valid).
+    pub fn strips(&self) -> &[StripGeometry] {
+        &self.strips[..self.n]
+    }
+
+    /// Body-frame geometry of a wing whose arm moves as `motion`, with the hinge line centre
+    /// (mid-point between the hinges) at `hinge_centre` relative to the moment reference.
+    pub fn frame(&self, side: Side, motion: &WingMotion, hinge_centre: Vector3<f64>) -> WingFrame {
+        let [cq, sq] = motion.dir;
+        let cpsi = cq * self.cos_dih - sq * self.sin_dih;
+        let spsi = sq * self.cos_dih + cq * self.sin_dih;
+        match side {
+            Side::Right => {
+                let spar = Vector3::new(0.0, -cpsi, spsi);
+                WingFrame {
+                    hinge: hinge_centre + Vector3::new(0.0, -self.y_e, 0.0),
+                    spar,
+                    normal: Vector3::new(0.0, spsi, cpsi),
+                    pitch_axis: spar,
+                    cos_spar: cpsi,
+                }
+            }
+            Side::Left => {
+                let spar = Vector3::new(0.0, cpsi, spsi);
+                WingFrame {
+                    hinge: hinge_centre + Vector3::new(0.0, self.y_e, 0.0),
+                    spar,
+                    normal: Vector3::new(0.0, -spsi, cpsi),
+                    pitch_axis: -spar,
+                    cos_spar: cpsi,
+                }
+            }
+        }
+    }
+
+    /// Position of strip `i` on the spar, relative to the moment reference [m].
+    #[inline]
+    pub fn strip_position(&self, frame: &WingFrame, i: usize) -> Vector3<f64> {
+        frame.hinge + frame.spar * self.strips[i].r
+    }
+
+    /// Loads of one wing. `inflow(i, position)` gives the local freestream of strip `i`.
+    pub fn loads<F>(
+        &self,
+        frame: &WingFrame,
+        motion: &WingMotion,
+        crank: &CrankMotion,
+        mut inflow: F,
+    ) -> WingLoads
+    where
+        F: FnMut(usize, &Vector3<f64>) -> StripInflow,
+    {
+        let qd = crank.rate;
+        let [w1, w2, w3] = motion.d;
+        let wing_rate = w1 * qd;
+        let wing_acc0 = w2 * qd * qd;
+        let omega = qd.abs();
+        let mut out = WingLoads::default();
+        let mut attached = 0.0;
+        for i in 0..self.n {
+            let g = &self.strips[i];
+            let k = self.twist_gain[i];
+            let (twist, theta_dot, theta_ddot, theta_ddot_qdd) = match self.twist {
+                TwistLaw::Rate => (k * w1, k * w2 * qd, k * w3 * qd * qd, k * w2),
+                TwistLaw::Seed => (
+                    k * crank.cos_q1,
+                    -k * crank.sin_q1 * qd,
+                    -k * crank.cos_q1 * qd * qd,
+                    -k * crank.sin_q1,
+                ),
+            };
+            let pos = self.strip_position(frame, i);
+            let flow = inflow(i, &pos);
+            let motion = SectionMotion {
+                u: flow.u,
+                theta_a: (flow.theta_a.cos(), flow.theta_a.sin()),
+                theta_bar: flow.theta_a + self.theta_w,
+                pitch_rel: self.theta_w + twist,
+                twist,
+                theta_dot,
+                theta_ddot,
+                theta_ddot_qdd,
+                h_dot: -g.r * wing_rate,
+                h_ddot: -g.r * wing_acc0,
+                h_ddot_qdd: -g.r * w1,
+                omega,
+            };
+            let s: SectionLoads = self.section.loads(g, &motion);
+            attached += s.attached;
+            let df = flow.thrust_dir * s.dt + flow.lift_dir * s.dl;
+            // only dN depends on q̈1: d(dL, dT)/dq̈1 = dN_qdd (cos θ, −sin θ)
+            let dl_q = s.dn_qdd * s.cos_theta;
+            let dt_q = -s.dn_qdd * s.sin_theta;
+            let df_q = flow.thrust_dir * dt_q + flow.lift_dir * dl_q;
+            out.force += df;
+            out.force_qdd += df_q;
+            out.moment += pos.cross(&df) + frame.pitch_axis * s.dm_le;
+            out.moment_qdd += pos.cross(&df_q) + frame.pitch_axis * s.dm_le_qdd;
+            out.lift += frame.cos_spar * s.dl;
+            out.lift_qdd += frame.cos_spar * dl_q;
+            out.thrust += s.dt;
+            out.thrust_qdd += dt_q;
+            out.hinge += g.r * s.dperp;
+            out.hinge_qdd += g.r * s.dperp_qdd;
+        }
+        out.attached = attached / self.n as f64;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gauss_legendre_integrates_polynomials_exactly() {
+        for n in 1..=MAX_STRIPS {
+            let (x, w) = gauss_legendre(n);
+            for deg in 0..(2 * n) {
+                let exact = if deg % 2 == 1 { 0.0 } else { 2.0 / (deg as f64 + 1.0) };
+                let q: f64 = (0..n).map(|i| w[i] * x[i].powi(deg as i32)).sum();
+                assert!((q - exact).abs() < 1e-14, "n={n} deg={deg}: {q} vs {exact}");
+            }
+            for i in 1..n {
+                assert!(x[i] > x[i - 1]);
+            }
+        }
+    }
+}

@@ -1,0 +1,157 @@
+//! The flapping drive: motor, crank, AIFM linkage and both wings, coupled.
+//!
+//! One evaluation takes the crank state (q1, q̇1), the gearbox offset c and the drive (throttle,
+//! or a prescribed constant crank speed), evaluates the linkage (`kinematics`), the crank inertia
+//! (`mechanism`), the motor (`motor`) and both wings' DeLaurier loads (`aero`) with a
+//! caller-supplied local inflow per strip, and solves the reduced crank equation
+//!
+//! ```text
+//! (J + J_am) q̈1 = τ_crank + Q_aero(q̈1 = 0) − ½ J' q̇1² − V'
+//! J_am = −Σ_w q_w' ∂M_w/∂q̈1,     Q_aero = Σ_w M_w q_w'
+//! ```
+//!
+//! for q̈1 (physics.md §1.7). With a prescribed crank speed q̈1 = 0 and the crank torque is the
+//! one required to hold that speed. The wing loads returned already include the q̈1 terms.
+//!
+//! Frames: wing forces and moments come out in the frame of the inflow directions the caller
+//! supplies (body FLU in free flight, wind axes on the tethered bed), moments about the
+//! caller's reference point, with the hinge line centre at `hinge_centre`.
+
+use nalgebra::Vector3;
+
+use crate::aero::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel};
+use crate::kinematics::{LinkageGeometry, PairKinematics, V2};
+use crate::mechanism::{CrankInertia, Mechanism};
+use crate::motor::{MotorModel, MotorOutput};
+use crate::params::Params;
+
+/// How the crank is driven.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Drive {
+    /// Motor at throttle (ESC duty) u ∈ [0, 1].
+    Throttle(f64),
+    /// Crank held at its current speed (q̈1 = 0) by whatever torque it takes.
+    PrescribedSpeed,
+    /// Motor disconnected: no torque on the crank (free coasting; energy tests).
+    Coast,
+}
+
+/// Everything one evaluation of the drive produces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlapOutput {
+    /// Crank acceleration q̈1 [rad/s²].
+    pub crank_acc: f64,
+    /// Torque applied to the crank by the motor (or the prescribed drive) [N m].
+    pub crank_torque: f64,
+    /// Generalised aerodynamic force at the crank Q_aero [N m] (includes apparent mass).
+    pub q_aero: f64,
+    /// Motor operating point (zero current for a prescribed speed).
+    pub motor: MotorOutput,
+    /// Crank inertia terms.
+    pub inertia: CrankInertia,
+    /// Apparent-mass inertia reflected to the crank [kg m²].
+    pub added_inertia: f64,
+    /// Linkage state.
+    pub kin: PairKinematics,
+    /// Right wing loads (final, with q̈1).
+    pub right: WingLoads,
+    /// Left wing loads.
+    pub left: WingLoads,
+    /// Right wing frame.
+    pub right_frame: WingFrame,
+    /// Left wing frame.
+    pub left_frame: WingFrame,
+}
+
+impl FlapOutput {
+    /// Aerodynamic power absorbed by both wings, −Σ M_w q̇_w [W].
+    pub fn aero_power(&self, crank_rate: f64) -> f64 {
+        -(self.right.hinge * self.kin.right_wing().d[0]
+            + self.left.hinge * self.kin.left_wing().d[0])
+            * crank_rate
+    }
+}
+
+/// Precomputed flapping drive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlappingModel {
+    /// Linkage geometry.
+    pub geometry: LinkageGeometry,
+    /// Crank inertia model.
+    pub mechanism: Mechanism,
+    /// Wing aerodynamics.
+    pub wing: WingModel,
+    /// Motor.
+    pub motor: MotorModel,
+}
+
+impl FlappingModel {
+    /// Build from validated parameters.
+    pub fn new(p: &Params) -> Self {
+        Self {
+            geometry: LinkageGeometry::from(&p.linkage),
+            mechanism: Mechanism::new(p),
+            wing: WingModel::new(p),
+            motor: MotorModel::new(&p.motor),
+        }
+    }
+
+    /// Evaluate at crank angle `q1` [rad], rate `q1_rate` [rad/s], gearbox offset `c` [m].
+    /// `gravity_yz` is gravity in the mechanism plane [m/s²]; `inflow(side, i, position,
+    /// frame)` returns strip `i`'s local freestream.
+    pub fn evaluate<F>(
+        &self,
+        q1: f64,
+        q1_rate: f64,
+        c: f64,
+        drive: Drive,
+        gravity_yz: V2,
+        hinge_centre: Vector3<f64>,
+        mut inflow: F,
+    ) -> FlapOutput
+    where
+        F: FnMut(Side, usize, &Vector3<f64>, &WingFrame) -> StripInflow,
+    {
+        let (sin_q1, cos_q1) = q1.sin_cos();
+        let kin = self.geometry.pair(cos_q1, sin_q1, c);
+        let inertia = self.mechanism.inertia(&kin, gravity_yz);
+        let crank = CrankMotion { cos_q1, sin_q1, rate: q1_rate };
+        let (rm, lm) = (kin.right_wing(), kin.left_wing());
+        let right_frame = self.wing.frame(Side::Right, &rm, hinge_centre);
+        let left_frame = self.wing.frame(Side::Left, &lm, hinge_centre);
+        let r0 = self
+            .wing
+            .loads(&right_frame, &rm, &crank, |i, p| inflow(Side::Right, i, p, &right_frame));
+        let l0 =
+            self.wing.loads(&left_frame, &lm, &crank, |i, p| inflow(Side::Left, i, p, &left_frame));
+        let q0 = r0.hinge * rm.d[0] + l0.hinge * lm.d[0];
+        let added_inertia = -(r0.hinge_qdd * rm.d[0] + l0.hinge_qdd * lm.d[0]);
+        let rest = 0.5 * inertia.dj * q1_rate * q1_rate + inertia.dv;
+        let (crank_acc, crank_torque, motor) = match drive {
+            Drive::Throttle(u) => {
+                let m = self.motor.output(u, q1_rate);
+                let acc = (m.crank_torque + q0 - rest) / (inertia.j + added_inertia);
+                (acc, m.crank_torque, m)
+            }
+            Drive::PrescribedSpeed => (0.0, rest - q0, MotorOutput::default()),
+            Drive::Coast => {
+                ((q0 - rest) / (inertia.j + added_inertia), 0.0, MotorOutput::default())
+            }
+        };
+        let right = r0.at(crank_acc);
+        let left = l0.at(crank_acc);
+        FlapOutput {
+            crank_acc,
+            crank_torque,
+            q_aero: right.hinge * rm.d[0] + left.hinge * lm.d[0],
+            motor,
+            inertia,
+            added_inertia,
+            kin,
+            right,
+            left,
+            right_frame,
+            left_frame,
+        }
+    }
+}

@@ -1,0 +1,629 @@
+//! Vehicle and model parameters.
+//!
+//! Every physical constant of the model lives here, in serde structs with documented defaults,
+//! units and sources (physics.md section numbers; `[SEED]` = the seed paper, `[ASSUMED]` = our
+//! engineering choice, `[DERIVED]` = follows from the others). Linkage lengths are in **mm**
+//! (as in the seed's Table I); everything else is SI.
+//!
+//! Two presets exist:
+//! * [`Params::paper`]: the configuration of physics.md §1–§4 used by the tethered study and
+//!   its reference values (§4.1). No root dihedral, the §3.5 tail.
+//! * [`Params::free_flight`] (also [`Default`]): the free-flight design of physics.md §8.1:
+//!   15° wing-root dihedral, fin area 1.2e-3 m², tail incidence −8°.
+//!
+//! Files: [`Params::from_toml_str`], [`Params::from_json_str`] and [`Params::load`] accept a
+//! partial document; missing fields keep the preset's value, unknown fields are rejected.
+//! Every load runs [`Params::validate`], which names the offending field.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::error::ConfigError;
+
+/// Which physical gearbox reading of the seed to model (physics.md §1.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GearboxReading {
+    /// Left half is the exact mirror of the right half (two counter-rotating crank pins).
+    /// Reproduces the seed's "exactly symmetric at c = 0". Recommended default.
+    Mirror,
+    /// Both couplers on one crank pin (literal reading): small roll moment at c = 0.
+    Single,
+}
+
+/// Dynamic twist law (physics.md §2.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TwistLaw {
+    /// δθ = β0 r q_w'(q1) / G0: each wing twists with its own flapping velocity. Default.
+    Rate,
+    /// δθ = β0 r cos(q1), the seed's form, identical for both wings.
+    Seed,
+}
+
+/// Dynamic pressure used in the circulatory normal force (physics.md §2.11).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CirculationForm {
+    /// DeLaurier's ρ U V / 2. Default.
+    Uv,
+    /// Sane–Dickinson-style ρ V² / 2 ("V2" variant): much stronger direct roll moment.
+    V2,
+}
+
+/// Skin-friction law (physics.md §2.7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkinFriction {
+    /// DeLaurier / Hoerner turbulent flat plate, C_df = 0.89 / (log10 Re)^2.58 (both sides).
+    Turbulent,
+    /// Blasius laminar flat plate, both sides, C_df = 2.656 / sqrt(Re).
+    Laminar,
+}
+
+/// AIFM linkage geometry in the mechanism plane, millimetres (physics.md §1.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Linkage {
+    /// Crank OA [mm]. [SEED Table I] 7.
+    pub l1_mm: f64,
+    /// Coupler AB [mm]. [SEED] 30.
+    pub l2_mm: f64,
+    /// Rocker CB [mm]. [SEED] 13.
+    pub l3_mm: f64,
+    /// Rocker extension CD, collinear with BC beyond C [mm]. [SEED length, ASSUMED straight] 12.
+    pub l4_mm: f64,
+    /// Wing arm EF, used for its inertia only [mm]. [SEED] 17.
+    pub l5_mm: f64,
+    /// Lateral offset of the rocker pivots C from the crank centre O [mm].
+    /// [DERIVED] sqrt(l3² − l1²) = 10.954 gives in-phase reversals at q1 = 90°/270°.
+    pub y_c_mm: f64,
+    /// Height of C (and E) above O [mm]. [DERIVED] l2 = 30.
+    pub h_c_mm: f64,
+    /// Lateral position of the fixed wing hinges E on the shell [mm]. [ASSUMED] 37.5.
+    pub y_e_mm: f64,
+    /// Gearbox reading (mirror or single crank pin).
+    pub gearbox: GearboxReading,
+}
+
+impl Default for Linkage {
+    fn default() -> Self {
+        Self {
+            l1_mm: 7.0,
+            l2_mm: 30.0,
+            l3_mm: 13.0,
+            l4_mm: 12.0,
+            l5_mm: 17.0,
+            y_c_mm: (13.0f64 * 13.0 - 7.0 * 7.0).sqrt(),
+            h_c_mm: 30.0,
+            y_e_mm: 37.5,
+            gearbox: GearboxReading::Mirror,
+        }
+    }
+}
+
+/// Masses and inertias of the moving parts of the mechanism (physics.md §1.7), SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MechanismMasses {
+    /// Crank mass m1 [kg]. [SEED Table I] 0.05 g.
+    pub m1: f64,
+    /// Coupler mass m2 (each half) [kg]. [SEED] 0.16 g.
+    pub m2: f64,
+    /// Rocker BC mass m3 [kg]. [SEED] 0.07 g.
+    pub m3: f64,
+    /// Rocker extension CD mass m4 [kg]. [SEED] 0.07 g.
+    pub m4: f64,
+    /// Wing arm EF mass m5 [kg]. [SEED] 0.08 g.
+    pub m5: f64,
+    /// Slider block at D [kg]. [ASSUMED] 0.02 g.
+    pub slider: f64,
+    /// One wing [kg]. [ASSUMED] 0.5 g.
+    pub wing: f64,
+    /// One wing's moment of inertia about its hinge [kg m²]. [ASSUMED] 1.0e-5.
+    pub wing_inertia: f64,
+    /// Wing centre of gravity distance from the hinge [m]. [ASSUMED] 0.11.
+    pub wing_cg_r: f64,
+    /// Motor rotor inertia [kg m²] (reflected by N²). [ASSUMED] 1e-8.
+    pub rotor_inertia: f64,
+    /// Intermediate gears, reflected to the crank [kg m²]. [ASSUMED] 2e-7.
+    pub gear_inertia: f64,
+}
+
+impl Default for MechanismMasses {
+    fn default() -> Self {
+        Self {
+            m1: 0.05e-3,
+            m2: 0.16e-3,
+            m3: 0.07e-3,
+            m4: 0.07e-3,
+            m5: 0.08e-3,
+            slider: 0.02e-3,
+            wing: 0.5e-3,
+            wing_inertia: 1.0e-5,
+            wing_cg_r: 0.11,
+            rotor_inertia: 1.0e-8,
+            gear_inertia: 2.0e-7,
+        }
+    }
+}
+
+/// Wing planform, section and twist (physics.md §3.1–§3.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Wing {
+    /// Semi-span R, hinge to tip [m]. [ASSUMED] 0.25.
+    pub semi_span: f64,
+    /// Root chord [m] (straight LE spar, tapered TE). [ASSUMED] 0.050.
+    pub chord_root: f64,
+    /// Tip chord [m]. [ASSUMED] 0.030.
+    pub chord_tip: f64,
+    /// Mean chord pitch relative to the flapping axis θ_w [rad]. [DERIVED] −0.763°, trimmed so
+    /// that the constant-speed cycle-mean lift equals the weight at c = 0, U = 5 m/s, 4 Hz.
+    pub theta_w: f64,
+    /// Wing-root dihedral Γ: the spar is set up by Γ at the hinge E [rad].
+    /// 0 in the paper preset; +15° for free flight (physics.md §8.1).
+    pub root_dihedral: f64,
+    /// Zero-lift-line angle α0 of the 2 %-camber section [rad]. [ASSUMED] 2°.
+    pub alpha0: f64,
+    /// Section moment coefficient about the aerodynamic centre. [ASSUMED] −0.02.
+    pub c_mac: f64,
+    /// Dynamic twist law.
+    pub twist: TwistLaw,
+    /// Twist coefficient β0 [rad/m]. [ASSUMED] 1.5 (the seed's "0.01 degree/m" is a misprint,
+    /// physics.md §3.2).
+    pub beta0: f64,
+    /// Normalising flap-rate gain G0 = max |dq4/dq1| at c = 0 for the rate twist law. [DERIVED]
+    /// 0.4696 for the default linkage.
+    pub twist_g0: f64,
+    /// Number of Gauss–Legendre strips per wing (1..=8). Default 3 from the convergence test
+    /// (`tests/convergence.rs`): with 3 strips lift, thrust and the yaw moment are within
+    /// 0.05 % of 8 strips; 2 strips miss the yaw moment by 2.8 %.
+    pub strips: usize,
+}
+
+impl Default for Wing {
+    fn default() -> Self {
+        Self {
+            semi_span: 0.25,
+            chord_root: 0.050,
+            chord_tip: 0.030,
+            theta_w: -0.763f64.to_radians(),
+            root_dihedral: 0.0,
+            alpha0: 2.0f64.to_radians(),
+            c_mac: -0.02,
+            twist: TwistLaw::Rate,
+            beta0: 1.5,
+            twist_g0: 0.4696,
+            strips: 3,
+        }
+    }
+}
+
+impl Wing {
+    /// Chord at distance `r` [m] from the hinge.
+    pub fn chord(&self, r: f64) -> f64 {
+        self.chord_root + (self.chord_tip - self.chord_root) * r / self.semi_span
+    }
+    /// Area of one wing [m²].
+    pub fn area(&self) -> f64 {
+        0.5 * (self.chord_root + self.chord_tip) * self.semi_span
+    }
+    /// Aspect ratio b²/S of the pair, with b = 2R (body gap ignored, seed eq. 22).
+    pub fn aspect_ratio(&self) -> f64 {
+        let b = 2.0 * self.semi_span;
+        b * b / (2.0 * self.area())
+    }
+}
+
+/// Air and DeLaurier model constants (physics.md §2, seed Table III).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Aero {
+    /// Air density [kg/m³]. [SEED] 1.225.
+    pub rho: f64,
+    /// Kinematic viscosity [m²/s]. [SEED] 15.68e-6.
+    pub nu: f64,
+    /// Leading-edge suction efficiency η_s. 0.98 (physics.md §2.10).
+    pub eta_s: f64,
+    /// Cross-flow drag coefficient of the separated branch. 1.98.
+    pub cd_cf: f64,
+    /// Upper stall limit [rad]. 13°.
+    pub stall_max: f64,
+    /// Lower stall limit [rad]. [ASSUMED] −10°.
+    pub stall_min: f64,
+    /// Width δ of the smooth stall switch [rad]: the attached-flow weight is 1 inside the stall
+    /// limits and falls to 0 with a C¹ smoothstep over δ beyond them; 0 gives the hard switch
+    /// of the reference codes. Default 1° (physics.md §2.10 asks for a smooth switch for RL; a
+    /// logistic centred on the limit, as there, already removes attached lift 2° inside the
+    /// limit and costs 0.3 mN of thrust at c = ±5, so the blend starts at the limit).
+    pub stall_width: f64,
+    /// Circulatory dynamic-pressure form.
+    pub circulation: CirculationForm,
+    /// Skin-friction law.
+    pub skin_friction: SkinFriction,
+    /// Below this local speed the separated branch is used alone [m/s]. [ASSUMED] 0.5.
+    pub blend_u_lo: f64,
+    /// Above this local speed DeLaurier's attached/stall model is used alone [m/s]. 1.5.
+    pub blend_u_hi: f64,
+    /// Include the chordwise couples about the leading-edge spar in the wing moment: the
+    /// normal forces acting behind the LE (dN_c at c/4, dN_a and the cross-flow force at c/2)
+    /// and the section couples dM_ac, dM_a (physics.md §2.5(d), §2.6). They give the pitch
+    /// moment and, about a tilted spar, a small yaw/roll part that the reference scripts'
+    /// scalar formulas leave out (false reproduces those formulas exactly).
+    pub pitching_couples: bool,
+}
+
+impl Default for Aero {
+    fn default() -> Self {
+        Self {
+            rho: 1.225,
+            nu: 15.68e-6,
+            eta_s: 0.98,
+            cd_cf: 1.98,
+            stall_max: 13.0f64.to_radians(),
+            stall_min: -10.0f64.to_radians(),
+            stall_width: 1.0f64.to_radians(),
+            circulation: CirculationForm::Uv,
+            skin_friction: SkinFriction::Turbulent,
+            blend_u_lo: 0.5,
+            blend_u_hi: 1.5,
+            pitching_couples: true,
+        }
+    }
+}
+
+/// DC motor, gear and battery (physics.md §3.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Motor {
+    /// Speed constant [rpm/V]. [ASSUMED] 7000.
+    pub kv_rpm_per_v: f64,
+    /// Winding resistance [Ω]. 2.0.
+    pub resistance: f64,
+    /// No-load current i0 [A] (bearing, iron and ESC friction). 0.08.
+    pub no_load_current: f64,
+    /// Battery open-circuit voltage [V] (1S LiPo nominal). 3.7.
+    pub battery_voltage: f64,
+    /// Battery internal resistance [Ω]; 0 = ideal source. 0.
+    pub battery_resistance: f64,
+    /// Crank : motor speed reduction N. 50.
+    pub gear_ratio: f64,
+    /// Gear efficiency η_g applied to the motor torque. 0.80.
+    pub gear_efficiency: f64,
+    /// If false the ESC cannot regenerate: current is clamped at ≥ 0.
+    pub regenerative: bool,
+}
+
+impl Default for Motor {
+    fn default() -> Self {
+        Self {
+            kv_rpm_per_v: 7000.0,
+            resistance: 2.0,
+            no_load_current: 0.08,
+            battery_voltage: 3.7,
+            battery_resistance: 0.0,
+            gear_ratio: 50.0,
+            gear_efficiency: 0.80,
+            regenerative: true,
+        }
+    }
+}
+
+impl Motor {
+    /// Torque constant k_t = back-EMF constant k_e [N m/A] = [V s/rad].
+    pub fn kt(&self) -> f64 {
+        60.0 / (2.0 * std::f64::consts::PI * self.kv_rpm_per_v)
+    }
+}
+
+/// Gearbox linear actuator for the offset c (physics.md §3.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Actuator {
+    /// Travel: c ∈ [−travel, +travel] [mm]. [SEED] 5.
+    pub travel_mm: f64,
+    /// First-order time constant τ_c [s]. [ASSUMED] 0.05.
+    pub time_constant: f64,
+    /// Rate limit [mm/s]. [ASSUMED] 20.
+    pub max_rate_mm_s: f64,
+}
+
+impl Default for Actuator {
+    fn default() -> Self {
+        Self { travel_mm: 5.0, time_constant: 0.05, max_rate_mm_s: 20.0 }
+    }
+}
+
+/// Numerical settings of the physics integration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Numerics {
+    /// Fixed RK4 step of the crank (and body) dynamics [s]. Default 10 ms, from the
+    /// convergence test `tests/convergence.rs` (cycle means within 0.01 % of dt = 0.125 ms:
+    /// the apparent mass is carried as inertia, so the scheme is fourth order).
+    pub dt: f64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Self { dt: 0.01 }
+    }
+}
+
+/// All parameters of the vehicle model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Gravitational acceleration [m/s²]. 9.81.
+    pub gravity: f64,
+    /// Total vehicle mass [kg]. [SEED] 15 g.
+    pub mass: f64,
+    /// AIFM linkage geometry.
+    pub linkage: Linkage,
+    /// Mechanism masses and inertias.
+    pub masses: MechanismMasses,
+    /// Wing planform, section and twist.
+    pub wing: Wing,
+    /// Aerodynamic model constants.
+    pub aero: Aero,
+    /// Motor, gear, battery.
+    pub motor: Motor,
+    /// Gearbox actuator.
+    pub actuator: Actuator,
+    /// Integration settings.
+    pub numerics: Numerics,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self::free_flight()
+    }
+}
+
+impl Params {
+    /// The configuration of physics.md §1–§4 (tethered study, reference values of §4.1).
+    pub fn paper() -> Self {
+        Self {
+            gravity: 9.81,
+            mass: 0.015,
+            linkage: Linkage::default(),
+            masses: MechanismMasses::default(),
+            wing: Wing::default(),
+            aero: Aero::default(),
+            motor: Motor::default(),
+            actuator: Actuator::default(),
+            numerics: Numerics::default(),
+        }
+    }
+
+    /// The free-flight design of physics.md §8.1 (15° root dihedral).
+    pub fn free_flight() -> Self {
+        let mut p = Self::paper();
+        p.wing.root_dihedral = 15.0f64.to_radians();
+        p
+    }
+
+    /// A preset by name: `"paper"` or `"free_flight"`.
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "free_flight" | "default" => Ok(Self::free_flight()),
+            _ => Err(ConfigError::UnknownPreset(name.to_string())),
+        }
+    }
+
+    /// Apply a (partial) JSON value over `self`: objects merge key by key, anything else
+    /// replaces. Unknown keys are rejected by name; the result is validated.
+    pub fn overlay(&self, over: serde_json::Value) -> Result<Self, ConfigError> {
+        let mut base = serde_json::to_value(self).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        merge(&mut base, over);
+        let p: Self =
+            serde_json::from_value(base).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// Apply a (partial) TOML document over `self` and validate.
+    pub fn overlay_toml_str(&self, text: &str) -> Result<Self, ConfigError> {
+        let t: toml::Value = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        self.overlay(serde_json::to_value(t).map_err(|e| ConfigError::Parse(e.to_string()))?)
+    }
+
+    /// Apply a (partial) JSON document over `self` and validate.
+    pub fn overlay_json_str(&self, text: &str) -> Result<Self, ConfigError> {
+        self.overlay(serde_json::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?)
+    }
+
+    /// Apply a `.toml` or `.json` parameter file over `self` and validate.
+    pub fn overlay_file(&self, path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Io(format!("{}: {e}", path.display())))?;
+        let r = match path.extension().and_then(|e| e.to_str()) {
+            Some("json") => self.overlay_json_str(&text),
+            Some("toml") => self.overlay_toml_str(&text),
+            _ => {
+                return Err(ConfigError::Io(format!(
+                    "{}: parameter files must end in .toml or .json",
+                    path.display()
+                )))
+            }
+        };
+        r.map_err(|e| match e {
+            ConfigError::Parse(m) => ConfigError::Parse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// Parse a (partial) TOML document over the free-flight defaults and validate it.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        Self::free_flight().overlay_toml_str(text)
+    }
+
+    /// Parse a (partial) JSON document over the free-flight defaults and validate it.
+    pub fn from_json_str(text: &str) -> Result<Self, ConfigError> {
+        Self::free_flight().overlay_json_str(text)
+    }
+
+    /// Load a `.toml` or `.json` parameter file over the free-flight defaults.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::free_flight().overlay_file(path)
+    }
+
+    /// Reject physically meaningless values. The error names the field and its valid range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use crate::error::check;
+        check("gravity", self.gravity, 0.0, 100.0)?;
+        check("mass", self.mass, 1e-4, 10.0)?;
+        let l = &self.linkage;
+        check("linkage.l1_mm", l.l1_mm, 0.1, 100.0)?;
+        check("linkage.l2_mm", l.l2_mm, 0.1, 500.0)?;
+        check("linkage.l3_mm", l.l3_mm, 0.1, 500.0)?;
+        check("linkage.l4_mm", l.l4_mm, 0.1, 500.0)?;
+        check("linkage.l5_mm", l.l5_mm, 0.0, 500.0)?;
+        check("linkage.y_c_mm", l.y_c_mm, 0.0, 500.0)?;
+        check("linkage.h_c_mm", l.h_c_mm, 0.1, 500.0)?;
+        check("linkage.y_e_mm", l.y_e_mm, 0.1, 1000.0)?;
+        let travel = self.actuator.travel_mm;
+        if l.y_e_mm <= l.y_c_mm + travel + l.l4_mm + 1e-3 {
+            return Err(ConfigError::Invalid {
+                field: "linkage.y_e_mm".into(),
+                message: format!(
+                    "{} mm places the hinge E inside the rocker's reach (needs > y_c + travel + l4 = {} mm)",
+                    l.y_e_mm,
+                    l.y_c_mm + travel + l.l4_mm
+                ),
+            });
+        }
+        // The four-bar must assemble for every crank angle and gearbox offset (Grashof
+        // crank-rocker with the crank as shortest link).
+        let d_max = ((l.y_c_mm).powi(2) + l.h_c_mm.powi(2)).sqrt() + l.l1_mm;
+        let d_min = (((l.y_c_mm).powi(2) + l.h_c_mm.powi(2)).sqrt() - l.l1_mm).abs();
+        if d_max > l.l2_mm + l.l3_mm || d_min < (l.l2_mm - l.l3_mm).abs() {
+            return Err(ConfigError::Invalid {
+                field: "linkage".into(),
+                message: format!(
+                    "the four-bar does not assemble for a full crank turn (crank-to-pivot distance {d_min:.3}..{d_max:.3} mm must lie within |l2 - l3|..l2 + l3 = {:.3}..{:.3} mm)",
+                    (l.l2_mm - l.l3_mm).abs(),
+                    l.l2_mm + l.l3_mm
+                ),
+            });
+        }
+        let m = &self.masses;
+        for (name, v) in [
+            ("masses.m1", m.m1),
+            ("masses.m2", m.m2),
+            ("masses.m3", m.m3),
+            ("masses.m4", m.m4),
+            ("masses.m5", m.m5),
+            ("masses.slider", m.slider),
+            ("masses.wing", m.wing),
+        ] {
+            check(name, v, 0.0, 1.0)?;
+        }
+        check("masses.wing_inertia", m.wing_inertia, 0.0, 1.0)?;
+        check("masses.wing_cg_r", m.wing_cg_r, 0.0, self.wing.semi_span.max(0.0))?;
+        check("masses.rotor_inertia", m.rotor_inertia, 0.0, 1.0)?;
+        check("masses.gear_inertia", m.gear_inertia, 0.0, 1.0)?;
+        let w = &self.wing;
+        check("wing.semi_span", w.semi_span, 0.01, 5.0)?;
+        check("wing.chord_root", w.chord_root, 1e-3, 1.0)?;
+        check("wing.chord_tip", w.chord_tip, 1e-3, 1.0)?;
+        check("wing.theta_w", w.theta_w, -0.5, 0.5)?;
+        check("wing.root_dihedral", w.root_dihedral, -0.7, 0.7)?;
+        check("wing.alpha0", w.alpha0, -0.3, 0.3)?;
+        check("wing.c_mac", w.c_mac, -1.0, 1.0)?;
+        check("wing.beta0", w.beta0, -20.0, 20.0)?;
+        check("wing.twist_g0", w.twist_g0, 1e-3, 10.0)?;
+        if !(1..=8).contains(&w.strips) {
+            return Err(ConfigError::OutOfRange {
+                field: "wing.strips".into(),
+                value: w.strips as f64,
+                lo: 1.0,
+                hi: 8.0,
+            });
+        }
+        let a = &self.aero;
+        check("aero.rho", a.rho, 0.0, 10.0)?; // 0: vacuum (energy tests)
+        check("aero.nu", a.nu, 1e-7, 1e-3)?;
+        check("aero.eta_s", a.eta_s, 0.0, 1.0)?;
+        check("aero.cd_cf", a.cd_cf, 0.0, 5.0)?;
+        check("aero.stall_max", a.stall_max, 0.0, 1.5)?;
+        check("aero.stall_min", a.stall_min, -1.5, 0.0)?;
+        check("aero.stall_width", a.stall_width, 0.0, 0.3)?;
+        check("aero.blend_u_lo", a.blend_u_lo, 0.01, 10.0)?;
+        check("aero.blend_u_hi", a.blend_u_hi, a.blend_u_lo + 1e-3, 20.0)?;
+        let mo = &self.motor;
+        check("motor.kv_rpm_per_v", mo.kv_rpm_per_v, 1.0, 1e6)?;
+        check("motor.resistance", mo.resistance, 1e-3, 1e3)?;
+        check("motor.no_load_current", mo.no_load_current, 0.0, 10.0)?;
+        check("motor.battery_voltage", mo.battery_voltage, 0.1, 100.0)?;
+        check("motor.battery_resistance", mo.battery_resistance, 0.0, 100.0)?;
+        check("motor.gear_ratio", mo.gear_ratio, 1.0, 1e4)?;
+        check("motor.gear_efficiency", mo.gear_efficiency, 0.01, 1.0)?;
+        let ac = &self.actuator;
+        check("actuator.travel_mm", ac.travel_mm, 0.0, 6.0)?;
+        check("actuator.time_constant", ac.time_constant, 1e-4, 10.0)?;
+        check("actuator.max_rate_mm_s", ac.max_rate_mm_s, 1e-3, 1e4)?;
+        check("numerics.dt", self.numerics.dt, 1e-6, 0.02)?;
+        Ok(())
+    }
+}
+
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_derive_the_planform() {
+        Params::paper().validate().unwrap();
+        Params::free_flight().validate().unwrap();
+        let w = Wing::default();
+        assert!((w.area() - 0.0100).abs() < 1e-12);
+        assert!((w.aspect_ratio() - 12.5).abs() < 1e-12);
+        assert!((Linkage::default().y_c_mm - 10.954451).abs() < 1e-6);
+        assert!((Motor::default().kt() - 1.3642e-3).abs() < 1e-7);
+    }
+
+    #[test]
+    fn partial_files_override_and_unknown_keys_are_named() {
+        let p = Params::from_toml_str("mass = 0.016\n[wing]\nbeta0 = 1.0\n").unwrap();
+        assert_eq!(p.mass, 0.016);
+        assert_eq!(p.wing.beta0, 1.0);
+        assert_eq!(p.wing.root_dihedral, Params::free_flight().wing.root_dihedral);
+        let e = Params::from_toml_str("[wing]\nbeta_0 = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("beta_0"), "{e}");
+        let e = Params::from_json_str(r#"{"motor": {"resistance": -1}}"#).unwrap_err();
+        assert!(e.to_string().contains("motor.resistance"), "{e}");
+    }
+
+    #[test]
+    fn validate_rejects_nonsense_naming_the_field() {
+        let mut p = Params::paper();
+        p.wing.strips = 0;
+        assert!(p.validate().unwrap_err().to_string().contains("wing.strips"));
+        let mut p = Params::paper();
+        p.aero.rho = f64::NAN;
+        assert!(p.validate().unwrap_err().to_string().contains("aero.rho"));
+        let mut p = Params::paper();
+        p.linkage.l2_mm = 10.0;
+        assert!(p.validate().unwrap_err().to_string().contains("linkage"));
+        assert!(Params::preset("nope").is_err());
+    }
+}

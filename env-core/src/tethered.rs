@@ -1,0 +1,447 @@
+//! Tethered test bed: the vehicle held fixed in a uniform airflow (the seed paper's study).
+//!
+//! The body is fixed with its flapping axis pitched θ_a nose-up relative to a uniform wind of
+//! speed U along −x (U = 0 is the paper's bench). The crank is driven by the motor at a fixed
+//! throttle, or held at a prescribed constant frequency (physics.md §4.1's constant-speed case).
+//! The gearbox offset follows its servo towards the commanded offset.
+//!
+//! Forces are reported in **wind axes** as the seed does (eqs. 22–23): thrust along the
+//! direction of flight (x), lift normal to U in each wing's flapping plane; moments about the
+//! centre of the hinge line (y = 0 at hinge height), FLU signs: `M_x > 0` right wing down,
+//! `M_y > 0` nose down, `M_z > 0` nose left.
+//!
+//! State `[q1, q̇1, c]` integrated by RK4 with a fixed step; the cycle means integrate the
+//! outputs with the same RK4 stages (exact to the integrator's order) over whole crank cycles
+//! delimited at q1 = 90° + k·360°, the boundaries located by cubic Hermite interpolation.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use crate::actuator::GearboxServo;
+use crate::aero::StripInflow;
+use crate::error::{check, ConfigError};
+use crate::flapping::{Drive, FlapOutput, FlappingModel};
+use crate::integrator::rk4;
+use crate::params::Params;
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+/// How the tethered crank is driven.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TetheredDrive {
+    /// Motor at a fixed throttle u ∈ [0, 1].
+    Throttle(f64),
+    /// Constant crank speed at this flapping frequency [Hz].
+    Frequency(f64),
+}
+
+/// Test-bed settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TetheredConfig {
+    /// Airflow speed U [m/s] (≥ 0).
+    pub speed: f64,
+    /// Pitch of the flapping axis relative to U [rad]. [SEED] 4°.
+    pub theta_a: f64,
+    /// Crank drive.
+    pub drive: TetheredDrive,
+    /// Commanded gearbox offset [m] (> 0 toward the right wing).
+    pub offset: f64,
+}
+
+impl Default for TetheredConfig {
+    fn default() -> Self {
+        Self {
+            speed: 5.0,
+            theta_a: 4f64.to_radians(),
+            drive: TetheredDrive::Frequency(4.0),
+            offset: 0.0,
+        }
+    }
+}
+
+/// Instantaneous outputs of the bed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct TetheredSample {
+    /// Time [s].
+    pub t: f64,
+    /// Crank angle q1 [rad] (unwrapped).
+    pub q1: f64,
+    /// Crank rate [rad/s].
+    pub q1_rate: f64,
+    /// Gearbox offset [m].
+    pub offset: f64,
+    /// Right wing angle q4 [rad].
+    pub q4: f64,
+    /// Left wing angle q7 [rad].
+    pub q7: f64,
+    /// q̇4 [rad/s].
+    pub q4_rate: f64,
+    /// q̇7 [rad/s].
+    pub q7_rate: f64,
+    /// Lift of the right / left wing [N].
+    pub lift: [f64; 2],
+    /// Thrust of the right / left wing [N].
+    pub thrust: [f64; 2],
+    /// Moment (roll, pitch, yaw) about the hinge-line centre [N m].
+    pub moment: [f64; 3],
+    /// Crank torque from the motor or prescribed drive [N m].
+    pub crank_torque: f64,
+    /// Motor current [A].
+    pub current: f64,
+    /// Battery power [W].
+    pub battery_power: f64,
+    /// Aerodynamic power absorbed by the wings [W].
+    pub aero_power: f64,
+    /// Fraction of strips in separated flow (1 − mean attached weight).
+    pub separated_fraction: f64,
+}
+
+/// Cycle means of one run (the JSON object of `aifm-sim tethered --json`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct CycleMeans {
+    /// Gearbox offset [mm].
+    pub offset_mm: f64,
+    /// Peak-to-peak right amplitude [deg].
+    pub amplitude_right_deg: f64,
+    /// Peak-to-peak left amplitude [deg].
+    pub amplitude_left_deg: f64,
+    /// Crank angles of the right wing's top and bottom reversals [deg].
+    pub reversal_right_deg: [f64; 2],
+    /// Crank angles of the left wing's top and bottom reversals [deg].
+    pub reversal_left_deg: [f64; 2],
+    /// Mean lift of the right wing [N].
+    pub lift_right_n: f64,
+    /// Mean lift of the left wing [N].
+    pub lift_left_n: f64,
+    /// Mean thrust of the right wing [N].
+    pub thrust_right_n: f64,
+    /// Mean thrust of the left wing [N].
+    pub thrust_left_n: f64,
+    /// Mean roll moment [N m] (+ right wing down).
+    pub roll_moment_nm: f64,
+    /// Mean yaw moment [N m] (+ nose left).
+    pub yaw_moment_nm: f64,
+    /// Mean pitch moment [N m] (+ nose down).
+    pub pitch_moment_nm: f64,
+    /// Peak crank torque over the last cycle [N m].
+    pub crank_torque_peak_nm: f64,
+    /// Mean crank torque [N m].
+    pub crank_torque_mean_nm: f64,
+    /// Mean flapping frequency [Hz].
+    pub frequency_hz: f64,
+    /// Mean motor current [A] (0 for a prescribed frequency).
+    pub current_mean_a: f64,
+    /// Mean battery power [W] (for a prescribed frequency: mean crank power).
+    pub power_w: f64,
+    /// Mean aerodynamic power absorbed by the wings [W].
+    pub aero_power_w: f64,
+    /// Mean fraction of separated strips.
+    pub separated_fraction: f64,
+    /// Crank-speed ripple (max − min)/mean over the last cycle.
+    pub speed_ripple: f64,
+}
+
+/// Number of integrated outputs appended to the state.
+const NOUT: usize = 13;
+/// State length: q1, q̇1, c, then the output integrals.
+const NS: usize = 3 + NOUT;
+
+/// The tethered test bed.
+#[derive(Debug, Clone)]
+pub struct TetheredBed {
+    model: FlappingModel,
+    servo: GearboxServo,
+    cfg: TetheredConfig,
+    gravity: f64,
+    dt: f64,
+    t: f64,
+    y: [f64; NS],
+}
+
+impl TetheredBed {
+    /// Build a bed; validates the parameters and the settings.
+    pub fn new(p: &Params, cfg: TetheredConfig) -> Result<Self, ConfigError> {
+        p.validate()?;
+        check("speed", cfg.speed, 0.0, 30.0)?;
+        check("theta_a", cfg.theta_a, -0.8, 0.8)?;
+        let travel = p.actuator.travel_mm * 1e-3;
+        check("offset", cfg.offset, -travel, travel)?;
+        let q1_rate = match cfg.drive {
+            TetheredDrive::Throttle(u) => {
+                check("throttle", u, 0.0, 1.0)?;
+                // start near the quasi-static speed to shorten the transient
+                TAU * 4.0 * u / 0.55
+            }
+            TetheredDrive::Frequency(f) => {
+                check("frequency", f, 0.05, 30.0)?;
+                TAU * f
+            }
+        };
+        let mut y = [0.0; NS];
+        y[0] = FRAC_PI_2;
+        y[1] = q1_rate;
+        y[2] = cfg.offset;
+        Ok(Self {
+            model: FlappingModel::new(p),
+            servo: GearboxServo::new(&p.actuator),
+            cfg,
+            gravity: p.gravity,
+            dt: p.numerics.dt,
+            t: 0.0,
+            y,
+        })
+    }
+
+    /// The drive model (kinematics, mechanism, wings, motor).
+    pub fn model(&self) -> &FlappingModel {
+        &self.model
+    }
+
+    /// Time [s].
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// Set the commanded gearbox offset [m] (clamped to the travel).
+    pub fn set_offset_command(&mut self, c: f64) {
+        self.cfg.offset = c.clamp(-self.servo.travel(), self.servo.travel());
+    }
+
+    fn drive(&self) -> Drive {
+        match self.cfg.drive {
+            TetheredDrive::Throttle(u) => Drive::Throttle(u),
+            TetheredDrive::Frequency(_) => Drive::PrescribedSpeed,
+        }
+    }
+
+    /// Evaluate the drive at a crank state with the bed's uniform inflow.
+    pub fn evaluate(&self, q1: f64, q1_rate: f64, c: f64) -> FlapOutput {
+        self.evaluate_with(q1, q1_rate, c, self.drive())
+    }
+
+    #[inline]
+    fn evaluate_with(&self, q1: f64, q1_rate: f64, c: f64, drive: Drive) -> FlapOutput {
+        let (u, th) = (self.cfg.speed, self.cfg.theta_a);
+        self.model.evaluate(
+            q1,
+            q1_rate,
+            c,
+            drive,
+            [0.0, -self.gravity],
+            Vector3::zeros(),
+            |_, _, _, frame| StripInflow {
+                u,
+                theta_a: th,
+                thrust_dir: Vector3::x(),
+                lift_dir: frame.normal,
+            },
+        )
+    }
+
+    fn sample_of(&self, t: f64, q1: f64, q1_rate: f64, c: f64, o: &FlapOutput) -> TetheredSample {
+        let (r, l) = (o.kin.right_wing(), o.kin.left_wing());
+        let m = o.right.moment + o.left.moment;
+        let (crank_power, battery) = (o.crank_torque * q1_rate, o.motor.battery_power);
+        TetheredSample {
+            t,
+            q1,
+            q1_rate,
+            offset: c,
+            q4: r.angle(),
+            q7: l.angle(),
+            q4_rate: r.d[0] * q1_rate,
+            q7_rate: l.d[0] * q1_rate,
+            lift: [o.right.lift, o.left.lift],
+            thrust: [o.right.thrust, o.left.thrust],
+            // FLU: the seed's pitch is nose-down positive, which is +M_y already
+            moment: [m.x, m.y, m.z],
+            crank_torque: o.crank_torque,
+            current: o.motor.current,
+            battery_power: if matches!(self.cfg.drive, TetheredDrive::Throttle(_)) {
+                battery
+            } else {
+                crank_power
+            },
+            aero_power: o.aero_power(q1_rate),
+            separated_fraction: 1.0 - 0.5 * (o.right.attached + o.left.attached),
+        }
+    }
+
+    /// Outputs at the current state.
+    pub fn sample(&self) -> TetheredSample {
+        let (q1, qd, c) = (self.y[0], self.y[1], self.y[2]);
+        self.sample_of(self.t, q1, qd, c, &self.evaluate(q1, qd, c))
+    }
+
+    fn derivative(&self, y: &[f64; NS]) -> [f64; NS] {
+        let o = self.evaluate(y[0], y[1], y[2]);
+        let s = self.sample_of(0.0, y[0], y[1], y[2], &o);
+        let mut d = [0.0; NS];
+        d[0] = y[1];
+        d[1] = o.crank_acc;
+        d[2] = self.servo.rate(y[2], self.cfg.offset);
+        let outs = [
+            s.lift[0],
+            s.lift[1],
+            s.thrust[0],
+            s.thrust[1],
+            s.moment[0],
+            s.moment[1],
+            s.moment[2],
+            s.crank_torque,
+            s.current,
+            s.battery_power,
+            s.aero_power,
+            s.separated_fraction,
+            1.0,
+        ];
+        d[3..].copy_from_slice(&outs);
+        d
+    }
+
+    /// Advance by one physics step (crank and gearbox only; the output integrals used by
+    /// [`Self::run_cycles`] advance with [`Self::step_with_means`]).
+    pub fn step(&mut self) {
+        let y = [self.y[0], self.y[1], self.y[2]];
+        let drive = self.drive();
+        let y = rk4(&y, self.dt, |s| {
+            let o = self.evaluate_with(s[0], s[1], s[2], drive);
+            [s[1], o.crank_acc, self.servo.rate(s[2], self.cfg.offset)]
+        });
+        self.y[..3].copy_from_slice(&y);
+        self.t += self.dt;
+    }
+
+    /// Advance by one physics step, integrating the outputs too.
+    fn step_with_means(&mut self) {
+        let y = self.y;
+        self.y = rk4(&y, self.dt, |s| self.derivative(s));
+        self.t += self.dt;
+    }
+
+    /// Run `settle` seconds, then `cycles` whole crank cycles; returns the cycle means and the
+    /// last cycle sampled every 1° of crank angle from 90° to 450°.
+    pub fn run_cycles(&mut self, settle: f64, cycles: usize) -> (CycleMeans, Vec<TetheredSample>) {
+        let cycles = cycles.max(1);
+        while self.t < settle {
+            self.step_with_means();
+        }
+        // next crank angle 90° + k·360° ahead of the current state
+        let k0 = ((self.y[0] - FRAC_PI_2) / TAU).floor() + 1.0;
+        let targets: Vec<f64> = (0..=cycles).map(|k| FRAC_PI_2 + TAU * (k0 + k as f64)).collect();
+        let mut hits: Vec<(f64, [f64; NS])> = Vec::with_capacity(targets.len());
+        let mut traj: Vec<(f64, [f64; NS], [f64; NS])> = Vec::new();
+        let mut d0 = self.derivative(&self.y);
+        let max_steps = (60.0 / self.dt) as usize;
+        for _ in 0..max_steps {
+            let (t0, y0) = (self.t, self.y);
+            self.step_with_means();
+            let d1 = self.derivative(&self.y);
+            let next = targets[hits.len()];
+            if self.y[0] >= next {
+                let s = hermite_root(y0[0], y0[1], self.y[0], self.y[1], self.dt, next);
+                hits.push((t0 + s * self.dt, hermite_all(&y0, &d0, &self.y, &d1, self.dt, s)));
+            }
+            if hits.len() >= cycles {
+                traj.push((t0, y0, d0));
+            }
+            d0 = d1;
+            if hits.len() > cycles {
+                traj.push((self.t, self.y, d0));
+                break;
+            }
+        }
+        if hits.len() <= cycles {
+            // the crank stalled: report zeros rather than loop forever
+            return (CycleMeans { offset_mm: self.y[2] * 1e3, ..Default::default() }, Vec::new());
+        }
+        let (ta, ya) = hits[0];
+        let (tb, yb) = hits[cycles];
+        let span = tb - ta;
+        let mean = |i: usize| (yb[3 + i] - ya[3 + i]) / span;
+        // last cycle resampled at whole degrees of crank angle
+        let start = targets[cycles - 1];
+        let mut samples = Vec::with_capacity(361);
+        let mut seg = 0;
+        for deg in 0..=360 {
+            let q = start + (deg as f64).to_radians();
+            while seg + 2 < traj.len() && traj[seg + 1].1[0] < q {
+                seg += 1;
+            }
+            let (t0, y0, d0) = traj[seg];
+            let (t1, y1, d1) = traj[seg + 1];
+            let h = t1 - t0;
+            let s = hermite_root(y0[0], y0[1], y1[0], y1[1], h, q);
+            let y = hermite_all(&y0, &d0, &y1, &d1, h, s);
+            let o = self.evaluate(q, y[1], y[2]);
+            samples.push(self.sample_of(t0 + s * h, q, y[1], y[2], &o));
+        }
+        let c = self.y[2];
+        let geom = &self.model.geometry;
+        let (rt, rb) = geom.reversal_angles(c, false);
+        let (lt, lb) = geom.reversal_angles(c, true);
+        let rates = samples.iter().map(|s| s.q1_rate);
+        let (lo, hi) = rates.fold((f64::MAX, f64::MIN), |(a, b), r| (a.min(r), b.max(r)));
+        let means = CycleMeans {
+            offset_mm: c * 1e3,
+            amplitude_right_deg: geom.amplitude_right(c).to_degrees(),
+            amplitude_left_deg: geom.amplitude_right(-c).to_degrees(),
+            reversal_right_deg: [rt.to_degrees(), rb.to_degrees()],
+            reversal_left_deg: [lt.to_degrees(), lb.to_degrees()],
+            lift_right_n: mean(0),
+            lift_left_n: mean(1),
+            thrust_right_n: mean(2),
+            thrust_left_n: mean(3),
+            roll_moment_nm: mean(4),
+            pitch_moment_nm: mean(5),
+            yaw_moment_nm: mean(6),
+            crank_torque_peak_nm: samples.iter().map(|s| s.crank_torque).fold(f64::MIN, f64::max),
+            crank_torque_mean_nm: mean(7),
+            frequency_hz: cycles as f64 / span,
+            current_mean_a: mean(8),
+            power_w: mean(9),
+            aero_power_w: mean(10),
+            separated_fraction: mean(11),
+            speed_ripple: (hi - lo) / (TAU * cycles as f64 / span),
+        };
+        (means, samples)
+    }
+}
+
+fn hermite(p0: f64, m0: f64, p1: f64, m1: f64, h: f64, s: f64) -> f64 {
+    let s2 = s * s;
+    let s3 = s2 * s;
+    (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+        + (s3 - 2.0 * s2 + s) * h * m0
+        + (-2.0 * s3 + 3.0 * s2) * p1
+        + (s3 - s2) * h * m1
+}
+
+/// Fraction s ∈ [0, 1] of a step where the Hermite cubic of q1 reaches `target`.
+fn hermite_root(q0: f64, w0: f64, q1: f64, w1: f64, h: f64, target: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if hermite(q0, w0, q1, w1, h, mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+fn hermite_all(
+    y0: &[f64; NS],
+    d0: &[f64; NS],
+    y1: &[f64; NS],
+    d1: &[f64; NS],
+    h: f64,
+    s: f64,
+) -> [f64; NS] {
+    let mut y = [0.0; NS];
+    for i in 0..NS {
+        y[i] = hermite(y0[i], d0[i], y1[i], d1[i], h, s);
+    }
+    y
+}
