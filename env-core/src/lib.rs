@@ -13,7 +13,9 @@
 //! * [`aero`]: DeLaurier modified strip theory and wing wrenches;
 //! * [`motor`], [`actuator`]: DC motor with gear and battery; gearbox servo;
 //! * [`integrator`]: fixed-step RK4;
-//! * [`tethered`]: the seed paper's test bed (body fixed in a uniform airflow).
+//! * [`tethered`]: the seed paper's test bed (body fixed in a uniform airflow);
+//! * [`body`], [`wind`], [`vehicle`]: 6-DOF rigid body, wind and turbulence, the free-flying
+//!   vehicle.
 //!
 //! Frames and signs follow `physics.md` §0.1: body frame FLU (x forward, y left, z up);
 //! `M_x > 0` puts the right wing down, `M_y > 0` the nose down, `M_z > 0` turns the nose left;
@@ -21,6 +23,7 @@
 
 pub mod actuator;
 pub mod aero;
+pub mod body;
 pub mod error;
 pub mod flapping;
 pub mod integrator;
@@ -29,6 +32,9 @@ pub mod mechanism;
 pub mod motor;
 pub mod params;
 pub mod tethered;
+pub mod trim;
+pub mod vehicle;
+pub mod wind;
 
 pub use error::ConfigError;
 pub use params::Params;

@@ -335,6 +335,116 @@ impl Default for Actuator {
     }
 }
 
+/// Rigid airframe: inertia, hinge location, gearbox mass, body drag (physics.md §3.3, §3.5;
+/// `research/flight_dynamics.md` §1a). Positions are body FLU [m] relative to the centre of
+/// gravity with the gearbox centred (c = 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Body {
+    /// Principal moments (I_xx, I_yy, I_zz) about the CG [kg m²]. [ASSUMED] (3.5, 3.5, 6.5)e-5.
+    pub inertia: [f64; 3],
+    /// Product of inertia I_xz [kg m²]. [ASSUMED] 0.
+    pub inertia_xz: f64,
+    /// Hinge line (the wings' LE spar root) ahead of the CG [m]. 0.012.
+    pub hinge_x: f64,
+    /// Hinge line above the CG [m]. 0.020 (mechanism above the battery).
+    pub hinge_z: f64,
+    /// Moving gearbox mass [kg]: the CG shifts by −(m_gb/m)·c along y. 5 g.
+    pub gearbox_mass: f64,
+    /// Body drag areas C_D·A along body x, y, z [m²]. (3e-4, 6e-4, 6e-4).
+    pub drag_area: [f64; 3],
+    /// Point where the body drag acts [m]. (0, 0, 0.005).
+    pub drag_point: [f64; 3],
+    /// Apply the wings' inertial reaction (0.5 g wings flapping) and the rotor/gear reaction
+    /// torque to the body.
+    pub inertial_reaction: bool,
+}
+
+impl Default for Body {
+    fn default() -> Self {
+        Self {
+            inertia: [3.5e-5, 3.5e-5, 6.5e-5],
+            inertia_xz: 0.0,
+            hinge_x: 0.012,
+            hinge_z: 0.020,
+            gearbox_mass: 0.005,
+            drag_area: [3e-4, 6e-4, 6e-4],
+            drag_point: [0.0, 0.0, 0.005],
+            inertial_reaction: true,
+        }
+    }
+}
+
+/// One tail surface (physics.md §3.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TailSurface {
+    /// Planform area [m²].
+    pub area: f64,
+    /// Effective aspect ratio (Helmbold lift slope 2πA/(2 + sqrt(A² + 4))).
+    pub aspect_ratio: f64,
+    /// Oswald efficiency of the induced drag.
+    pub oswald: f64,
+    /// Aerodynamic centre relative to the CG [m], body FLU.
+    pub position: [f64; 3],
+    /// Fixed incidence relative to body x [rad] (horizontal surface; the fin has none).
+    pub incidence: f64,
+}
+
+impl Default for TailSurface {
+    /// The free-flight horizontal stabiliser.
+    fn default() -> Self {
+        Tail::default().horizontal
+    }
+}
+
+/// Penaud tail: a horizontal stabiliser and a fin on a boom at CG height.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Tail {
+    /// Horizontal stabiliser: 0.090 × 0.030 m, AR 3, 0.18 m behind the CG, i_t = −8°
+    /// (free-flight trim at 5 m/s, physics.md §8.1).
+    pub horizontal: TailSurface,
+    /// Fin above the boom: 1.2e-3 m² (e.g. 42 × 28 mm), AR_eff 1.5, centroid 27.5 mm up.
+    pub vertical: TailSurface,
+    /// Profile drag coefficient C_D0. 0.02.
+    pub cd0: f64,
+    /// Stall angle [rad]; beyond it the lift turns into cross-flow drag. 20°.
+    pub stall_angle: f64,
+    /// Width of the (logistic) stall blend [rad]. 2°.
+    pub stall_width: f64,
+    /// Dynamic-pressure ratio η_t at the tail. 0.9.
+    pub efficiency: f64,
+    /// Time constant of the wing downwash at the tail, ε = 2 C̄_L/(π AR) lagged [s]. 0.1.
+    pub downwash_lag: f64,
+}
+
+impl Default for Tail {
+    fn default() -> Self {
+        Self {
+            horizontal: TailSurface {
+                area: 2.7e-3,
+                aspect_ratio: 3.0,
+                oswald: 0.85,
+                position: [-0.18, 0.0, 0.0],
+                incidence: -8.0f64.to_radians(),
+            },
+            vertical: TailSurface {
+                area: 1.2e-3,
+                aspect_ratio: 1.5,
+                oswald: 0.8,
+                position: [-0.18, 0.0, 0.0275],
+                incidence: 0.0,
+            },
+            cd0: 0.02,
+            stall_angle: 20f64.to_radians(),
+            stall_width: 2f64.to_radians(),
+            efficiency: 0.9,
+            downwash_lag: 0.1,
+        }
+    }
+}
+
 /// Numerical settings of the physics integration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -371,6 +481,10 @@ pub struct Params {
     pub motor: Motor,
     /// Gearbox actuator.
     pub actuator: Actuator,
+    /// Airframe.
+    pub body: Body,
+    /// Penaud tail.
+    pub tail: Tail,
     /// Integration settings.
     pub numerics: Numerics,
 }
@@ -393,14 +507,26 @@ impl Params {
             aero: Aero::default(),
             motor: Motor::default(),
             actuator: Actuator::default(),
+            body: Body::default(),
+            tail: Tail {
+                vertical: TailSurface { area: 2.0e-3, ..Tail::default().vertical },
+                horizontal: TailSurface {
+                    incidence: -4.2f64.to_radians(),
+                    ..Tail::default().horizontal
+                },
+                ..Tail::default()
+            },
             numerics: Numerics::default(),
         }
     }
 
-    /// The free-flight design of physics.md §8.1 (15° root dihedral).
+    /// The free-flight design of physics.md §8.1: 15° root dihedral, fin 1.2e-3 m², tail
+    /// incidence −8° (the paper preset keeps the §3.5 fin of 2.0e-3 m² and the −4.2° its
+    /// as-specified trim needs, `research/flight_dynamics.md` §2).
     pub fn free_flight() -> Self {
         let mut p = Self::paper();
         p.wing.root_dihedral = 15.0f64.to_radians();
+        p.tail = Tail::default();
         p
     }
 
@@ -565,6 +691,40 @@ impl Params {
         check("actuator.travel_mm", ac.travel_mm, 0.0, 6.0)?;
         check("actuator.time_constant", ac.time_constant, 1e-4, 10.0)?;
         check("actuator.max_rate_mm_s", ac.max_rate_mm_s, 1e-3, 1e4)?;
+        let b = &self.body;
+        for (i, v) in b.inertia.iter().enumerate() {
+            check(&format!("body.inertia[{i}]"), *v, 1e-9, 1.0)?;
+        }
+        let [ixx, iyy, izz] = b.inertia;
+        if ixx + iyy < izz || iyy + izz < ixx || izz + ixx < iyy {
+            return Err(ConfigError::Invalid {
+                field: "body.inertia".into(),
+                message: format!("{:?} violates the triangle inequality of principal moments", b.inertia),
+            });
+        }
+        check("body.inertia_xz", b.inertia_xz, -0.5 * ixx.min(izz), 0.5 * ixx.min(izz))?;
+        check("body.hinge_x", b.hinge_x, -0.2, 0.2)?;
+        check("body.hinge_z", b.hinge_z, -0.2, 0.2)?;
+        check("body.gearbox_mass", b.gearbox_mass, 0.0, self.mass)?;
+        for i in 0..3 {
+            check(&format!("body.drag_area[{i}]"), b.drag_area[i], 0.0, 1.0)?;
+            check(&format!("body.drag_point[{i}]"), b.drag_point[i], -1.0, 1.0)?;
+        }
+        let t = &self.tail;
+        for (name, s) in [("tail.horizontal", &t.horizontal), ("tail.vertical", &t.vertical)] {
+            check(&format!("{name}.area"), s.area, 0.0, 1.0)?;
+            check(&format!("{name}.aspect_ratio"), s.aspect_ratio, 0.1, 20.0)?;
+            check(&format!("{name}.oswald"), s.oswald, 0.1, 1.0)?;
+            check(&format!("{name}.incidence"), s.incidence, -0.5, 0.5)?;
+            for i in 0..3 {
+                check(&format!("{name}.position[{i}]"), s.position[i], -2.0, 2.0)?;
+            }
+        }
+        check("tail.cd0", t.cd0, 0.0, 1.0)?;
+        check("tail.stall_angle", t.stall_angle, 0.05, 1.5)?;
+        check("tail.stall_width", t.stall_width, 1e-4, 0.5)?;
+        check("tail.efficiency", t.efficiency, 0.0, 1.5)?;
+        check("tail.downwash_lag", t.downwash_lag, 1e-3, 10.0)?;
         check("numerics.dt", self.numerics.dt, 1e-6, 0.02)?;
         Ok(())
     }

@@ -234,6 +234,7 @@ impl TetheredBed {
                 theta_a: th,
                 thrust_dir: Vector3::x(),
                 lift_dir: frame.normal,
+                pitch_rate: 0.0,
             },
         )
     }

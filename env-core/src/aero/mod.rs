@@ -4,7 +4,9 @@
 //! SI units; physics.md §2 and §3.5).
 
 pub mod section;
+pub mod tail;
 pub mod wing;
 
+pub use tail::{TailLoads, TailModel, Wrench};
 pub use section::{SectionLoads, SectionModel, SectionMotion, StripGeometry};
 pub use wing::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel, MAX_STRIPS};

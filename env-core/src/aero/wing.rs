@@ -109,6 +109,8 @@ pub struct StripInflow {
     pub thrust_dir: Vector3<f64>,
     /// Unit vector of section lift (⊥ U, in the section plane).
     pub lift_dir: Vector3<f64>,
+    /// Body rotation rate about the section's nose-up axis, added to θ̇ [rad/s].
+    pub pitch_rate: f64,
 }
 
 /// Body-frame geometry of one wing at one instant.
@@ -302,7 +304,7 @@ impl WingModel {
                 theta_bar: flow.theta_a + self.theta_w,
                 pitch_rel: self.theta_w + twist,
                 twist,
-                theta_dot,
+                theta_dot: theta_dot + flow.pitch_rate,
                 theta_ddot,
                 theta_ddot_qdd,
                 h_dot: -g.r * wing_rate,

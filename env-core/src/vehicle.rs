@@ -1,0 +1,308 @@
+//! The free-flying vehicle: 6-DOF rigid body coupled to the flapping drive, tail and wind.
+//!
+//! State (flat, [`NX`] values): body position, velocity (world frame, z up), attitude quaternion
+//! (body→world), body rates (FLU), then crank angle q1 and rate q̇1, gearbox offset c [m], the
+//! lagged wing downwash at the tail ε [rad] and the battery energy used [J].
+//!
+//! Per derivative evaluation (physics.md §2.9, §3; `research/flight_dynamics.md` §1a):
+//! * each wing strip is fed by its own local inflow `wind − (v + ω × p)` (spanwise part removed),
+//!   which gives U_loc, θ_a,loc and the lift/thrust directions; the body's rotation about the
+//!   section axis adds to θ̇;
+//! * the crank equation is solved with the motor torque and the wings' hinge moments (apparent
+//!   mass as inertia), see [`crate::flapping`];
+//! * the wings' inertial reaction on the body (0.5 g wings flapping: −m a_rel at the wing CG and
+//!   −I_cg q̈_w about the hinge axis) and the reaction of the spinning rotor, gears and crank
+//!   (angular momentum along −x as the crank turns) are applied to the body;
+//! * Penaud tail and body drag ([`crate::aero::tail`]); gravity; the CG moves with the gearbox by
+//!   −(m_gb/m)·c along y, and all moment arms are taken from the current CG.
+//!
+//! Simplifications (documented in `docs/physics.md`): constant body inertia; the slow CG shift
+//! adds no inertial terms; the body's own motion does not feed back into the crank equation;
+//! wind is held constant over a physics step.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::actuator::GearboxServo;
+use crate::aero::{StripInflow, TailLoads, TailModel, Wrench};
+use crate::body::{self, BodyState, MassProps};
+use crate::error::ConfigError;
+use crate::flapping::{Drive, FlapOutput, FlappingModel};
+use crate::integrator::rk4;
+use crate::motor::MotorOutput;
+use crate::params::Params;
+
+/// Length of the flat vehicle state.
+pub const NX: usize = 18;
+/// Index of q1 in the flat state.
+pub const IQ1: usize = 13;
+/// Index of q̇1.
+pub const IQ1D: usize = 14;
+/// Index of the gearbox offset c [m].
+pub const IC: usize = 15;
+/// Index of the tail downwash ε [rad].
+pub const IEPS: usize = 16;
+/// Index of the battery energy used [J].
+pub const IENERGY: usize = 17;
+
+/// Control inputs held over a physics step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Controls {
+    /// Throttle (ESC duty) in [0, 1].
+    pub throttle: f64,
+    /// Commanded gearbox offset [m] (clamped to the actuator travel).
+    pub offset_cmd: f64,
+}
+
+/// Quantities computed alongside the derivative (for observations, metrics and plots).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Diagnostics {
+    /// Crank acceleration [rad/s²].
+    pub crank_acc: f64,
+    /// Motor operating point.
+    pub motor: MotorOutput,
+    /// Both wings' aerodynamic wrench about the CG (body axes).
+    pub wings: Wrench,
+    /// Inertial reaction of the mechanism on the body.
+    pub reaction: Wrench,
+    /// Tail and body loads.
+    pub tail: TailLoads,
+    /// Airspeed of the CG [m/s].
+    pub airspeed: f64,
+    /// Angle of attack [rad] (atan2(−w, u) of the air-relative body velocity).
+    pub alpha: f64,
+    /// Sideslip [rad] (> 0: air from the right).
+    pub beta: f64,
+    /// Mean attached-flow weight of both wings.
+    pub attached: f64,
+    /// Instantaneous wing lift coefficient (used for the tail downwash).
+    pub wing_cl: f64,
+}
+
+impl Diagnostics {
+    /// Total force on the body except gravity [N], body axes.
+    pub fn force(&self) -> Vector3<f64> {
+        self.wings.force
+            + self.reaction.force
+            + self.tail.horizontal.force
+            + self.tail.vertical.force
+            + self.tail.body.force
+    }
+}
+
+/// The free-flight vehicle model.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    flap: FlappingModel,
+    tail: TailModel,
+    servo: GearboxServo,
+    mass: MassProps,
+    gravity: f64,
+    rho: f64,
+    wing_area: f64,
+    aspect_ratio: f64,
+    hinge: Vector3<f64>,
+    cg_per_offset: f64,
+    reaction: bool,
+    wing_mass: f64,
+    wing_cg_r: f64,
+    wing_icg: f64,
+    spin_inertia: f64,
+    downwash_lag: f64,
+}
+
+impl Vehicle {
+    /// Build from parameters (validated here).
+    pub fn new(p: &Params) -> Result<Self, ConfigError> {
+        p.validate()?;
+        let b = &p.body;
+        let mass = MassProps::new(p.mass, b.inertia, [0.0, b.inertia_xz, 0.0])
+            .map_err(|e| ConfigError::Invalid { field: "body.inertia".into(), message: e.to_string() })?;
+        let m = &p.masses;
+        Ok(Self {
+            flap: FlappingModel::new(p),
+            tail: TailModel::new(&p.tail, &p.body, p.aero.rho, p.aero.cd_cf),
+            servo: GearboxServo::new(&p.actuator),
+            mass,
+            gravity: p.gravity,
+            rho: p.aero.rho,
+            wing_area: 2.0 * p.wing.area(),
+            aspect_ratio: p.wing.aspect_ratio(),
+            hinge: Vector3::new(b.hinge_x, 0.0, b.hinge_z),
+            cg_per_offset: -b.gearbox_mass / p.mass,
+            reaction: b.inertial_reaction,
+            wing_mass: m.wing,
+            wing_cg_r: m.wing_cg_r,
+            wing_icg: (m.wing_inertia - m.wing * m.wing_cg_r * m.wing_cg_r).max(0.0),
+            spin_inertia: m.rotor_inertia * p.motor.gear_ratio
+                + m.gear_inertia
+                + m.m1 * p.linkage.l1_mm * p.linkage.l1_mm * 1e-6 / 3.0,
+            downwash_lag: p.tail.downwash_lag,
+        })
+    }
+
+    /// The flapping drive.
+    pub fn flapping(&self) -> &FlappingModel {
+        &self.flap
+    }
+
+    /// The gearbox servo.
+    pub fn servo(&self) -> &GearboxServo {
+        &self.servo
+    }
+
+    /// Mass properties.
+    pub fn mass_props(&self) -> &MassProps {
+        &self.mass
+    }
+
+    /// A state flying level at `airspeed` [m/s] heading along world +x, crank at q1 = 90° and
+    /// `crank_rate` [rad/s], pitched up by `pitch` [rad] with the velocity horizontal.
+    pub fn level_state(&self, airspeed: f64, pitch: f64, crank_rate: f64, altitude: f64) -> [f64; NX] {
+        let b = BodyState {
+            pos_w: Vector3::new(0.0, 0.0, altitude),
+            vel_w: Vector3::new(airspeed, 0.0, 0.0),
+            att: crate::body::attitude_from_euler(0.0, pitch, 0.0),
+            omega_b: Vector3::zeros(),
+        };
+        let mut x = [0.0; NX];
+        x[..13].copy_from_slice(&b.to_array());
+        x[IQ1] = std::f64::consts::FRAC_PI_2;
+        x[IQ1D] = crank_rate;
+        x
+    }
+
+    /// Evaluate the drive and all loads at state `x` with wind `wind_w` [m/s] (world frame).
+    pub fn evaluate(&self, x: &[f64; NX], u: &Controls, wind_w: &Vector3<f64>) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
+        let mut a = [0.0; 13];
+        a.copy_from_slice(&x[..13]);
+        let mut bs = BodyState::from_array(&a);
+        let att = UnitQuaternion::new_normalize(*bs.att.quaternion());
+        bs.att = att;
+        let v_b = att.inverse_transform_vector(&bs.vel_w);
+        let w_b = bs.omega_b;
+        let wind_b = att.inverse_transform_vector(wind_w);
+        let g_b = att.inverse_transform_vector(&Vector3::new(0.0, 0.0, -self.gravity));
+        let c = x[IC];
+        let cg = Vector3::new(0.0, self.cg_per_offset * c, 0.0);
+        let (q1, q1d) = (x[IQ1], x[IQ1D]);
+        let flap = self.flap.evaluate(
+            q1,
+            q1d,
+            c,
+            Drive::Throttle(u.throttle),
+            [-g_b.y, g_b.z],
+            self.hinge - cg,
+            |_, _, p, frame| {
+                let air = wind_b - (v_b + w_b.cross(p));
+                let u_fwd = -air.x;
+                let w_down = air.dot(&frame.normal);
+                let speed = (u_fwd * u_fwd + w_down * w_down).sqrt();
+                let (t_dir, l_dir) = if speed > 1e-9 {
+                    let inv = 1.0 / speed;
+                    (
+                        (Vector3::x() * u_fwd - frame.normal * w_down) * inv,
+                        (Vector3::x() * w_down + frame.normal * u_fwd) * inv,
+                    )
+                } else {
+                    (Vector3::x(), frame.normal)
+                };
+                StripInflow {
+                    u: speed,
+                    theta_a: w_down.atan2(u_fwd),
+                    thrust_dir: t_dir,
+                    lift_dir: l_dir,
+                    pitch_rate: w_b.dot(&frame.pitch_axis),
+                }
+            },
+        );
+        let wings = Wrench {
+            force: flap.right.force + flap.left.force,
+            moment: flap.right.moment + flap.left.moment,
+        };
+        let reaction = if self.reaction { self.reaction(&flap, q1d) } else { Wrench::default() };
+        let tail = self.tail.loads(&v_b, &w_b, &wind_b, x[IEPS], &cg);
+        let rel = v_b - wind_b;
+        let airspeed = rel.norm();
+        let vxz2 = rel.x * rel.x + rel.z * rel.z;
+        let wing_cl = if vxz2 > 0.25 {
+            let gamma = (-rel.z).atan2(rel.x);
+            let lift = wings.force.x * gamma.sin() + wings.force.z * gamma.cos();
+            lift / (0.5 * self.rho * vxz2 * self.wing_area)
+        } else {
+            0.0
+        };
+        let diag = Diagnostics {
+            crank_acc: flap.crank_acc,
+            motor: flap.motor,
+            wings,
+            reaction,
+            tail,
+            airspeed,
+            alpha: (-rel.z).atan2(rel.x),
+            beta: if airspeed > 1e-9 { (-rel.y / airspeed).clamp(-1.0, 1.0).asin() } else { 0.0 },
+            attached: 0.5 * (flap.right.attached + flap.left.attached),
+            wing_cl,
+        };
+        (flap, diag, g_b, bs)
+    }
+
+    /// Inertial reaction of the flapping wings and the spinning drive on the body: minus the
+    /// rate of change of their momentum relative to the body (body-rate coupling neglected).
+    fn reaction(&self, f: &FlapOutput, q1d: f64) -> Wrench {
+        let qdd = f.crank_acc;
+        let mut out = Wrench::default();
+        // tip-up rotation axes: right wing about −x, left wing about +x
+        for (motion, frame, axis) in [
+            (f.kin.right_wing(), &f.right_frame, -Vector3::x()),
+            (f.kin.left_wing(), &f.left_frame, Vector3::x()),
+        ] {
+            let wd = motion.d[0] * q1d;
+            let wdd = motion.d[1] * q1d * q1d + motion.d[0] * qdd;
+            let a_rel = (frame.normal * wdd - frame.spar * (wd * wd)) * self.wing_cg_r;
+            let force = -a_rel * self.wing_mass;
+            let p = frame.hinge + frame.spar * self.wing_cg_r;
+            out.force += force;
+            out.moment += p.cross(&force) - axis * (self.wing_icg * wdd);
+        }
+        // rotor, gears and crank spin about −x as q1 grows (CCW seen from behind)
+        out.moment += Vector3::x() * (self.spin_inertia * qdd);
+        out
+    }
+
+    /// Time derivative of the state.
+    pub fn derivative(&self, x: &[f64; NX], u: &Controls, wind_w: &Vector3<f64>) -> ([f64; NX], Diagnostics) {
+        let (_flap, diag, _g_b, bs) = self.evaluate(x, u, wind_w);
+        let force = diag.force();
+        let moment = diag.wings.moment
+            + diag.reaction.moment
+            + diag.tail.horizontal.moment
+            + diag.tail.vertical.moment
+            + diag.tail.body.moment;
+        let d = body::derivative(&bs, force, moment, &self.mass, Vector3::new(0.0, 0.0, -self.gravity));
+        let mut dx = [0.0; NX];
+        dx[..13].copy_from_slice(&d.to_array());
+        dx[IQ1] = x[IQ1D];
+        dx[IQ1D] = diag.crank_acc;
+        dx[IC] = self.servo.rate(x[IC], u.offset_cmd);
+        dx[IEPS] = (2.0 * diag.wing_cl / (std::f64::consts::PI * self.aspect_ratio) - x[IEPS])
+            / self.downwash_lag;
+        dx[IENERGY] = diag.motor.battery_power;
+        (dx, diag)
+    }
+
+    /// Advance the state by `dt` [s] with RK4 (controls and wind held), then renormalise the
+    /// attitude quaternion.
+    pub fn step(&self, x: &mut [f64; NX], u: &Controls, wind_w: &Vector3<f64>, dt: f64) {
+        let next = rk4(x, dt, |s| self.derivative(s, u, wind_w).0);
+        *x = next;
+        let n = (x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9]).sqrt();
+        if n > 0.0 && n.is_finite() {
+            for v in &mut x[6..10] {
+                *v /= n;
+            }
+        }
+        if x[IQ1] > 4.0 * std::f64::consts::PI {
+            x[IQ1] -= 2.0 * std::f64::consts::PI;
+        }
+    }
+}
