@@ -20,6 +20,7 @@ fn strip(c: &mut Criterion) {
         chord: 0.034,
         dr: 0.05,
         log10_c_over_nu: (0.034f64 / 15.68e-6).log10(),
+        laminar_cdf: 2.656 * (15.68e-6f64 / 0.034).sqrt(),
     };
     let s = SectionMotion {
         u: 5.0,
@@ -54,8 +55,11 @@ fn wing(c: &mut Criterion) {
             w.loads(black_box(&frame), black_box(&motion), &crank, |_, _| StripInflow {
                 u: 5.0,
                 theta_a: 0.07,
+                cos_theta_a: 0.07f64.cos(),
+                sin_theta_a: 0.07f64.sin(),
                 thrust_dir: Vector3::x(),
                 lift_dir: frame.normal,
+                pitch_rate: 0.0,
             })
         })
     });
@@ -89,5 +93,27 @@ fn control_step(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, strip, wing, control_step);
+fn free_flight(c: &mut Criterion) {
+    let mut p = Params::free_flight();
+    let tr = aifm_core::trim::trim(&p, Some(5.0)).unwrap();
+    p.tail.horizontal.incidence = tr.tail_incidence;
+    let v = aifm_core::vehicle::Vehicle::new(&p).unwrap();
+    let mut x = tr.state;
+    let u = aifm_core::vehicle::Controls { throttle: tr.throttle, offset_cmd: 1e-3 };
+    let wind = Vector3::zeros();
+    let steps = (0.02 / p.numerics.dt).round() as usize;
+    c.bench_function("free-flight derivative (6-DOF + drive + tail)", |b| {
+        b.iter(|| v.derivative(black_box(&x), &u, &wind))
+    });
+    c.bench_function("free-flight control step (20 ms)", |b| {
+        b.iter(|| {
+            for _ in 0..steps {
+                v.step(&mut x, &u, &wind, p.numerics.dt);
+            }
+            black_box(x[0])
+        })
+    });
+}
+
+criterion_group!(benches, strip, wing, control_step, free_flight);
 criterion_main!(benches);

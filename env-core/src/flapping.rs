@@ -112,7 +112,7 @@ impl FlappingModel {
     where
         F: FnMut(Side, usize, &Vector3<f64>, &WingFrame) -> StripInflow,
     {
-        let (sin_q1, cos_q1) = q1.sin_cos();
+        let (sin_q1, cos_q1) = crate::fastmath::sin_cos(q1);
         let kin = self.geometry.pair(cos_q1, sin_q1, c);
         let inertia = self.mechanism.inertia(&kin, gravity_yz);
         let crank = CrankMotion { cos_q1, sin_q1, rate: q1_rate };

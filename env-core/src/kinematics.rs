@@ -188,27 +188,27 @@ impl LinkageGeometry {
         let d = [c_pin[0] - a_pin[0], c_pin[1] - a_pin[1]];
         let rho2 = dot(d, d);
         let rho = rho2.sqrt();
-        let cos_k = ((l2 * l2 + rho2 - l3 * l3) / (2.0 * l2 * rho)).clamp(-1.0, 1.0);
+        let inv_rho = 1.0 / rho;
+        let cos_k = ((l2 * l2 - l3 * l3 + rho2) * (0.5 / l2) * inv_rho).clamp(-1.0, 1.0);
         let sin_k = (1.0 - cos_k * cos_k).max(0.0).sqrt();
         // "+κ" branch: rotate the A→C direction by +κ (B inboard of C).
-        let inv_rho = 1.0 / rho;
         let ea = [(d[0] * cos_k - d[1] * sin_k) * inv_rho, (d[0] * sin_k + d[1] * cos_k) * inv_rho];
         let b_pin = axpy(l2, ea, a_pin);
         let eb = scale(1.0 / l3, [b_pin[0] - c_pin[0], b_pin[1] - c_pin[1]]);
         let d_pin = axpy(-l4, eb, c_pin);
         let p = [e_pin[0] - d_pin[0], e_pin[1] - d_pin[1]];
         let s = dot(p, p).sqrt();
-        let u = scale(1.0 / s, p);
+        let inv_s = 1.0 / s;
+        let u = scale(inv_s, p);
 
         // --- four-bar derivatives: l2 a⁽ⁿ⁾ e⊥(a) − l3 b⁽ⁿ⁾ e⊥(b) = R_n
         let pa = perp(ea);
         let pb = perp(eb);
         let sin_ab = eb[0] * ea[1] - eb[1] * ea[0]; // sin(a − b)
-        let solve = |r: V2| -> (f64, f64) {
-            let an = -dot(r, eb) / (l2 * sin_ab); // sin(b − a) = −sin(a − b)
-            let bn = -dot(r, ea) / (l3 * sin_ab);
-            (an, bn)
-        };
+        let inv_sab = 1.0 / sin_ab;
+        let (ka, kb) = (-inv_sab / l2, -inv_sab / l3);
+        // sin(b − a) = −sin(a − b)
+        let solve = |r: V2| -> (f64, f64) { (dot(r, eb) * ka, dot(r, ea) * kb) };
         let cp = perp(crank);
         // A' = l1 e⊥(φ), A'' = −l1 e(φ), A''' = −l1 e⊥(φ)
         let (a1, b1) = solve(scale(-l1, cp));
@@ -226,10 +226,10 @@ impl LinkageGeometry {
         let p3 = add(scale(l4 * (b3 - b1 * b1 * b1), pb), scale(-3.0 * l4 * b1 * b2, eb));
         let up = perp(u);
         let s1 = dot(p1, u);
-        let w1 = dot(p1, up) / s;
+        let w1 = dot(p1, up) * inv_s;
         let s2 = dot(p2, u) + s * w1 * w1;
-        let w2 = (dot(p2, up) - 2.0 * s1 * w1) / s;
-        let w3 = (dot(p3, up) - 3.0 * s2 * w1 - 3.0 * s1 * w2 + s * w1 * w1 * w1) / s;
+        let w2 = (dot(p2, up) - 2.0 * s1 * w1) * inv_s;
+        let w3 = (dot(p3, up) - 3.0 * s2 * w1 - 3.0 * s1 * w2) * inv_s + w1 * w1 * w1;
 
         HalfChain {
             crank,

@@ -31,7 +31,8 @@ pub struct Mechanism {
     i_coupler: f64,
     i_rocker: f64,
     i_arm_wing: f64,
-    root_dihedral: f64,
+    /// (cos Γ, sin Γ) of the root dihedral.
+    dihedral: (f64, f64),
 }
 
 /// J, J' and V' at one crank angle.
@@ -58,7 +59,7 @@ impl Mechanism {
                 + m.m4 * geom.l4 * geom.l4 / 3.0
                 + m.slider * geom.l4 * geom.l4,
             i_arm_wing: m.m5 * geom.l5 * geom.l5 / 3.0 + m.wing_inertia,
-            root_dihedral: p.wing.root_dihedral,
+            dihedral: (p.wing.root_dihedral.cos(), p.wing.root_dihedral.sin()),
             geom,
             m,
             j_const,
@@ -94,7 +95,7 @@ impl Mechanism {
         let ew_p = [-h.e_wing[1], h.e_wing[0]];
         let cr_p = [-h.crank[1], h.crank[0]];
         let gdot = |v: V2| g_m[0] * v[0] + g_m[1] * v[1];
-        let (cg, sg) = (self.root_dihedral.cos(), self.root_dihedral.sin());
+        let (cg, sg) = self.dihedral;
         // wing spar direction e(q_w + Γ) and its derivative direction
         let spar_p = [ew_p[0] * cg - h.e_wing[0] * sg, ew_p[1] * cg - h.e_wing[1] * sg];
         let (l3, l4, l5) = (self.geom.l3, self.geom.l4, self.geom.l5);

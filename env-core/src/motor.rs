@@ -30,6 +30,13 @@ pub struct MotorOutput {
     pub battery_voltage: f64,
 }
 
+/// tanh(x) from the portable exponential.
+#[inline]
+pub(crate) fn smooth_sign(x: f64) -> f64 {
+    let x = x.clamp(-20.0, 20.0);
+    1.0 - 2.0 / (crate::fastmath::exp(2.0 * x) + 1.0)
+}
+
 /// Precomputed motor model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotorModel {
@@ -63,7 +70,7 @@ impl MotorModel {
         if !p.regenerative {
             i = i.max(0.0);
         }
-        let friction = p.no_load_current * (crank_rate / FRICTION_SMOOTHING).tanh();
+        let friction = p.no_load_current * smooth_sign(crank_rate / FRICTION_SMOOTHING);
         let tau_m = self.kt * (i - friction);
         let i_bat = u * i;
         let v_bat = p.battery_voltage - p.battery_resistance * i_bat;
@@ -124,9 +131,9 @@ mod tests {
             for (u, w) in [(0.54, 25.0), (1.0, 40.0), (0.3, 10.0)] {
                 let o = m.output(u, w);
                 let wm = p.gear_ratio * w;
-                let p_shaft = m.kt() * (o.current - p.no_load_current * (w / 0.5).tanh()) * wm;
+                let p_shaft = m.kt() * (o.current - p.no_load_current * smooth_sign(w / 0.5)) * wm;
                 let p_copper = o.current * o.current * p.resistance;
-                let p_friction = m.kt() * p.no_load_current * (w / 0.5).tanh() * wm;
+                let p_friction = m.kt() * p.no_load_current * smooth_sign(w / 0.5) * wm;
                 let p_battery_loss = o.battery_current * o.battery_current * rb;
                 // battery power at terminals = u·V·i: PWM-averaged, the ESC passes u V i
                 let p_in = o.battery_power;

@@ -240,7 +240,10 @@ pub struct Aero {
     pub stall_width: f64,
     /// Circulatory dynamic-pressure form.
     pub circulation: CirculationForm,
-    /// Skin-friction law.
+    /// Skin-friction law. Default laminar (Blasius): physics.md §2.7 recommends it below
+    /// Re = 5e5 (here Re ≈ 1.3e4); it changes the cycle-mean thrust by < 0.1 mN against the
+    /// turbulent law of the reference tables and costs one square root instead of three
+    /// transcendental functions per strip.
     pub skin_friction: SkinFriction,
     /// Below this local speed the separated branch is used alone [m/s]. [ASSUMED] 0.5.
     pub blend_u_lo: f64,
@@ -265,7 +268,7 @@ impl Default for Aero {
             stall_min: -10.0f64.to_radians(),
             stall_width: 1.0f64.to_radians(),
             circulation: CirculationForm::Uv,
-            skin_friction: SkinFriction::Turbulent,
+            skin_friction: SkinFriction::Laminar,
             blend_u_lo: 0.5,
             blend_u_hi: 1.5,
             pitching_couples: true,
@@ -527,6 +530,10 @@ impl Params {
         let mut p = Self::paper();
         p.wing.root_dihedral = 15.0f64.to_radians();
         p.tail = Tail::default();
+        // the coupled body adds fast modes (roll subsidence ≈ −120 1/s) and flap-rate bobbing:
+        // 5 ms matches 1 ms to 0.1° of heading after a 9 s turn; 10 ms is off by 3° at 2 s
+        // (`tests/free_flight.rs`)
+        p.numerics.dt = 0.005;
         p
     }
 
@@ -542,10 +549,7 @@ impl Params {
     /// Apply a (partial) JSON value over `self`: objects merge key by key, anything else
     /// replaces. Unknown keys are rejected by name; the result is validated.
     pub fn overlay(&self, over: serde_json::Value) -> Result<Self, ConfigError> {
-        let mut base = serde_json::to_value(self).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        merge(&mut base, over);
-        let p: Self =
-            serde_json::from_value(base).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let p: Self = overlay_value(self, over)?;
         p.validate()?;
         Ok(p)
     }
@@ -699,7 +703,10 @@ impl Params {
         if ixx + iyy < izz || iyy + izz < ixx || izz + ixx < iyy {
             return Err(ConfigError::Invalid {
                 field: "body.inertia".into(),
-                message: format!("{:?} violates the triangle inequality of principal moments", b.inertia),
+                message: format!(
+                    "{:?} violates the triangle inequality of principal moments",
+                    b.inertia
+                ),
             });
         }
         check("body.inertia_xz", b.inertia_xz, -0.5 * ixx.min(izz), 0.5 * ixx.min(izz))?;
@@ -728,6 +735,17 @@ impl Params {
         check("numerics.dt", self.numerics.dt, 1e-6, 0.02)?;
         Ok(())
     }
+}
+
+/// Apply a (partial) JSON value over any serde configuration: objects merge key by key,
+/// anything else replaces; unknown keys fail deserialisation with their name. Not validated.
+pub fn overlay_value<T>(base: &T, over: serde_json::Value) -> Result<T, ConfigError>
+where
+    T: Serialize + serde::de::DeserializeOwned,
+{
+    let mut v = serde_json::to_value(base).map_err(|e| ConfigError::Parse(e.to_string()))?;
+    merge(&mut v, over);
+    serde_json::from_value(v).map_err(|e| ConfigError::Parse(e.to_string()))
 }
 
 fn merge(base: &mut serde_json::Value, over: serde_json::Value) {

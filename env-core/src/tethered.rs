@@ -156,6 +156,7 @@ pub struct TetheredBed {
     dt: f64,
     t: f64,
     y: [f64; NS],
+    energy: f64,
 }
 
 impl TetheredBed {
@@ -189,6 +190,7 @@ impl TetheredBed {
             dt: p.numerics.dt,
             t: 0.0,
             y,
+            energy: 0.0,
         })
     }
 
@@ -222,6 +224,7 @@ impl TetheredBed {
     #[inline]
     fn evaluate_with(&self, q1: f64, q1_rate: f64, c: f64, drive: Drive) -> FlapOutput {
         let (u, th) = (self.cfg.speed, self.cfg.theta_a);
+        let (sin_th, cos_th) = th.sin_cos();
         self.model.evaluate(
             q1,
             q1_rate,
@@ -232,6 +235,8 @@ impl TetheredBed {
             |_, _, _, frame| StripInflow {
                 u,
                 theta_a: th,
+                cos_theta_a: cos_th,
+                sin_theta_a: sin_th,
                 thrust_dir: Vector3::x(),
                 lift_dir: frame.normal,
                 pitch_rate: 0.0,
@@ -300,17 +305,46 @@ impl TetheredBed {
         d
     }
 
-    /// Advance by one physics step (crank and gearbox only; the output integrals used by
-    /// [`Self::run_cycles`] advance with [`Self::step_with_means`]).
+    /// Advance by one physics step: crank, gearbox and the battery energy (the output
+    /// integrals used by [`Self::run_cycles`] advance with [`Self::step_with_means`]).
     pub fn step(&mut self) {
-        let y = [self.y[0], self.y[1], self.y[2]];
+        let y = [self.y[0], self.y[1], self.y[2], self.energy];
         let drive = self.drive();
         let y = rk4(&y, self.dt, |s| {
             let o = self.evaluate_with(s[0], s[1], s[2], drive);
-            [s[1], o.crank_acc, self.servo.rate(s[2], self.cfg.offset)]
+            [s[1], o.crank_acc, self.servo.rate(s[2], self.cfg.offset), o.motor.battery_power]
         });
-        self.y[..3].copy_from_slice(&y);
+        self.y[..3].copy_from_slice(&y[..3]);
+        self.energy = y[3];
         self.t += self.dt;
+    }
+
+    /// Change the drive (e.g. a new throttle) from the next step on.
+    pub fn set_drive(&mut self, drive: TetheredDrive) {
+        if let TetheredDrive::Frequency(f) = drive {
+            self.y[1] = TAU * f;
+        }
+        self.cfg.drive = drive;
+    }
+
+    /// Battery energy used by [`Self::step`] since construction [J].
+    pub fn energy(&self) -> f64 {
+        self.energy
+    }
+
+    /// Physics step [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Crank angle [rad], crank rate [rad/s] and gearbox offset [m].
+    pub fn crank_state(&self) -> (f64, f64, f64) {
+        (self.y[0], self.y[1], self.y[2])
+    }
+
+    /// Commanded offset [m] and the actuator travel [m].
+    pub fn offset_command(&self) -> (f64, f64) {
+        (self.cfg.offset, self.servo.travel())
     }
 
     /// Advance by one physics step, integrating the outputs too.

@@ -23,7 +23,7 @@ use thiserror::Error;
 
 use crate::body::BodyState;
 use crate::params::Params;
-use crate::vehicle::{Controls, Vehicle, IC, IEPS, IENERGY, IQ1, IQ1D, NX};
+use crate::vehicle::{Controls, Vehicle, IC, IENERGY, IEPS, IQ1, IQ1D, NX};
 use std::f64::consts::{FRAC_PI_2, TAU};
 
 /// Why the trim failed.

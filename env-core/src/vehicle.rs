@@ -115,8 +115,9 @@ impl Vehicle {
     pub fn new(p: &Params) -> Result<Self, ConfigError> {
         p.validate()?;
         let b = &p.body;
-        let mass = MassProps::new(p.mass, b.inertia, [0.0, b.inertia_xz, 0.0])
-            .map_err(|e| ConfigError::Invalid { field: "body.inertia".into(), message: e.to_string() })?;
+        let mass = MassProps::new(p.mass, b.inertia, [0.0, b.inertia_xz, 0.0]).map_err(|e| {
+            ConfigError::Invalid { field: "body.inertia".into(), message: e.to_string() }
+        })?;
         let m = &p.masses;
         Ok(Self {
             flap: FlappingModel::new(p),
@@ -157,7 +158,13 @@ impl Vehicle {
 
     /// A state flying level at `airspeed` [m/s] heading along world +x, crank at q1 = 90° and
     /// `crank_rate` [rad/s], pitched up by `pitch` [rad] with the velocity horizontal.
-    pub fn level_state(&self, airspeed: f64, pitch: f64, crank_rate: f64, altitude: f64) -> [f64; NX] {
+    pub fn level_state(
+        &self,
+        airspeed: f64,
+        pitch: f64,
+        crank_rate: f64,
+        altitude: f64,
+    ) -> [f64; NX] {
         let b = BodyState {
             pos_w: Vector3::new(0.0, 0.0, altitude),
             vel_w: Vector3::new(airspeed, 0.0, 0.0),
@@ -172,7 +179,12 @@ impl Vehicle {
     }
 
     /// Evaluate the drive and all loads at state `x` with wind `wind_w` [m/s] (world frame).
-    pub fn evaluate(&self, x: &[f64; NX], u: &Controls, wind_w: &Vector3<f64>) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
+    pub fn evaluate(
+        &self,
+        x: &[f64; NX],
+        u: &Controls,
+        wind_w: &Vector3<f64>,
+    ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
         let mut a = [0.0; 13];
         a.copy_from_slice(&x[..13]);
         let mut bs = BodyState::from_array(&a);
@@ -197,20 +209,15 @@ impl Vehicle {
                 let u_fwd = -air.x;
                 let w_down = air.dot(&frame.normal);
                 let speed = (u_fwd * u_fwd + w_down * w_down).sqrt();
-                let (t_dir, l_dir) = if speed > 1e-9 {
-                    let inv = 1.0 / speed;
-                    (
-                        (Vector3::x() * u_fwd - frame.normal * w_down) * inv,
-                        (Vector3::x() * w_down + frame.normal * u_fwd) * inv,
-                    )
-                } else {
-                    (Vector3::x(), frame.normal)
-                };
+                let (ct, st) =
+                    if speed > 1e-9 { (u_fwd / speed, w_down / speed) } else { (1.0, 0.0) };
                 StripInflow {
                     u: speed,
-                    theta_a: w_down.atan2(u_fwd),
-                    thrust_dir: t_dir,
-                    lift_dir: l_dir,
+                    theta_a: crate::fastmath::atan2(w_down, u_fwd),
+                    cos_theta_a: ct,
+                    sin_theta_a: st,
+                    thrust_dir: Vector3::x() * ct - frame.normal * st,
+                    lift_dir: Vector3::x() * st + frame.normal * ct,
                     pitch_rate: w_b.dot(&frame.pitch_axis),
                 }
             },
@@ -225,8 +232,9 @@ impl Vehicle {
         let airspeed = rel.norm();
         let vxz2 = rel.x * rel.x + rel.z * rel.z;
         let wing_cl = if vxz2 > 0.25 {
-            let gamma = (-rel.z).atan2(rel.x);
-            let lift = wings.force.x * gamma.sin() + wings.force.z * gamma.cos();
+            // lift ⊥ the x–z velocity: direction (sin γ, cos γ) with γ = atan2(−w, u)
+            let inv = 1.0 / vxz2.sqrt();
+            let lift = (-wings.force.x * rel.z + wings.force.z * rel.x) * inv;
             lift / (0.5 * self.rho * vxz2 * self.wing_area)
         } else {
             0.0
@@ -238,8 +246,8 @@ impl Vehicle {
             reaction,
             tail,
             airspeed,
-            alpha: (-rel.z).atan2(rel.x),
-            beta: if airspeed > 1e-9 { (-rel.y / airspeed).clamp(-1.0, 1.0).asin() } else { 0.0 },
+            alpha: crate::fastmath::atan2(-rel.z, rel.x),
+            beta: crate::fastmath::atan2(-rel.y, vxz2.sqrt()),
             attached: 0.5 * (flap.right.attached + flap.left.attached),
             wing_cl,
         };
@@ -270,7 +278,12 @@ impl Vehicle {
     }
 
     /// Time derivative of the state.
-    pub fn derivative(&self, x: &[f64; NX], u: &Controls, wind_w: &Vector3<f64>) -> ([f64; NX], Diagnostics) {
+    pub fn derivative(
+        &self,
+        x: &[f64; NX],
+        u: &Controls,
+        wind_w: &Vector3<f64>,
+    ) -> ([f64; NX], Diagnostics) {
         let (_flap, diag, _g_b, bs) = self.evaluate(x, u, wind_w);
         let force = diag.force();
         let moment = diag.wings.moment
@@ -278,7 +291,8 @@ impl Vehicle {
             + diag.tail.horizontal.moment
             + diag.tail.vertical.moment
             + diag.tail.body.moment;
-        let d = body::derivative(&bs, force, moment, &self.mass, Vector3::new(0.0, 0.0, -self.gravity));
+        let d =
+            body::derivative(&bs, force, moment, &self.mass, Vector3::new(0.0, 0.0, -self.gravity));
         let mut dx = [0.0; NX];
         dx[..13].copy_from_slice(&d.to_array());
         dx[IQ1] = x[IQ1D];

@@ -57,18 +57,31 @@ pub enum WindConfigError {
 }
 
 /// Turbulence intensity.
+///
+/// The named levels are **scaled for a 5 m/s micro air vehicle**: they keep the MIL-F-8785C
+/// low-altitude Dryden shape (length scales and the σ_u/σ_w ratio at the flight altitude) but
+/// set the reference wind W20 to 1.5 / 3 / 6 m/s, i.e. σ_w = 0.15 / 0.3 / 0.6 m/s (at 10 m
+/// altitude σ_u ≈ 0.28 / 0.57 / 1.1 m/s, 6 / 11 / 23 % of the cruise speed). The standard's own
+/// "light" (W20 = 15 kt) gives σ_u ≈ 1.45 m/s at 10 m, 29 % of this vehicle's airspeed, and is
+/// available as [`Turbulence::MilSpec`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Turbulence {
     /// No turbulence; no random numbers are drawn.
     #[default]
     Off,
-    /// Dryden low-altitude, W20 = 15 kt.
+    /// MAV-scale light: Dryden low-altitude shape, W20 = 1.5 m/s.
     Light,
-    /// Dryden low-altitude, W20 = 30 kt.
+    /// MAV-scale moderate: W20 = 3 m/s.
     Moderate,
-    /// Dryden low-altitude, W20 = 45 kt.
+    /// MAV-scale severe: W20 = 6 m/s.
     Severe,
+    /// MIL-F-8785C low-altitude Dryden with reference wind W20 [knots] (15 / 30 / 45 for the
+    /// standard's light / moderate / severe).
+    MilSpec {
+        /// Wind speed at 20 ft, knots (≥ 0).
+        w20_knots: f64,
+    },
     /// Fixed intensities (m/s, ≥ 0) and length scales (m, > 0), independent of altitude.
     Custom {
         /// Longitudinal σ, m/s.
@@ -108,9 +121,10 @@ impl Turbulence {
     pub fn params(&self, altitude_m: f64) -> Option<DrydenParams> {
         let w20_kt = match *self {
             Turbulence::Off => return None,
-            Turbulence::Light => 15.0,
-            Turbulence::Moderate => 30.0,
-            Turbulence::Severe => 45.0,
+            Turbulence::Light => 1.5 / KNOT,
+            Turbulence::Moderate => 3.0 / KNOT,
+            Turbulence::Severe => 6.0 / KNOT,
+            Turbulence::MilSpec { w20_knots } => w20_knots,
             Turbulence::Custom { sigma_u, sigma_v, sigma_w, length_u, length_v, length_w } => {
                 let (sigma, length) = ([sigma_u, sigma_v, sigma_w], [length_u, length_v, length_w]);
                 return Some(DrydenParams { sigma, length });
@@ -189,6 +203,15 @@ impl WindConfig {
     pub fn validate(&self) -> Result<(), WindConfigError> {
         for (i, &v) in self.steady_w.iter().enumerate() {
             check(v.is_finite(), format!("steady_w[{i}]"), v, "finite m/s")?;
+        }
+        if let Turbulence::MilSpec { w20_knots } = self.turbulence {
+            if !(w20_knots.is_finite() && w20_knots >= 0.0) {
+                return Err(WindConfigError::OutOfRange {
+                    field: "turbulence.mil_spec.w20_knots".into(),
+                    value: w20_knots,
+                    valid: "finite and >= 0",
+                });
+            }
         }
         if let Turbulence::Custom { sigma_u, sigma_v, sigma_w, length_u, length_v, length_w } =
             self.turbulence
@@ -424,7 +447,7 @@ mod tests {
     #[test]
     fn moderate_vertical_variance_at_realistic_step() {
         // Moderate, 2 m altitude (clamped to 10 ft), V = 5 m/s, dt = 2 ms: V dt / L_w = 3.3e-3.
-        let x = samples(Turbulence::Moderate, 400_000, 2e-3, 2.0, 3);
+        let x = samples(Turbulence::MilSpec { w20_knots: 30.0 }, 400_000, 2e-3, 2.0, 3);
         let sw = 0.1 * 30.0 * KNOT;
         assert!((acov(&x, 2, 0) / (sw * sw) - 1.0).abs() < 0.10);
         assert!(x.iter().all(|s| s.iter().all(|v| v.is_finite())));
@@ -449,14 +472,24 @@ mod tests {
 
     #[test]
     fn dryden_parameters_follow_mil_f_8785c() {
-        let p = Turbulence::Light.params(10.0 * FT).unwrap();
+        let p = Turbulence::MilSpec { w20_knots: 15.0 }.params(10.0 * FT).unwrap();
         assert!((p.length[2] - 3.048).abs() < 1e-12);
         assert!((p.length[0] - 23.054_800_611_6).abs() < 1e-9 && p.length[1] == p.length[0]);
         assert!((p.sigma[2] - 0.771_666_666_667).abs() < 1e-9);
         assert!((p.sigma[0] - 1.514_764_819_123).abs() < 1e-9 && p.sigma[1] == p.sigma[0]);
-        let p = Turbulence::Severe.params(50.0 * FT).unwrap();
+        let p = Turbulence::MilSpec { w20_knots: 45.0 }.params(50.0 * FT).unwrap();
         assert!((p.length[0] - 94.728_073_748_1).abs() < 1e-9);
         assert!((p.sigma[0] - 4.256_463_449_426).abs() < 1e-9);
+        // the MAV-scale named levels: σ_w = 0.15 / 0.3 / 0.6 m/s, same shape
+        for (t, sw) in
+            [(Turbulence::Light, 0.15), (Turbulence::Moderate, 0.3), (Turbulence::Severe, 0.6)]
+        {
+            let p = t.params(10.0).unwrap();
+            assert!((p.sigma[2] - sw).abs() < 1e-12, "{t:?}");
+            let q = Turbulence::MilSpec { w20_knots: 15.0 }.params(10.0).unwrap();
+            assert!((p.sigma[0] / p.sigma[2] - q.sigma[0] / q.sigma[2]).abs() < 1e-12);
+            assert_eq!(p.length, q.length);
+        }
         // At 1000 ft the model is isotropic.
         let p = Turbulence::Moderate.params(1000.0 * FT).unwrap();
         assert!((p.sigma[0] - p.sigma[2]).abs() < 1e-12);

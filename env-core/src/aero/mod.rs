@@ -7,6 +7,6 @@ pub mod section;
 pub mod tail;
 pub mod wing;
 
-pub use tail::{TailLoads, TailModel, Wrench};
 pub use section::{SectionLoads, SectionModel, SectionMotion, StripGeometry};
+pub use tail::{TailLoads, TailModel, Wrench};
 pub use wing::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel, MAX_STRIPS};

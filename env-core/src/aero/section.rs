@@ -18,6 +18,7 @@
 //! inertia (physics.md §1.7). The q̈1 part of α̇ inside the lag term of α' (the Theodorsen
 //! G′ term) is neglected; see `docs/physics_decisions.md`.
 
+use crate::fastmath;
 use crate::params::{Aero, CirculationForm, SkinFriction};
 use std::f64::consts::PI;
 
@@ -30,8 +31,10 @@ pub struct StripGeometry {
     pub chord: f64,
     /// Quadrature weight (strip width) [m].
     pub dr: f64,
-    /// log10(c / ν) for the Reynolds number.
+    /// log10(c / ν) for the Reynolds number (turbulent skin friction).
     pub log10_c_over_nu: f64,
+    /// 2.656 sqrt(ν / c): laminar skin friction is this / sqrt(U).
+    pub laminar_cdf: f64,
 }
 
 /// Kinematic state of a section (at q̈1 = 0) and its local freestream.
@@ -156,13 +159,14 @@ impl SectionModel {
         self.log10_nu
     }
 
-    /// Skin-friction coefficient (both surfaces) at log10(Re).
+    /// Skin-friction coefficient (both surfaces) of strip `g` at speed `u` > 0.
     #[inline]
-    fn skin_friction(&self, log10_re: f64) -> f64 {
+    fn skin_friction(&self, g: &StripGeometry, u: f64) -> f64 {
         if self.laminar {
-            2.656 * (-0.5 * std::f64::consts::LN_10 * log10_re).exp()
+            g.laminar_cdf / u.sqrt()
         } else {
-            0.89 * (-2.58 * log10_re.max(1.0).ln()).exp()
+            let log10_re = fastmath::ln(u) * std::f64::consts::LOG10_E + g.log10_c_over_nu;
+            0.89 * fastmath::exp(-2.58 * fastmath::ln(log10_re.max(1.0)))
         }
     }
 
@@ -184,7 +188,7 @@ impl SectionModel {
     /// Loads on one strip.
     pub fn loads(&self, g: &StripGeometry, m: &SectionMotion) -> SectionLoads {
         let (c, dr, u) = (g.chord, g.dr, m.u.max(0.0));
-        let (sq, cq) = m.pitch_rel.sin_cos(); // θ − θ_a
+        let (sq, cq) = fastmath::sin_cos(m.pitch_rel); // θ − θ_a
         let (ca, sa) = m.theta_a;
         let cos_th = ca * cq - sa * sq;
         let sin_th = sa * cq + ca * sq;
@@ -225,8 +229,7 @@ impl SectionModel {
             let e = ap + theta_bar - 0.25 * c * m.theta_dot * inv_u;
             let dts = self.eta_s * 2.0 * PI * e * e * qd * c * dr;
             let ddc = -2.0 * PI * self.alpha0 * (ap + theta_bar) * qd * c * dr;
-            let log10_re = u.log10() + g.log10_c_over_nu;
-            let ddf = self.skin_friction(log10_re) * 0.5 * self.rho * vx * vx * c * dr;
+            let ddf = self.skin_friction(g, u) * 0.5 * self.rho * vx * vx * c * dr;
             dfx_att = dts - ddc - ddf;
             let a_le = ap + theta_bar - 0.75 * c * m.theta_dot * inv_u;
             w = blend * self.stall_weight(a_le);

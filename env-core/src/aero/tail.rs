@@ -14,6 +14,7 @@
 
 use nalgebra::Vector3;
 
+use crate::fastmath;
 use crate::params::{Body, Tail, TailSurface};
 
 /// Force and moment about the CG, body axes.
@@ -107,8 +108,8 @@ impl TailModel {
     /// (C_L, C_D) of a surface at angle of attack α [rad].
     #[inline]
     fn coefficients(&self, s: &Surface, alpha: f64) -> (f64, f64) {
-        let w = 1.0 / (1.0 + (-(alpha.abs() - self.stall) * self.inv_stall_width).exp());
-        let (sa, ca) = alpha.sin_cos();
+        let w = 1.0 / (1.0 + fastmath::exp(-(alpha.abs() - self.stall) * self.inv_stall_width));
+        let (sa, ca) = fastmath::sin_cos(alpha);
         let cl_lin = s.slope * alpha;
         let cl = (1.0 - w) * cl_lin + w * self.cd_cf * sa * ca;
         let cd = self.cd0 + (1.0 - w) * cl_lin * cl_lin * s.induced + w * self.cd_cf * sa * sa;
@@ -131,10 +132,10 @@ impl TailModel {
         let rh = h.position - cg;
         let vt = v_b + omega_b.cross(&rh) - wind_b;
         let vxz2 = vt.x * vt.x + vt.z * vt.z;
-        let gamma = (-vt.z).atan2(vt.x) - eps;
+        let gamma = fastmath::atan2(-vt.z, vt.x) - eps;
         let (cl, cd) = self.coefficients(h, gamma + h.incidence);
         let q_h = h.q_scale * vxz2;
-        let (sg, cg_) = gamma.sin_cos();
+        let (sg, cg_) = fastmath::sin_cos(gamma);
         let f_h =
             Vector3::new(sg, 0.0, cg_) * (q_h * cl) + Vector3::new(-cg_, 0.0, sg) * (q_h * cd);
         let horizontal = Wrench { force: f_h, moment: rh.cross(&f_h) };
@@ -143,10 +144,10 @@ impl TailModel {
         let rv = v.position - cg;
         let vf = v_b + omega_b.cross(&rv) - wind_b;
         let vxy2 = vf.x * vf.x + vf.y * vf.y;
-        let beta = vf.y.atan2(vf.x);
+        let beta = fastmath::atan2(vf.y, vf.x);
         let (cy, cdv) = self.coefficients(v, beta);
         let q = v.q_scale * vxy2;
-        let (sb, cb) = beta.sin_cos();
+        let (sb, cb) = fastmath::sin_cos(beta);
         let f_v = Vector3::new(sb, -cb, 0.0) * (q * cy) + Vector3::new(-cb, -sb, 0.0) * (q * cdv);
         let vertical = Wrench { force: f_v, moment: rv.cross(&f_v) };
         // body drag
@@ -174,7 +175,13 @@ mod tests {
         assert!((m.horizontal.slope - 3.36).abs() < 0.01, "{}", m.horizontal.slope);
         assert!((m.vertical.slope - 2.09).abs() < 0.01, "{}", m.vertical.slope);
         // level flight at 5 m/s, no downwash: the −8° stabiliser pushes down
-        let l = m.loads(&Vector3::new(5.0, 0.0, 0.0), &Vector3::zeros(), &Vector3::zeros(), 0.0, &Vector3::zeros());
+        let l = m.loads(
+            &Vector3::new(5.0, 0.0, 0.0),
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            0.0,
+            &Vector3::zeros(),
+        );
         let q = 0.9 * 0.5 * 1.225 * 25.0 * 2.7e-3;
         let cl = 3.36 * (-8f64).to_radians();
         assert!((l.tail_lift - q * cl).abs() < 0.02 * (q * cl).abs(), "{}", l.tail_lift);

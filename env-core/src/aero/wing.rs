@@ -105,6 +105,10 @@ pub struct StripInflow {
     pub u: f64,
     /// θ_a: pitch of the flapping axis relative to U [rad].
     pub theta_a: f64,
+    /// cos θ_a.
+    pub cos_theta_a: f64,
+    /// sin θ_a.
+    pub sin_theta_a: f64,
     /// Unit vector of section thrust (along the direction of motion through the air).
     pub thrust_dir: Vector3<f64>,
     /// Unit vector of section lift (⊥ U, in the section plane).
@@ -201,6 +205,7 @@ impl WingModel {
                 chord,
                 dr: 0.5 * w.semi_span * wt[i],
                 log10_c_over_nu: chord.log10() - section.log10_nu(),
+                laminar_cdf: 2.656 * (p.aero.nu / chord).sqrt(),
             };
             twist_gain[i] = match w.twist {
                 TwistLaw::Rate => w.beta0 * r / w.twist_g0,
@@ -300,7 +305,7 @@ impl WingModel {
             let flow = inflow(i, &pos);
             let motion = SectionMotion {
                 u: flow.u,
-                theta_a: (flow.theta_a.cos(), flow.theta_a.sin()),
+                theta_a: (flow.cos_theta_a, flow.sin_theta_a),
                 theta_bar: flow.theta_a + self.theta_w,
                 pitch_rel: self.theta_w + twist,
                 twist,

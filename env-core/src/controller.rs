@@ -1,0 +1,172 @@
+//! Classical baseline controllers: the proof that each task is feasible with the vehicle's
+//! control authority, and the baseline that learnt policies are compared with.
+//!
+//! Each controller maps an **observation** (the task's layout) to an **action**, so it can be
+//! used wherever a policy is. Measurements are averaged over the last crank revolution (a comb
+//! filter over the last `round(rate / f)` control steps, which removes the flap-rate ripple;
+//! `research/flight_dynamics.md` §3.3), as in the prototype's controllers
+//! (`reference/flight_proto/closed_loop.py`, gains from `tune_lat.py` / `tune_alt.py`):
+//!
+//! * lateral (free flight), bank loop: `φ_cmd = sat(−K_ψ·Δψ, φ_max)` with Δψ = ψ* − ψ (Cruise:
+//!   φ_cmd = 0), `c = sat(K_φ·(φ_cmd − φ̄) − K_p·p̄, 5 mm)`, K_ψ = 1, φ_max = 30°,
+//!   K_φ = −0.3 mm/°, K_p = 0.05 mm/(°/s);
+//! * longitudinal: `u = u_trim + sat(K_z·Δz − K_vz·ż̄ + K_i·∫Δz + K_b·(1/cos φ̄ − 1), ±0.35)`
+//!   with K_z = 0.10 /m, K_vz = −0.05 s/m (a slightly *negative* climb-rate damping: the usual
+//!   sign destabilises the phugoid), K_i = 0.01 /(m s), K_b = 0.3;
+//! * tethered: feed-forward plus PI from the frequency error to the throttle and from the
+//!   yaw-moment error to the offset.
+
+use crate::task::TaskKind;
+
+const RING: usize = 64;
+
+/// Moving average over the last `n` samples of a few signals.
+#[derive(Debug, Clone, PartialEq)]
+struct Comb<const K: usize> {
+    buf: [[f64; K]; RING],
+    head: usize,
+    len: usize,
+}
+
+impl<const K: usize> Comb<K> {
+    fn new() -> Self {
+        Self { buf: [[0.0; K]; RING], head: 0, len: 0 }
+    }
+    fn push(&mut self, v: [f64; K]) {
+        self.buf[self.head] = v;
+        self.head = (self.head + 1) % RING;
+        self.len = (self.len + 1).min(RING);
+    }
+    fn mean(&self, n: usize) -> [f64; K] {
+        let n = n.clamp(1, self.len.max(1));
+        let mut m = [0.0; K];
+        for k in 0..n {
+            let v = &self.buf[(self.head + RING - 1 - k) % RING];
+            for i in 0..K {
+                m[i] += v[i];
+            }
+        }
+        for x in &mut m {
+            *x /= n as f64;
+        }
+        m
+    }
+}
+
+/// Gains of the free-flight baseline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightGains {
+    /// Heading → bank command [rad/rad].
+    pub k_psi: f64,
+    /// Bank limit [rad].
+    pub phi_max: f64,
+    /// Bank error → offset [mm/rad].
+    pub k_phi: f64,
+    /// Roll rate → offset [mm/(rad/s)].
+    pub k_p: f64,
+    /// Altitude error → throttle [1/m].
+    pub k_z: f64,
+    /// Climb rate → throttle [s/m] (enters with a minus sign).
+    pub k_vz: f64,
+    /// Integral of altitude error → throttle [1/(m s)].
+    pub k_i: f64,
+    /// Bank compensation (1/cos φ − 1) → throttle.
+    pub k_bank: f64,
+}
+
+impl Default for FlightGains {
+    fn default() -> Self {
+        let d = 180.0 / std::f64::consts::PI;
+        Self {
+            k_psi: 1.0,
+            phi_max: 30f64.to_radians(),
+            k_phi: -0.3 * d,
+            k_p: 0.05 * d,
+            k_z: 0.10,
+            k_vz: -0.05,
+            k_i: 0.01,
+            k_bank: 0.3,
+        }
+    }
+}
+
+/// The baseline controller of one task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Baseline {
+    task: TaskKind,
+    trim_throttle: f64,
+    control_dt: f64,
+    gains: FlightGains,
+    comb: Comb<4>,
+    z_int: f64,
+    c_int: f64,
+    u_int: f64,
+}
+
+impl Baseline {
+    /// A baseline for `task`, with the trim throttle (free flight) and the control step [s].
+    pub fn new(task: TaskKind, trim_throttle: f64, control_dt: f64) -> Self {
+        Self {
+            task,
+            trim_throttle,
+            control_dt,
+            gains: FlightGains::default(),
+            comb: Comb::new(),
+            z_int: 0.0,
+            c_int: 0.0,
+            u_int: 0.0,
+        }
+    }
+
+    /// Gains (free flight).
+    pub fn gains_mut(&mut self) -> &mut FlightGains {
+        &mut self.gains
+    }
+
+    /// Forget the filter and integrator state (call at every episode start).
+    pub fn reset(&mut self) {
+        *self =
+            Self { gains: self.gains, ..Self::new(self.task, self.trim_throttle, self.control_dt) };
+    }
+
+    /// Action in [−1, 1]² for observation `obs` (the task's layout).
+    pub fn act(&mut self, obs: &[f64]) -> [f64; 2] {
+        match self.task {
+            TaskKind::Tethered => self.tethered(obs),
+            TaskKind::Cruise => self.flight(obs, None),
+            TaskKind::Heading => self.flight(obs, Some(obs[20])),
+        }
+    }
+
+    fn flight(&mut self, o: &[f64], heading_error: Option<f64>) -> [f64; 2] {
+        let g = self.gains;
+        // obs: 0 altitude error, 1 climb rate, 3 roll, 5 roll rate, 12 frequency
+        self.comb.push([o[0], o[1], o[3], o[5]]);
+        let n = ((1.0 / (self.control_dt * o[12].max(1.0))).round() as usize).max(1);
+        let [dz, vz, phi, p] = self.comb.mean(n);
+        let phi_cmd = match heading_error {
+            Some(e) => -(g.k_psi * e).clamp(-g.phi_max, g.phi_max),
+            None => 0.0,
+        };
+        let c_mm = (g.k_phi * (phi_cmd - phi) - g.k_p * p).clamp(-5.0, 5.0);
+        let ez = -dz;
+        self.z_int = (self.z_int + ez * self.control_dt).clamp(-2.0, 2.0);
+        let du = g.k_z * ez - g.k_vz * vz
+            + g.k_i * self.z_int
+            + g.k_bank * (1.0 / phi.cos().max(0.2) - 1.0);
+        let thr = (self.trim_throttle + du.clamp(-0.35, 0.35)).clamp(0.0, 1.0);
+        [c_mm / 5.0, 2.0 * thr - 1.0]
+    }
+
+    fn tethered(&mut self, o: &[f64]) -> [f64; 2] {
+        // obs: 0 f error [Hz], 1 yaw moment error [mN m], 4 target f, 5 target M [mN m]
+        let (ef, em) = (-o[0], -o[1]);
+        let dt = self.control_dt;
+        // yaw moment ≈ 0.38 mN m per mm of offset; frequency ≈ 8 Hz per unit throttle
+        self.c_int = (self.c_int + em / 0.38 * dt / 0.4).clamp(-5.0, 5.0);
+        let c_mm = (o[5] / 0.38 * 0.5 + self.c_int).clamp(-5.0, 5.0);
+        self.u_int = (self.u_int + ef / 8.0 * dt / 0.3).clamp(-0.5, 0.5);
+        let thr = (0.54 + (o[4] - 4.0) / 8.0 + 0.3 * ef / 8.0 + self.u_int).clamp(0.0, 1.0);
+        [c_mm / 5.0, 2.0 * thr - 1.0]
+    }
+}

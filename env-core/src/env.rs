@@ -1,0 +1,857 @@
+//! `Env`: one environment instance — `reset(seed) → obs` and `step(action) → StepOutcome`.
+//!
+//! * Actions: 2 values in [−1, 1] (clipped): `[0]` gearbox offset command × actuator travel
+//!   (> 0 toward the right wing), `[1]` throttle, duty = (a + 1)/2. Non-finite values are
+//!   rejected with an error and change nothing.
+//! * Control rate `control_rate_hz` (default 50 Hz); each control step integrates
+//!   `round(1/(rate·dt))` physics steps of `params.numerics.dt`.
+//! * Determinism: one ChaCha8 stream per environment, seeded by `reset(Some(seed))`; draws happen
+//!   in a fixed order — at reset: domain randomisation, initial perturbation, task targets, wind
+//!   state, sensor biases; per control step: turbulence (per physics step) then sensor noise.
+//!   `reset(None)` continues the stream (Gymnasium semantics).
+//! * Outcomes: reward = sum of the task's named terms; `terminated` (task criteria or
+//!   divergence) and `truncated` (time limit, `max_episode_steps`) are kept apart; at the
+//!   episode end `is_success` and the task's metrics are filled. Divergence (non-finite or
+//!   absurd state) ends the episode with `diverged = true` and returns the last finite
+//!   observation, never a NaN.
+//! * No allocation per step: buffers are sized at construction.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::body::BodyState;
+use crate::error::{check, ConfigError};
+use crate::params::Params;
+use crate::realism::{Randomization, SensorConfig, RANDOMIZATION_DRAWS};
+use crate::task::cruise::{CruiseConfig, CruiseTask};
+use crate::task::heading::{HeadingConfig, HeadingTask};
+use crate::task::tethered::{TetheredTask, TetheredTaskConfig};
+use crate::task::{self, CycleMean, ObsField, Snapshot, TaskKind, MAX_METRICS, MAX_OBS, MAX_TERMS};
+use crate::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
+use crate::trim::{trim, Trim, TrimError};
+use crate::vehicle::{Controls, Vehicle, IC, IENERGY, IQ1, IQ1D, NX};
+use crate::wind::{standard_normal_pair, Wind, WindConfig};
+
+/// Number of action entries.
+pub const ACTION_DIM: usize = 2;
+
+/// Everything that configures an environment (serde: every field optional in files, unknown
+/// keys rejected). Build with [`EnvConfig::for_task`] and override fields.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    /// The task.
+    pub task: TaskKind,
+    /// Vehicle parameters (tethered: the "paper" preset; free flight: "free_flight").
+    pub params: Params,
+    /// Control (action) rate [Hz]; 1/rate must be a whole number of physics steps.
+    pub control_rate_hz: f64,
+    /// Time limit in control steps (truncation).
+    pub max_episode_steps: usize,
+    /// Free flight: trim airspeed [m/s] (the tail incidence is trimmed for it).
+    pub trim_airspeed: f64,
+    /// Free flight: start altitude above ground [m].
+    pub start_altitude: f64,
+    /// Free flight: scale of the random initial perturbation (1 = default: ±0.3 m/s speed,
+    /// ±3° roll, ±2° pitch, ±0.1 rad/s rates, ±3 % crank speed; 0 = exactly trimmed).
+    pub initial_perturbation: f64,
+    /// Free flight: draw the initial heading uniformly in ±180° (else 0).
+    pub random_initial_heading: bool,
+    /// Wind, turbulence and gusts (free flight).
+    pub wind: WindConfig,
+    /// Sensor noise, bias and observation delay.
+    pub sensors: SensorConfig,
+    /// Actuator delay in control steps.
+    pub actuator_delay_steps: usize,
+    /// Domain randomisation.
+    pub randomization: Randomization,
+    /// Tethered task settings.
+    pub tethered: TetheredTaskConfig,
+    /// Cruise task settings.
+    pub cruise: CruiseConfig,
+    /// Heading task settings.
+    pub heading: HeadingConfig,
+}
+
+impl EnvConfig {
+    /// Defaults of a task.
+    pub fn for_task(task: TaskKind) -> Self {
+        let (params, steps, wind) = match task {
+            TaskKind::Tethered => (Params::paper(), 500, WindConfig::default()),
+            TaskKind::Cruise => (
+                Params::free_flight(),
+                1000,
+                WindConfig { turbulence: crate::wind::Turbulence::Light, ..WindConfig::default() },
+            ),
+            TaskKind::Heading => (Params::free_flight(), 1000, WindConfig::default()),
+        };
+        Self {
+            task,
+            params,
+            control_rate_hz: 50.0,
+            max_episode_steps: steps,
+            trim_airspeed: 5.0,
+            start_altitude: 20.0,
+            initial_perturbation: 1.0,
+            random_initial_heading: true,
+            wind,
+            sensors: SensorConfig::default(),
+            actuator_delay_steps: 0,
+            randomization: Randomization::default(),
+            tethered: TetheredTaskConfig::default(),
+            cruise: CruiseConfig::default(),
+            heading: HeadingConfig::default(),
+        }
+    }
+
+    /// Defaults of `task` with a (partial) JSON object of overrides applied: objects merge key
+    /// by key, unknown keys are rejected by name; the result is validated.
+    pub fn with_overrides(task: TaskKind, over: serde_json::Value) -> Result<Self, ConfigError> {
+        let base = Self::for_task(task);
+        if let Some(t) = over.get("task") {
+            if t.as_str() != Some(task.name()) {
+                return Err(ConfigError::Invalid {
+                    field: "task".into(),
+                    message: format!("{t} does not match the environment's task {:?}", task.name()),
+                });
+            }
+        }
+        let cfg: Self = crate::params::overlay_value(&base, over)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Physics substeps per control step.
+    pub fn substeps(&self) -> Result<usize, ConfigError> {
+        check("control_rate_hz", self.control_rate_hz, 1.0, 1000.0)?;
+        let ratio = 1.0 / (self.control_rate_hz * self.params.numerics.dt);
+        let n = ratio.round();
+        if n < 1.0 || (ratio - n).abs() > 1e-6 {
+            return Err(ConfigError::Invalid {
+                field: "control_rate_hz".into(),
+                message: format!(
+                    "1/control_rate_hz = {} s is not a whole number of physics steps of params.numerics.dt = {} s",
+                    1.0 / self.control_rate_hz,
+                    self.params.numerics.dt
+                ),
+            });
+        }
+        Ok(n as usize)
+    }
+
+    /// Check every setting.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.params.validate()?;
+        self.substeps()?;
+        if self.max_episode_steps == 0 || self.max_episode_steps > 10_000_000 {
+            return Err(ConfigError::OutOfRange {
+                field: "max_episode_steps".into(),
+                value: self.max_episode_steps as f64,
+                lo: 1.0,
+                hi: 1e7,
+            });
+        }
+        check("trim_airspeed", self.trim_airspeed, 3.0, 9.0)?;
+        check("start_altitude", self.start_altitude, 1.0, 1000.0)?;
+        check("initial_perturbation", self.initial_perturbation, 0.0, 5.0)?;
+        self.wind
+            .validate()
+            .map_err(|e| ConfigError::Invalid { field: "wind".into(), message: e.to_string() })?;
+        self.sensors.validate()?;
+        if self.actuator_delay_steps > 50 {
+            return Err(ConfigError::OutOfRange {
+                field: "actuator_delay_steps".into(),
+                value: self.actuator_delay_steps as f64,
+                lo: 0.0,
+                hi: 50.0,
+            });
+        }
+        self.randomization.validate()?;
+        self.tethered.validate()?;
+        self.cruise.validate()?;
+        self.heading.validate()?;
+        Ok(())
+    }
+
+    /// Episode length [s].
+    pub fn episode_seconds(&self) -> f64 {
+        self.max_episode_steps as f64 / self.control_rate_hz
+    }
+}
+
+/// Errors of the environment API.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum EnvError {
+    /// Invalid configuration.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The free-flight trim failed.
+    #[error(transparent)]
+    Trim(#[from] TrimError),
+    /// An invalid action (the environment is unchanged).
+    #[error("invalid action: {0}")]
+    Action(String),
+    /// `step` before `reset`, or after the episode ended.
+    #[error("{0}")]
+    NeedsReset(&'static str),
+    /// An output buffer of the wrong length.
+    #[error("observation buffer has length {got}, expected {expected}")]
+    Buffer {
+        /// Given length.
+        got: usize,
+        /// Required length.
+        expected: usize,
+    },
+}
+
+/// Result of one control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// Reward (sum of the terms).
+    pub reward: f64,
+    /// Episode ended by the task or divergence.
+    pub terminated: bool,
+    /// Episode ended by the time limit.
+    pub truncated: bool,
+    /// The physics diverged (implies `terminated`).
+    pub diverged: bool,
+    /// Reward terms, in the order of [`Env::term_names`].
+    pub terms: [f64; MAX_TERMS],
+    /// At the episode end: success.
+    pub is_success: bool,
+    /// At the episode end: metrics in the order of [`Env::metric_names`].
+    pub metrics: [f64; MAX_METRICS],
+}
+
+impl StepOutcome {
+    /// Episode over (terminated or truncated).
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Plant {
+    Tethered(Box<TetheredBed>),
+    Free { vehicle: Box<Vehicle>, x: [f64; NX], wind: Box<Wind> },
+}
+
+#[derive(Debug, Clone)]
+enum Task {
+    Tethered(Box<TetheredTask>),
+    Cruise(CruiseTask),
+    Heading(HeadingTask),
+}
+
+/// Optional per-reset overrides.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ResetOptions {
+    /// Heading task: target heading relative to the initial heading [rad].
+    pub target_heading: Option<f64>,
+    /// Free flight: initial heading [rad].
+    pub initial_heading: Option<f64>,
+}
+
+/// One environment.
+#[derive(Debug, Clone)]
+pub struct Env {
+    cfg: EnvConfig,
+    nominal: Params,
+    trim: Option<Trim>,
+    plant: Plant,
+    task: Task,
+    rng: ChaCha8Rng,
+    substeps: usize,
+    dt: f64,
+    obs_dim: usize,
+    steps: usize,
+    active: bool,
+    prev_action: [f64; 2],
+    throttle: f64,
+    applied_offset: f64,
+    action_queue: Vec<[f64; 2]>,
+    queue_head: usize,
+    obs_queue: Vec<f64>,
+    obs_head: usize,
+    bias: [f64; MAX_OBS],
+    last_obs: [f64; MAX_OBS],
+    snap: Snapshot,
+    ema: CycleMean,
+}
+
+/// EMA time constant of the cycle-mean signals [s].
+const MEAN_TAU: f64 = 0.2;
+
+impl Env {
+    /// Build an environment (runs the free-flight trim once).
+    pub fn new(cfg: EnvConfig) -> Result<Self, EnvError> {
+        cfg.validate()?;
+        let substeps = cfg.substeps()?;
+        let episode_s = cfg.episode_seconds();
+        let mut nominal = cfg.params.clone();
+        let (plant, trim_result, task) = match cfg.task {
+            TaskKind::Tethered => {
+                let t = &cfg.tethered;
+                let bed = TetheredBed::new(
+                    &nominal,
+                    TetheredConfig {
+                        speed: t.speed,
+                        theta_a: t.theta_a_deg.to_radians(),
+                        drive: TetheredDrive::Throttle(0.55),
+                        offset: 0.0,
+                    },
+                )?;
+                (
+                    Plant::Tethered(Box::new(bed)),
+                    None,
+                    Task::Tethered(Box::new(TetheredTask::new(t.clone(), episode_s))),
+                )
+            }
+            kind => {
+                let tr = trim(&nominal, Some(cfg.trim_airspeed))?;
+                nominal.tail.horizontal.incidence = tr.tail_incidence;
+                let vehicle = Vehicle::new(&nominal)?;
+                let wind = Wind::new(cfg.wind.clone()).map_err(|e| ConfigError::Invalid {
+                    field: "wind".into(),
+                    message: e.to_string(),
+                })?;
+                let task = match kind {
+                    TaskKind::Cruise => {
+                        Task::Cruise(CruiseTask::new(cfg.cruise.clone(), tr.airspeed, episode_s))
+                    }
+                    _ => {
+                        Task::Heading(HeadingTask::new(cfg.heading.clone(), tr.airspeed, episode_s))
+                    }
+                };
+                let x = tr.state;
+                (
+                    Plant::Free { vehicle: Box::new(vehicle), x, wind: Box::new(wind) },
+                    Some(tr),
+                    task,
+                )
+            }
+        };
+        let obs_dim = Self::fields_of(cfg.task).len();
+        let dt = nominal.numerics.dt;
+        Ok(Self {
+            action_queue: vec![[0.0; 2]; cfg.actuator_delay_steps + 1],
+            queue_head: 0,
+            obs_queue: vec![0.0; obs_dim * (cfg.sensors.delay_steps + 1)],
+            obs_head: 0,
+            cfg,
+            nominal,
+            trim: trim_result,
+            plant,
+            task,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            substeps,
+            dt,
+            obs_dim,
+            steps: 0,
+            active: false,
+            prev_action: [0.0; 2],
+            throttle: 0.0,
+            applied_offset: 0.0,
+            bias: [0.0; MAX_OBS],
+            last_obs: [0.0; MAX_OBS],
+            snap: Snapshot::default(),
+            ema: CycleMean::default(),
+        })
+    }
+
+    fn fields_of(kind: TaskKind) -> &'static [ObsField] {
+        match kind {
+            TaskKind::Tethered => &task::tethered::OBS,
+            TaskKind::Cruise => &task::cruise::OBS,
+            TaskKind::Heading => &task::heading::OBS,
+        }
+    }
+
+    /// Observation layout.
+    pub fn obs_fields(&self) -> &'static [ObsField] {
+        Self::fields_of(self.cfg.task)
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Names of the reward terms.
+    pub fn term_names(&self) -> &'static [&'static str] {
+        match self.cfg.task {
+            TaskKind::Tethered => &task::tethered::TERMS,
+            TaskKind::Cruise => &task::cruise::TERMS,
+            TaskKind::Heading => &task::heading::TERMS,
+        }
+    }
+
+    /// Names of the episode metrics.
+    pub fn metric_names(&self) -> &'static [&'static str] {
+        match self.cfg.task {
+            TaskKind::Tethered => &task::tethered::METRICS,
+            TaskKind::Cruise => &task::cruise::METRICS,
+            TaskKind::Heading => &task::heading::METRICS,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The free-flight trim (None for the tethered task).
+    pub fn trim(&self) -> Option<&Trim> {
+        self.trim.as_ref()
+    }
+
+    /// Control step [s].
+    pub fn control_dt(&self) -> f64 {
+        self.dt * self.substeps as f64
+    }
+
+    /// The true vehicle state after the last reset or step.
+    pub fn snapshot(&self) -> &Snapshot {
+        &self.snap
+    }
+
+    /// Steps taken in the current episode.
+    pub fn elapsed_steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Task targets: (name, value, unit) for the state readout.
+    pub fn targets(&self) -> [(&'static str, f64, &'static str); 2] {
+        match &self.task {
+            Task::Tethered(t) => {
+                let (f, m) = t.targets(self.snap.time);
+                [("target_frequency", f, "Hz"), ("target_yaw_moment", m, "N m")]
+            }
+            Task::Cruise(t) => [
+                ("target_altitude", t.target_altitude, "m"),
+                ("target_airspeed", self.trim_airspeed(), "m/s"),
+            ],
+            Task::Heading(t) => [
+                ("target_heading", t.target_heading, "rad"),
+                ("target_altitude", t.target_altitude, "m"),
+            ],
+        }
+    }
+
+    fn trim_airspeed(&self) -> f64 {
+        self.trim.as_ref().map(|t| t.airspeed).unwrap_or(0.0)
+    }
+
+    fn normals(&mut self, out: &mut [f64]) {
+        let mut i = 0;
+        while i < out.len() {
+            let (a, b) = standard_normal_pair(&mut self.rng);
+            out[i] = a;
+            if i + 1 < out.len() {
+                out[i + 1] = b;
+            }
+            i += 2;
+        }
+    }
+
+    /// Start an episode. `seed = Some(s)` reseeds the stream; `None` continues it.
+    pub fn reset(
+        &mut self,
+        seed: Option<u64>,
+        options: &ResetOptions,
+        obs: &mut [f32],
+    ) -> Result<(), EnvError> {
+        if obs.len() != self.obs_dim {
+            return Err(EnvError::Buffer { got: obs.len(), expected: self.obs_dim });
+        }
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        // 1. domain randomisation
+        let params = if self.cfg.randomization.enabled {
+            let mut u = [0.0; RANDOMIZATION_DRAWS];
+            for v in &mut u {
+                *v = self.rng.gen_range(-1.0..1.0);
+            }
+            let p = self.cfg.randomization.apply(&self.nominal, &u);
+            p.validate()?;
+            Some(p)
+        } else {
+            None
+        };
+        // 2. plant and 3. task
+        match (&mut self.plant, &mut self.task) {
+            (Plant::Tethered(bed), Task::Tethered(t)) => {
+                let p = params.as_ref().unwrap_or(&self.nominal);
+                let tc = &self.cfg.tethered;
+                **bed = TetheredBed::new(
+                    p,
+                    TetheredConfig {
+                        speed: tc.speed,
+                        theta_a: tc.theta_a_deg.to_radians(),
+                        drive: TetheredDrive::Throttle(0.55),
+                        offset: 0.0,
+                    },
+                )?;
+                t.reset(&mut self.rng);
+                self.throttle = 0.55;
+            }
+            (Plant::Free { vehicle, x, wind }, task) => {
+                if let Some(p) = &params {
+                    **vehicle = Vehicle::new(p)?;
+                }
+                let tr = self.trim.as_ref().expect("free flight has a trim");
+                let k = self.cfg.initial_perturbation;
+                let mut u = [0.0; 9];
+                for v in &mut u {
+                    *v = self.rng.gen_range(-1.0..1.0);
+                }
+                let heading =
+                    options.initial_heading.unwrap_or(if self.cfg.random_initial_heading {
+                        u[8] * std::f64::consts::PI
+                    } else {
+                        0.0
+                    });
+                *x = perturbed_state(&tr.state, self.cfg.start_altitude, heading, k, &u);
+                match task {
+                    Task::Cruise(t) => t.reset(&mut self.rng, self.cfg.start_altitude),
+                    Task::Heading(t) => {
+                        t.reset(&mut self.rng, heading, self.cfg.start_altitude);
+                        if let Some(rel) = options.target_heading {
+                            t.target_heading = task::wrap_angle(heading + rel);
+                        }
+                    }
+                    Task::Tethered(_) => unreachable!(),
+                }
+                wind.reset(&mut self.rng);
+                self.throttle = tr.throttle;
+            }
+            _ => unreachable!("plant and task are built together"),
+        }
+        // 5. sensor biases
+        let mut b = [0.0; MAX_OBS];
+        if self.cfg.sensors.bias_scale > 0.0 {
+            let n = self.obs_dim;
+            self.normals(&mut b[..n]);
+            let fields = self.obs_fields();
+            for i in 0..n {
+                b[i] *= self.cfg.sensors.bias_scale * fields[i].sigma;
+            }
+        }
+        self.bias = b;
+        self.steps = 0;
+        self.active = true;
+        self.applied_offset = 0.0;
+        self.prev_action = match &self.plant {
+            Plant::Free { .. } => [0.0, 2.0 * self.throttle - 1.0],
+            Plant::Tethered(_) => [0.0, 0.1],
+        };
+        for a in &mut self.action_queue {
+            *a = self.prev_action;
+        }
+        self.queue_head = 0;
+        self.ema = CycleMean::default();
+        self.snap = self.measure(0.0);
+        self.ema = self.snap.mean;
+        let mut o = [0.0; MAX_OBS];
+        self.observe(&mut o);
+        for k in 0..=self.cfg.sensors.delay_steps {
+            self.obs_queue[k * self.obs_dim..(k + 1) * self.obs_dim]
+                .copy_from_slice(&o[..self.obs_dim]);
+        }
+        self.obs_head = 0;
+        self.emit(&o, obs);
+        Ok(())
+    }
+
+    /// Advance one control step.
+    pub fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOutcome, EnvError> {
+        if obs.len() != self.obs_dim {
+            return Err(EnvError::Buffer { got: obs.len(), expected: self.obs_dim });
+        }
+        if action.len() != ACTION_DIM {
+            return Err(EnvError::Action(format!(
+                "expected {ACTION_DIM} values, got {}",
+                action.len()
+            )));
+        }
+        if let Some(i) = action.iter().position(|a| !a.is_finite()) {
+            return Err(EnvError::Action(format!("action[{i}] = {} is not finite", action[i])));
+        }
+        if !self.active {
+            return Err(EnvError::NeedsReset(
+                "step() called before reset() or after the episode ended; call reset() first",
+            ));
+        }
+        let a = [(action[0] as f64).clamp(-1.0, 1.0), (action[1] as f64).clamp(-1.0, 1.0)];
+        // actuator delay: the queue holds the last `delay + 1` commands
+        let n = self.action_queue.len();
+        self.action_queue[self.queue_head] = a;
+        self.queue_head = (self.queue_head + 1) % n;
+        let applied = self.action_queue[self.queue_head % n];
+        let throttle = 0.5 * (applied[1] + 1.0);
+        self.throttle = throttle;
+        self.applied_offset = applied[0];
+        let mut diverged = false;
+        let t0 = self.snap.time;
+        match &mut self.plant {
+            Plant::Tethered(bed) => {
+                bed.set_drive(TetheredDrive::Throttle(throttle));
+                let travel = bed.offset_command().1;
+                bed.set_offset_command(applied[0] * travel);
+                for _ in 0..self.substeps {
+                    bed.step();
+                    let (q, w, c) = bed.crank_state();
+                    if !(q.is_finite() && w.is_finite() && c.is_finite()) || w.abs() > 500.0 {
+                        diverged = true;
+                        break;
+                    }
+                }
+            }
+            Plant::Free { vehicle, x, wind } => {
+                let controls =
+                    Controls { throttle, offset_cmd: applied[0] * vehicle.servo().travel() };
+                let (speed, heading, alt) =
+                    (self.snap.airspeed, self.snap.heading, self.snap.position_w[2]);
+                for k in 0..self.substeps {
+                    let t = t0 + (k + 1) as f64 * self.dt;
+                    let w = wind.step(t, self.dt, speed, heading, alt, &mut self.rng);
+                    vehicle.step(x, &controls, &w, self.dt);
+                    if !state_is_sane(x) {
+                        diverged = true;
+                        break;
+                    }
+                }
+            }
+        }
+        self.steps += 1;
+        let t = t0 + self.control_dt();
+        let mut out = StepOutcome {
+            reward: 0.0,
+            terminated: false,
+            truncated: false,
+            diverged,
+            terms: [0.0; MAX_TERMS],
+            is_success: false,
+            metrics: [0.0; MAX_METRICS],
+        };
+        if diverged {
+            out.terminated = true;
+            self.snap.time = t;
+            let last = self.last_obs;
+            self.emit_raw(&last, obs);
+        } else {
+            let mut snap = self.measure(t);
+            let f = 1.0 - (-self.control_dt() / MEAN_TAU).exp();
+            let m = &mut self.ema;
+            let s = &snap.mean;
+            m.climb_rate += f * (s.climb_rate - m.climb_rate);
+            m.airspeed += f * (s.airspeed - m.airspeed);
+            m.roll += f * (s.roll - m.roll);
+            m.pitch += f * (s.pitch - m.pitch);
+            m.yaw_rate += f * (s.yaw_rate - m.yaw_rate);
+            m.yaw_moment += f * (s.yaw_moment - m.yaw_moment);
+            m.frequency += f * (s.frequency - m.frequency);
+            snap.mean = *m;
+            self.snap = snap;
+            let prev = self.prev_action;
+            let ts = match &mut self.task {
+                Task::Tethered(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
+                Task::Cruise(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
+                Task::Heading(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
+            };
+            out.terminated = ts.terminated;
+            out.reward = out.terms.iter().sum();
+            let mut o = [0.0; MAX_OBS];
+            self.observe(&mut o);
+            self.prev_action = a;
+            // observation delay
+            let n = self.obs_dim;
+            let slots = self.cfg.sensors.delay_steps + 1;
+            self.obs_queue[self.obs_head * n..(self.obs_head + 1) * n].copy_from_slice(&o[..n]);
+            self.obs_head = (self.obs_head + 1) % slots;
+            let mut delayed = [0.0; MAX_OBS];
+            delayed[..n]
+                .copy_from_slice(&self.obs_queue[self.obs_head * n..(self.obs_head + 1) * n]);
+            self.emit(&delayed, obs);
+        }
+        out.truncated = !out.terminated && self.steps >= self.cfg.max_episode_steps;
+        if out.done() {
+            self.active = false;
+            let s = self.snap;
+            out.is_success = match &mut self.task {
+                Task::Tethered(tk) => !diverged && tk.finish(&s, &mut out.metrics),
+                Task::Cruise(tk) => tk.finish(&s, diverged, &mut out.metrics),
+                Task::Heading(tk) => tk.finish(&s, diverged, &mut out.metrics),
+            };
+        }
+        Ok(out)
+    }
+
+    fn observe(&self, o: &mut [f64; MAX_OBS]) {
+        let prev = self.prev_action;
+        match &self.task {
+            Task::Tethered(t) => t.observe(&self.snap, prev, o),
+            Task::Cruise(t) => t.observe(&self.snap, prev, o),
+            Task::Heading(t) => t.observe(&self.snap, prev, o),
+        }
+    }
+
+    /// Add sensor noise and bias, clip into the bounds, remember and write as f32.
+    fn emit(&mut self, o: &[f64; MAX_OBS], out: &mut [f32]) {
+        let n = self.obs_dim;
+        let mut v = *o;
+        if self.cfg.sensors.noise_scale > 0.0 {
+            let mut z = [0.0; MAX_OBS];
+            self.normals(&mut z[..n]);
+            let fields = self.obs_fields();
+            for i in 0..n {
+                v[i] += self.cfg.sensors.noise_scale * fields[i].sigma * z[i];
+            }
+        }
+        for i in 0..n {
+            v[i] += self.bias[i];
+        }
+        let fields = self.obs_fields();
+        for i in 0..n {
+            let x = if v[i].is_finite() { v[i] } else { self.last_obs[i] };
+            v[i] = x.clamp(fields[i].low as f64, fields[i].high as f64);
+        }
+        self.last_obs = v;
+        self.emit_raw(&v, out);
+    }
+
+    fn emit_raw(&self, v: &[f64; MAX_OBS], out: &mut [f32]) {
+        for (o, x) in out.iter_mut().zip(v.iter()) {
+            *o = *x as f32;
+        }
+    }
+
+    /// Build the snapshot at the current plant state (time `t`), with `mean` holding the
+    /// instantaneous values (the caller filters them).
+    fn measure(&self, t: f64) -> Snapshot {
+        match &self.plant {
+            Plant::Tethered(bed) => {
+                let s = bed.sample();
+                let (q, w, c) = bed.crank_state();
+                let (cmd, travel) = bed.offset_command();
+                let tc = &self.cfg.tethered;
+                Snapshot {
+                    time: t,
+                    airspeed: tc.speed,
+                    alpha: tc.theta_a_deg.to_radians(),
+                    pitch: tc.theta_a_deg.to_radians(),
+                    crank_angle: q.rem_euclid(std::f64::consts::TAU),
+                    crank_rate: w,
+                    offset: c,
+                    travel,
+                    offset_cmd: cmd,
+                    throttle: self.throttle,
+                    current: s.current,
+                    battery_power: s.battery_power,
+                    energy: bed.energy(),
+                    roll_moment: s.moment[0],
+                    yaw_moment: s.moment[2],
+                    mean: CycleMean {
+                        yaw_moment: s.moment[2],
+                        frequency: w / std::f64::consts::TAU,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                }
+            }
+            Plant::Free { vehicle, x, wind } => {
+                let mut a = [0.0; 13];
+                a.copy_from_slice(&x[..13]);
+                let b = BodyState::from_array(&a);
+                let (roll, pitch, heading) = b.euler();
+                let w_air = wind.air_velocity_w(t, heading, b.pos_w.z);
+                let controls = Controls { throttle: self.throttle, offset_cmd: 0.0 };
+                let (flap, d, _, bs) = vehicle.evaluate(x, &controls, &w_air);
+                let att: UnitQuaternion<f64> = bs.att;
+                let air_b = att.inverse_transform_vector(&(b.vel_w - w_air));
+                let w = x[IQ1D];
+                Snapshot {
+                    time: t,
+                    position_w: [b.pos_w.x, b.pos_w.y, b.pos_w.z],
+                    velocity_w: [b.vel_w.x, b.vel_w.y, b.vel_w.z],
+                    air_velocity_b: [air_b.x, air_b.y, air_b.z],
+                    airspeed: d.airspeed,
+                    alpha: d.alpha,
+                    beta: d.beta,
+                    roll,
+                    pitch,
+                    heading,
+                    rates_b: [b.omega_b.x, b.omega_b.y, b.omega_b.z],
+                    crank_angle: x[IQ1].rem_euclid(std::f64::consts::TAU),
+                    crank_rate: w,
+                    offset: x[IC],
+                    travel: vehicle.servo().travel(),
+                    offset_cmd: self.applied_offset * vehicle.servo().travel(),
+                    throttle: self.throttle,
+                    current: d.motor.current,
+                    battery_power: d.motor.battery_power,
+                    energy: x[IENERGY],
+                    roll_moment: flap.right.moment.x + flap.left.moment.x,
+                    yaw_moment: flap.right.moment.z + flap.left.moment.z,
+                    mean: CycleMean {
+                        climb_rate: b.vel_w.z,
+                        airspeed: d.airspeed,
+                        roll,
+                        pitch,
+                        yaw_rate: b.omega_b.z,
+                        yaw_moment: flap.right.moment.z + flap.left.moment.z,
+                        frequency: w / std::f64::consts::TAU,
+                    },
+                }
+            }
+        }
+    }
+}
+
+/// A trimmed section state moved to `altitude`, turned to `heading`, and perturbed by `k` × the
+/// default amplitudes using the uniform draws `u` (u[0..7]; u[7] is reserved, u[8] is the
+/// heading draw used by the caller).
+fn perturbed_state(
+    trim: &[f64; NX],
+    altitude: f64,
+    heading: f64,
+    k: f64,
+    u: &[f64; 9],
+) -> [f64; NX] {
+    let mut a = [0.0; 13];
+    a.copy_from_slice(&trim[..13]);
+    let b = BodyState::from_array(&a);
+    let (roll, pitch, _) = b.euler();
+    let v_b = b.vel_b();
+    let att = crate::body::attitude_from_euler(
+        roll + k * 3f64.to_radians() * u[0],
+        pitch + k * 2f64.to_radians() * u[1],
+        heading,
+    );
+    let v_b = v_b + Vector3::new(k * 0.3 * u[2], 0.0, 0.0);
+    let omega = b.omega_b + Vector3::new(k * 0.1 * u[3], k * 0.1 * u[4], k * 0.1 * u[5]);
+    let nb = BodyState {
+        pos_w: Vector3::new(0.0, 0.0, altitude),
+        vel_w: att * v_b,
+        att,
+        omega_b: omega,
+    };
+    let mut x = *trim;
+    x[..13].copy_from_slice(&nb.to_array());
+    x[IQ1D] *= 1.0 + k * 0.03 * u[6];
+    x[IC] = 0.0;
+    x[IENERGY] = 0.0;
+    x
+}
+
+/// Finite and within physical bounds (speed < 100 m/s, rates < 200 rad/s, crank |rate| < 500).
+fn state_is_sane(x: &[f64; NX]) -> bool {
+    x.iter().all(|v| v.is_finite())
+        && (x[3] * x[3] + x[4] * x[4] + x[5] * x[5]) < 1e4
+        && (x[10] * x[10] + x[11] * x[11] + x[12] * x[12]) < 4e4
+        && x[IQ1D].abs() < 500.0
+}

@@ -1,0 +1,255 @@
+//! `Heading`: free flight, turn to a random target heading (uniform in ±180°) and hold it
+//! without losing altitude.
+//!
+//! Episodes start from the perturbed trimmed orbit at 5 m/s, no wind by default. The gearbox
+//! offset yaws the vehicle and the 15° wing-root dihedral banks it into the turn (c > 0 turns
+//! left, about 50°/s at 2.5 mm); the throttle holds altitude.
+//!
+//! Observation (23 entries): the flight block [`super::FLIGHT_OBS`] plus the heading error
+//! ψ* − ψ [rad] wrapped to (−π, π] and its sine and cosine. Reward (sum in [0, 1]):
+//! `0.5 · closeness(Δψ, 0.15 rad) + 0.25 · closeness(Δh, 0.5 m) + 0.15 · closeness(excess
+//! bank, 0.3 rad) + 0.1 · smoothness`, with excess bank = max(0, |φ̄| − 35°). Termination as
+//! in cruise. Truncation at the time limit (default 20 s). Success: no termination, final
+//! |Δψ| < 10° (mean over the last second) and final |Δh| < 2 m.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::{
+    closeness, flight_envelope_exceeded, flight_obs, smoothness, wrap_angle, ObsField, Running,
+    Snapshot, TaskStep, FLIGHT_OBS,
+};
+use crate::error::{check, ConfigError};
+
+/// Settings of the heading task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HeadingConfig {
+    /// Targets are drawn uniformly in ± this many degrees from the initial heading.
+    pub target_range_deg: f64,
+    /// Success tolerance on the final heading error [deg].
+    pub success_tolerance_deg: f64,
+    /// Success tolerance on the final altitude error [m].
+    pub success_altitude_m: f64,
+    /// Settling band for the settling-time metric [deg].
+    pub settle_band_deg: f64,
+    /// Termination band on |altitude error| [m].
+    pub altitude_band: f64,
+}
+
+impl Default for HeadingConfig {
+    fn default() -> Self {
+        Self {
+            target_range_deg: 180.0,
+            success_tolerance_deg: 10.0,
+            success_altitude_m: 2.0,
+            settle_band_deg: 5.0,
+            altitude_band: 10.0,
+        }
+    }
+}
+
+impl HeadingConfig {
+    /// Check the settings.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check("heading.target_range_deg", self.target_range_deg, 0.0, 180.0)?;
+        check("heading.success_tolerance_deg", self.success_tolerance_deg, 0.1, 180.0)?;
+        check("heading.success_altitude_m", self.success_altitude_m, 0.01, 100.0)?;
+        check("heading.settle_band_deg", self.settle_band_deg, 0.1, 90.0)?;
+        check("heading.altitude_band", self.altitude_band, 1.0, 100.0)?;
+        Ok(())
+    }
+}
+
+/// Observation layout.
+pub const OBS: [ObsField; 23] = {
+    let mut o = [FLIGHT_OBS[0]; 23];
+    let mut i = 0;
+    while i < 20 {
+        o[i] = FLIGHT_OBS[i];
+        i += 1;
+    }
+    o[20] = ObsField {
+        name: "heading_error",
+        unit: "rad",
+        low: -std::f32::consts::PI,
+        high: std::f32::consts::PI,
+        sigma: 0.01,
+        description: "target heading minus heading, wrapped to (-pi, pi]; > 0: turn left",
+    };
+    o[21] = ObsField {
+        name: "heading_error_sin",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "sin of the heading error",
+    };
+    o[22] = ObsField {
+        name: "heading_error_cos",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "cos of the heading error",
+    };
+    o
+};
+
+/// Reward term names.
+pub const TERMS: [&str; 4] = ["heading", "altitude", "attitude", "smoothness"];
+/// Metric names.
+pub const METRICS: [&str; 11] = [
+    "final_heading_error_deg",
+    "settling_time_s",
+    "rise_time_s",
+    "overshoot_deg",
+    "max_altitude_loss_m",
+    "rmse_altitude_m",
+    "max_bank_deg",
+    "mean_abs_action_change",
+    "energy_used_j",
+    "crashed",
+    "episode_time_s",
+];
+
+/// Task state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeadingTask {
+    cfg: HeadingConfig,
+    /// Target heading [rad].
+    pub target_heading: f64,
+    /// Target altitude [m].
+    pub target_altitude: f64,
+    trim_airspeed: f64,
+    episode_s: f64,
+    initial_error: f64,
+    alt: Running,
+    max_loss: f64,
+    max_bank: f64,
+    overshoot: f64,
+    rise_time: f64,
+    settle_time: f64,
+    last_outside: f64,
+    tail: (f64, f64),
+    action_change: (f64, f64),
+    crashed: bool,
+}
+
+impl HeadingTask {
+    /// New task.
+    pub fn new(cfg: HeadingConfig, trim_airspeed: f64, episode_s: f64) -> Self {
+        Self {
+            cfg,
+            target_heading: 0.0,
+            target_altitude: 0.0,
+            trim_airspeed,
+            episode_s,
+            initial_error: 0.0,
+            alt: Running::default(),
+            max_loss: 0.0,
+            max_bank: 0.0,
+            overshoot: 0.0,
+            rise_time: f64::NAN,
+            settle_time: 0.0,
+            last_outside: 0.0,
+            tail: (0.0, 0.0),
+            action_change: (0.0, 0.0),
+            crashed: false,
+        }
+    }
+
+    /// Draw the target heading relative to the start heading (1 draw).
+    pub fn reset<R: Rng>(&mut self, rng: &mut R, start_heading: f64, start_altitude: f64) {
+        let u: f64 = rng.gen_range(-1.0..1.0);
+        let fresh = Self::new(self.cfg.clone(), self.trim_airspeed, self.episode_s);
+        *self = fresh;
+        self.target_heading =
+            wrap_angle(start_heading + u * self.cfg.target_range_deg.to_radians());
+        self.target_altitude = start_altitude;
+        self.initial_error = wrap_angle(self.target_heading - start_heading);
+    }
+
+    /// Heading error ψ* − ψ wrapped to (−π, π].
+    pub fn heading_error(&self, s: &Snapshot) -> f64 {
+        wrap_angle(self.target_heading - s.heading)
+    }
+
+    /// Fill the observation.
+    pub fn observe(&self, s: &Snapshot, prev: [f64; 2], out: &mut [f64]) {
+        flight_obs(s, self.target_altitude, self.trim_airspeed, prev, out);
+        let e = self.heading_error(s);
+        let (se, ce) = crate::fastmath::sin_cos(e);
+        out[20] = e;
+        out[21] = se;
+        out[22] = ce;
+    }
+
+    /// Reward terms and termination.
+    pub fn step(
+        &mut self,
+        s: &Snapshot,
+        action: [f64; 2],
+        prev: [f64; 2],
+        terms: &mut [f64],
+    ) -> TaskStep {
+        let e = self.heading_error(s);
+        let dh = s.position_w[2] - self.target_altitude;
+        let excess_bank = (s.mean.roll.abs() - 35f64.to_radians()).max(0.0);
+        terms[0] = 0.5 * closeness(e, 0.15);
+        terms[1] = 0.25 * closeness(dh, 0.5);
+        terms[2] = 0.15 * closeness(excess_bank, 0.3);
+        terms[3] = 0.1 * smoothness(action, prev);
+        self.alt.push(dh);
+        self.max_loss = self.max_loss.max(-dh);
+        self.max_bank = self.max_bank.max(s.roll.abs());
+        // overshoot: error beyond zero on the far side of the initial error
+        let beyond = -e * self.initial_error.signum();
+        self.overshoot = self.overshoot.max(beyond);
+        let band = self.cfg.settle_band_deg.to_radians();
+        if self.rise_time.is_nan() && e.abs() < band {
+            self.rise_time = s.time;
+        }
+        if e.abs() >= band {
+            self.last_outside = s.time;
+        }
+        self.settle_time = self.last_outside;
+        if s.time > self.episode_s - 1.0 - 1e-9 {
+            self.tail = (self.tail.0 + e.abs(), self.tail.1 + 1.0);
+        }
+        let da = (action[0] - prev[0]).abs() + (action[1] - prev[1]).abs();
+        self.action_change = (self.action_change.0 + 0.5 * da, self.action_change.1 + 1.0);
+        let terminated = flight_envelope_exceeded(s, self.target_altitude, self.cfg.altitude_band);
+        self.crashed |= terminated;
+        TaskStep { terminated }
+    }
+
+    /// Success and metrics at the episode end.
+    pub fn finish(&mut self, s: &Snapshot, diverged: bool, metrics: &mut [f64]) -> bool {
+        self.crashed |= diverged;
+        let e = self.heading_error(s);
+        let tail = if self.tail.1 > 0.0 { self.tail.0 / self.tail.1 } else { e.abs() };
+        let v = [
+            e.to_degrees(),
+            self.settle_time,
+            if self.rise_time.is_nan() { s.time } else { self.rise_time },
+            self.overshoot.to_degrees(),
+            self.max_loss,
+            self.alt.rms(),
+            self.max_bank.to_degrees(),
+            if self.action_change.1 > 0.0 {
+                self.action_change.0 / self.action_change.1
+            } else {
+                0.0
+            },
+            s.energy,
+            if self.crashed { 1.0 } else { 0.0 },
+            s.time,
+        ];
+        metrics[..v.len()].copy_from_slice(&v);
+        !self.crashed
+            && s.time >= self.episode_s - 1e-6
+            && tail.to_degrees() < self.cfg.success_tolerance_deg
+            && (s.position_w[2] - self.target_altitude).abs() < self.cfg.success_altitude_m
+    }
+}

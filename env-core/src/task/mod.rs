@@ -1,0 +1,416 @@
+//! Tasks: observation, reward terms, termination and episode metrics.
+//!
+//! A task reads a [`Snapshot`] of the vehicle after each control step (true state plus
+//! cycle-mean signals) and turns it into an observation vector, named bounded reward terms, a
+//! termination flag and, at the episode end, a success flag and metrics. Each task documents its
+//! observation layout (name, unit, bounds, nominal sensor σ) in a static table so the bindings
+//! can build spaces and docs from it.
+//!
+//! Tasks: [`tethered`] (the paper's test bed: track a yaw moment and a frequency), [`cruise`]
+//! (hold altitude and airspeed in light turbulence), [`heading`] (turn to a random heading and
+//! hold altitude).
+
+pub mod cruise;
+pub mod heading;
+pub mod tethered;
+
+use serde::{Deserialize, Serialize};
+
+/// Largest observation length of any task.
+pub const MAX_OBS: usize = 32;
+/// Largest number of reward terms.
+pub const MAX_TERMS: usize = 6;
+/// Largest number of episode metrics.
+pub const MAX_METRICS: usize = 12;
+
+/// Which task an environment runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskKind {
+    /// Tethered test bed: body fixed in a 5 m/s airflow.
+    Tethered,
+    /// Free flight: hold altitude and airspeed.
+    Cruise,
+    /// Free flight: turn to a random heading and hold it.
+    Heading,
+}
+
+impl TaskKind {
+    /// Parse "tethered" | "cruise" | "heading" (case-insensitive).
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "tethered" => Some(Self::Tethered),
+            "cruise" => Some(Self::Cruise),
+            "heading" => Some(Self::Heading),
+            _ => None,
+        }
+    }
+    /// Lower-case name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Tethered => "tethered",
+            Self::Cruise => "cruise",
+            Self::Heading => "heading",
+        }
+    }
+}
+
+/// One entry of an observation layout.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ObsField {
+    /// Name.
+    pub name: &'static str,
+    /// Unit.
+    pub unit: &'static str,
+    /// Lower bound of the observation space (values are clipped into the bounds).
+    pub low: f32,
+    /// Upper bound.
+    pub high: f32,
+    /// Nominal sensor noise σ in the entry's unit (scaled by `sensors.noise_scale`).
+    pub sigma: f64,
+    /// What it is, with frame.
+    pub description: &'static str,
+}
+
+/// Signals averaged over about one flap period (first-order filter, τ = 0.2 s): what a
+/// controller sees once the flap-rate ripple is removed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct CycleMean {
+    /// Climb rate [m/s].
+    pub climb_rate: f64,
+    /// Airspeed [m/s].
+    pub airspeed: f64,
+    /// Roll [rad].
+    pub roll: f64,
+    /// Pitch [rad].
+    pub pitch: f64,
+    /// Body yaw rate [rad/s].
+    pub yaw_rate: f64,
+    /// Wing yaw moment [N m] (tethered: about the hinge-line centre).
+    pub yaw_moment: f64,
+    /// Flapping frequency [Hz].
+    pub frequency: f64,
+}
+
+/// The vehicle after a control step, as the tasks see it (SI units; world frame x forward at
+/// reset, z up; body frame FLU).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Snapshot {
+    /// Time since reset [s].
+    pub time: f64,
+    /// CG position, world frame [m].
+    pub position_w: [f64; 3],
+    /// CG velocity, world frame [m/s].
+    pub velocity_w: [f64; 3],
+    /// Velocity relative to the air, body frame [m/s].
+    pub air_velocity_b: [f64; 3],
+    /// Airspeed [m/s].
+    pub airspeed: f64,
+    /// Angle of attack [rad].
+    pub alpha: f64,
+    /// Sideslip [rad] (> 0 air from the right).
+    pub beta: f64,
+    /// Roll [rad] (> 0 right wing down).
+    pub roll: f64,
+    /// Pitch [rad] (> 0 nose up).
+    pub pitch: f64,
+    /// Heading [rad] (> 0 nose left of the reset heading frame's x axis), in (−π, π].
+    pub heading: f64,
+    /// Body rates p, q, r [rad/s] (FLU).
+    pub rates_b: [f64; 3],
+    /// Crank angle q1 in [0, 2π) [rad].
+    pub crank_angle: f64,
+    /// Crank rate [rad/s].
+    pub crank_rate: f64,
+    /// Gearbox offset [m].
+    pub offset: f64,
+    /// Actuator travel [m].
+    pub travel: f64,
+    /// Commanded offset [m].
+    pub offset_cmd: f64,
+    /// Applied throttle in [0, 1].
+    pub throttle: f64,
+    /// Motor current [A].
+    pub current: f64,
+    /// Battery power [W].
+    pub battery_power: f64,
+    /// Battery energy used since reset [J].
+    pub energy: f64,
+    /// Instantaneous wing roll moment [N m].
+    pub roll_moment: f64,
+    /// Instantaneous wing yaw moment [N m].
+    pub yaw_moment: f64,
+    /// Cycle-mean signals.
+    pub mean: CycleMean,
+}
+
+/// What a task says after a step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TaskStep {
+    /// The episode ended by the task's own criteria (crash, envelope).
+    pub terminated: bool,
+}
+
+/// Running statistics used by several tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Running {
+    n: f64,
+    sum_sq: f64,
+    max_abs: f64,
+}
+
+impl Running {
+    /// Add a sample.
+    pub fn push(&mut self, x: f64) {
+        self.n += 1.0;
+        self.sum_sq += x * x;
+        self.max_abs = self.max_abs.max(x.abs());
+    }
+    /// Root mean square (0 when empty).
+    pub fn rms(&self) -> f64 {
+        if self.n > 0.0 {
+            (self.sum_sq / self.n).sqrt()
+        } else {
+            0.0
+        }
+    }
+    /// Largest |x|.
+    pub fn max_abs(&self) -> f64 {
+        self.max_abs
+    }
+}
+
+/// gym-jsbsim style bounded shaping: `s / (s + |e|)` ∈ (0, 1], 1 at zero error, ½ at |e| = s.
+#[inline]
+pub fn closeness(error: f64, scale: f64) -> f64 {
+    scale / (scale + error.abs())
+}
+
+/// Smoothness term in [0, 1]: 1 − |Δa|²/8 for actions in [−1, 1]².
+#[inline]
+pub fn smoothness(action: [f64; 2], prev: [f64; 2]) -> f64 {
+    let d0 = action[0] - prev[0];
+    let d1 = action[1] - prev[1];
+    (1.0 - (d0 * d0 + d1 * d1) / 8.0).clamp(0.0, 1.0)
+}
+
+/// Wrap an angle to (−π, π].
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let w = (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + t
+    } else {
+        w
+    }
+}
+
+/// The common free-flight observation (entries 0..20), shared by cruise and heading.
+pub const FLIGHT_OBS: [ObsField; 20] = [
+    ObsField {
+        name: "altitude_error",
+        unit: "m",
+        low: -50.0,
+        high: 50.0,
+        sigma: 0.1,
+        description: "altitude minus target altitude (world z)",
+    },
+    ObsField {
+        name: "climb_rate",
+        unit: "m/s",
+        low: -20.0,
+        high: 20.0,
+        sigma: 0.05,
+        description: "vertical speed, world z, up +",
+    },
+    ObsField {
+        name: "airspeed_error",
+        unit: "m/s",
+        low: -20.0,
+        high: 20.0,
+        sigma: 0.1,
+        description: "airspeed minus the trim airspeed",
+    },
+    ObsField {
+        name: "roll",
+        unit: "rad",
+        low: -std::f32::consts::PI,
+        high: std::f32::consts::PI,
+        sigma: 0.01,
+        description: "bank angle, > 0 right wing down",
+    },
+    ObsField {
+        name: "pitch",
+        unit: "rad",
+        low: -std::f32::consts::FRAC_PI_2,
+        high: std::f32::consts::FRAC_PI_2,
+        sigma: 0.01,
+        description: "pitch angle, > 0 nose up",
+    },
+    ObsField {
+        name: "roll_rate",
+        unit: "rad/s",
+        low: -50.0,
+        high: 50.0,
+        sigma: 0.02,
+        description: "body rate p about x (FLU)",
+    },
+    ObsField {
+        name: "pitch_rate",
+        unit: "rad/s",
+        low: -50.0,
+        high: 50.0,
+        sigma: 0.02,
+        description: "body rate q about y (FLU; > 0 nose down)",
+    },
+    ObsField {
+        name: "yaw_rate",
+        unit: "rad/s",
+        low: -50.0,
+        high: 50.0,
+        sigma: 0.02,
+        description: "body rate r about z (FLU; > 0 nose left)",
+    },
+    ObsField {
+        name: "air_u",
+        unit: "m/s",
+        low: -30.0,
+        high: 30.0,
+        sigma: 0.1,
+        description: "air-relative velocity, body x",
+    },
+    ObsField {
+        name: "air_v",
+        unit: "m/s",
+        low: -30.0,
+        high: 30.0,
+        sigma: 0.1,
+        description: "air-relative velocity, body y (left +)",
+    },
+    ObsField {
+        name: "air_w",
+        unit: "m/s",
+        low: -30.0,
+        high: 30.0,
+        sigma: 0.1,
+        description: "air-relative velocity, body z (up +)",
+    },
+    ObsField {
+        name: "offset",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "gearbox offset c / travel, > 0 toward the right wing",
+    },
+    ObsField {
+        name: "frequency",
+        unit: "Hz",
+        low: 0.0,
+        high: 20.0,
+        sigma: 0.02,
+        description: "flapping frequency q̇1/2π",
+    },
+    ObsField {
+        name: "flap_sin",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "sin q1 (q1 = 90°: top of the stroke)",
+    },
+    ObsField {
+        name: "flap_cos",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "cos q1",
+    },
+    ObsField {
+        name: "prev_offset_action",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "previous action[0]",
+    },
+    ObsField {
+        name: "prev_throttle_action",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "previous action[1]",
+    },
+    ObsField {
+        name: "mean_climb_rate",
+        unit: "m/s",
+        low: -20.0,
+        high: 20.0,
+        sigma: 0.05,
+        description: "climb rate averaged over ~one flap period",
+    },
+    ObsField {
+        name: "mean_roll",
+        unit: "rad",
+        low: -std::f32::consts::PI,
+        high: std::f32::consts::PI,
+        sigma: 0.01,
+        description: "roll averaged over ~one flap period",
+    },
+    ObsField {
+        name: "mean_yaw_rate",
+        unit: "rad/s",
+        low: -50.0,
+        high: 50.0,
+        sigma: 0.02,
+        description: "yaw rate averaged over ~one flap period",
+    },
+];
+
+/// Fill the common free-flight observation.
+pub fn flight_obs(
+    s: &Snapshot,
+    target_altitude: f64,
+    trim_airspeed: f64,
+    prev: [f64; 2],
+    out: &mut [f64],
+) {
+    let (sq, cq) = crate::fastmath::sin_cos(s.crank_angle);
+    let v = [
+        s.position_w[2] - target_altitude,
+        s.velocity_w[2],
+        s.airspeed - trim_airspeed,
+        s.roll,
+        s.pitch,
+        s.rates_b[0],
+        s.rates_b[1],
+        s.rates_b[2],
+        s.air_velocity_b[0],
+        s.air_velocity_b[1],
+        s.air_velocity_b[2],
+        if s.travel > 0.0 { s.offset / s.travel } else { 0.0 },
+        s.crank_rate / std::f64::consts::TAU,
+        sq,
+        cq,
+        prev[0],
+        prev[1],
+        s.mean.climb_rate,
+        s.mean.roll,
+        s.mean.yaw_rate,
+    ];
+    out[..v.len()].copy_from_slice(&v);
+}
+
+/// Termination of free flight: ground, altitude band, attitude or speed envelope.
+pub fn flight_envelope_exceeded(s: &Snapshot, target_altitude: f64, band: f64) -> bool {
+    let dh = s.position_w[2] - target_altitude;
+    s.position_w[2] < 0.2
+        || dh.abs() > band
+        || s.roll.abs() > 80f64.to_radians()
+        || s.pitch.abs() > 60f64.to_radians()
+        || s.airspeed < 1.5
+        || s.airspeed > 15.0
+}
