@@ -2,18 +2,40 @@
 SHELL := /bin/bash
 CARGO ?= cargo
 RUNS  ?= runs
+PYTHON ?= python3
+VENV  ?= .venv
+VPY   := $(VENV)/bin/python
+export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: help test lint fmt bench demo golden clean
+.PHONY: help test lint fmt bench demo golden clean venv develop pytest
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
 
-lint: ## rustfmt check and clippy with warnings as errors
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
+	    "gymnasium>=1.0" "stable-baselines3>=2.3"
+	touch $@
+
+venv: $(VENV)/.installed ## create the project venv with every Python dependency
+
+develop: venv ## build the extension (release) into the venv
+	cd $(CURDIR) && $(VENV)/bin/maturin develop --release -q
+
+lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/ruff format --check python tests
 
-test: lint ## lint, then every Rust test (release build: the physics tests run long cycles)
+pytest: develop ## the Python tests
+	$(VPY) -m pytest -q tests
+
+test: lint ## lint, every Rust test (release) and every Python test
 	$(CARGO) test --workspace --release
+	$(MAKE) pytest
 
 fmt: ## format the code
 	$(CARGO) fmt --all

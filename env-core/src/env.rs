@@ -423,6 +423,18 @@ impl Env {
         self.steps
     }
 
+    /// The random stream's seed and word position (for snapshots: restoring both before a
+    /// `reset(None)` replays the same episode).
+    pub fn rng_state(&self) -> ([u8; 32], u128) {
+        (self.rng.get_seed(), self.rng.get_word_pos())
+    }
+
+    /// Restore a state from [`Env::rng_state`].
+    pub fn set_rng_state(&mut self, seed: [u8; 32], word_pos: u128) {
+        self.rng = ChaCha8Rng::from_seed(seed);
+        self.rng.set_word_pos(word_pos);
+    }
+
     /// Task targets: (name, value, unit) for the state readout.
     pub fn targets(&self) -> [(&'static str, f64, &'static str); 2] {
         match &self.task {

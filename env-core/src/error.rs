@@ -29,7 +29,7 @@ pub enum ConfigError {
         message: String,
     },
     /// The document could not be parsed (syntax, unknown or mistyped key).
-    #[error("cannot parse parameters: {0}")]
+    #[error("invalid configuration: {0}")]
     Parse(String),
     /// The file could not be read.
     #[error("cannot read parameter file {0}")]

@@ -745,7 +745,15 @@ where
 {
     let mut v = serde_json::to_value(base).map_err(|e| ConfigError::Parse(e.to_string()))?;
     merge(&mut v, over);
-    serde_json::from_value(v).map_err(|e| ConfigError::Parse(e.to_string()))
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        if path.is_empty() || path == "." {
+            ConfigError::Parse(inner)
+        } else {
+            ConfigError::Parse(format!("{path}: {inner}"))
+        }
+    })
 }
 
 fn merge(base: &mut serde_json::Value, over: serde_json::Value) {

@@ -1,0 +1,400 @@
+//! `aifm._core`: the Python face of `aifm-core`.
+//!
+//! The binding converts arguments, calls the core and maps its typed errors to the exception
+//! classes of `aifm._errors` (all under `aifm.AifmError`). It holds no physics and no defaults:
+//! configurations arrive as JSON overrides of the core's task defaults, and every number comes
+//! from the core. The GIL is released while the core computes.
+
+use aifm_core::controller::Baseline as CoreBaseline;
+use aifm_core::env::{Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
+use aifm_core::error::ConfigError;
+use aifm_core::params::Params;
+use aifm_core::task::{Snapshot, TaskKind, MAX_OBS};
+use aifm_core::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
+use numpy::{PyArray1, PyReadonlyArray1};
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyList, PyType};
+
+/// Raise the `aifm._errors` class `name` with `msg` (falls back to `Exception` if the pure
+/// Python part of the package is missing).
+fn error(py: Python<'_>, name: &'static str, msg: String) -> PyErr {
+    static MODULE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    let cls = MODULE
+        .get_or_try_init(py, || py.import("aifm._errors").map(|m| m.into_any().unbind()))
+        .and_then(|m| m.bind(py).getattr(name))
+        .and_then(|c| c.cast_into::<PyType>().map_err(PyErr::from));
+    match cls {
+        Ok(c) => PyErr::from_type(c, msg),
+        Err(_) => PyException::new_err(msg),
+    }
+}
+
+fn config_err(py: Python<'_>, e: ConfigError) -> PyErr {
+    error(py, "ConfigError", e.to_string())
+}
+
+fn env_err(py: Python<'_>, e: EnvError) -> PyErr {
+    match e {
+        EnvError::Config(c) => config_err(py, c),
+        EnvError::Trim(t) => error(py, "TrimError", t.to_string()),
+        EnvError::Action(m) => error(py, "ActionError", m),
+        EnvError::NeedsReset(m) => error(py, "ResetNeeded", m.to_string()),
+        e @ EnvError::Buffer { .. } => error(py, "AifmError", e.to_string()),
+    }
+}
+
+fn parse_task(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
+    TaskKind::parse(task).ok_or_else(|| {
+        error(py, "ConfigError", format!("unknown task {task:?}: expected \"tethered\", \"cruise\" or \"heading\""))
+    })
+}
+
+fn parse_json(py: Python<'_>, text: Option<&str>) -> PyResult<serde_json::Value> {
+    match text {
+        None => Ok(serde_json::Value::Object(Default::default())),
+        Some(t) => serde_json::from_str(t).map_err(|e| error(py, "ConfigError", format!("invalid JSON: {e}"))),
+    }
+}
+
+/// One environment of the core (see `aifm.AifmEnv` for the Gymnasium wrapper).
+#[pyclass(module = "aifm._core", name = "Env")]
+struct Env {
+    env: CoreEnv,
+}
+
+fn snapshot_dict<'py>(py: Python<'py>, s: &Snapshot, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("time_s", s.time)?;
+    d.set_item("position_m", s.position_w.to_vec())?;
+    d.set_item("velocity_m_s", s.velocity_w.to_vec())?;
+    d.set_item("air_velocity_body_m_s", s.air_velocity_b.to_vec())?;
+    d.set_item("airspeed_m_s", s.airspeed)?;
+    d.set_item("alpha_rad", s.alpha)?;
+    d.set_item("beta_rad", s.beta)?;
+    d.set_item("roll_rad", s.roll)?;
+    d.set_item("pitch_rad", s.pitch)?;
+    d.set_item("heading_rad", s.heading)?;
+    d.set_item("rates_body_rad_s", s.rates_b.to_vec())?;
+    d.set_item("crank_angle_rad", s.crank_angle)?;
+    d.set_item("crank_rate_rad_s", s.crank_rate)?;
+    d.set_item("frequency_hz", s.crank_rate / std::f64::consts::TAU)?;
+    d.set_item("offset_m", s.offset)?;
+    d.set_item("offset_command_m", s.offset_cmd)?;
+    d.set_item("travel_m", s.travel)?;
+    d.set_item("throttle", s.throttle)?;
+    d.set_item("current_a", s.current)?;
+    d.set_item("battery_power_w", s.battery_power)?;
+    d.set_item("energy_j", s.energy)?;
+    d.set_item("roll_moment_nm", s.roll_moment)?;
+    d.set_item("yaw_moment_nm", s.yaw_moment)?;
+    let m = PyDict::new(py);
+    m.set_item("climb_rate_m_s", s.mean.climb_rate)?;
+    m.set_item("airspeed_m_s", s.mean.airspeed)?;
+    m.set_item("roll_rad", s.mean.roll)?;
+    m.set_item("pitch_rad", s.mean.pitch)?;
+    m.set_item("yaw_rate_rad_s", s.mean.yaw_rate)?;
+    m.set_item("yaw_moment_nm", s.mean.yaw_moment)?;
+    m.set_item("frequency_hz", s.mean.frequency)?;
+    d.set_item("cycle_mean", m)?;
+    for (name, value, unit) in env.targets() {
+        let key = format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase());
+        d.set_item(key, value)?;
+    }
+    Ok(d)
+}
+
+#[pymethods]
+impl Env {
+    /// `Env(task, config_json=None)`: `task` is "tethered", "cruise" or "heading";
+    /// `config_json` a JSON object of overrides of the task's default configuration.
+    #[new]
+    #[pyo3(signature = (task, config_json=None))]
+    fn new(py: Python<'_>, task: &str, config_json: Option<&str>) -> PyResult<Self> {
+        let kind = parse_task(py, task)?;
+        let over = parse_json(py, config_json)?;
+        let cfg = EnvConfig::with_overrides(kind, over).map_err(|e| config_err(py, e))?;
+        let env = py.detach(|| CoreEnv::new(cfg)).map_err(|e| env_err(py, e))?;
+        Ok(Self { env })
+    }
+
+    /// Observation length.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+
+    /// Action length (2).
+    #[getter]
+    fn action_dim(&self) -> usize {
+        ACTION_DIM
+    }
+
+    /// Control step [s].
+    #[getter]
+    fn control_dt(&self) -> f64 {
+        self.env.control_dt()
+    }
+
+    /// Task name.
+    #[getter]
+    fn task(&self) -> &'static str {
+        self.env.config().task.name()
+    }
+
+    /// Steps taken in the current episode.
+    #[getter]
+    fn elapsed_steps(&self) -> usize {
+        self.env.elapsed_steps()
+    }
+
+    /// Time limit in steps.
+    #[getter]
+    fn max_episode_steps(&self) -> usize {
+        self.env.config().max_episode_steps
+    }
+
+    /// Observation layout: a list of dicts (name, unit, low, high, sigma, description).
+    fn obs_fields<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let out = PyList::empty(py);
+        for f in self.env.obs_fields() {
+            let d = PyDict::new(py);
+            d.set_item("name", f.name)?;
+            d.set_item("unit", f.unit)?;
+            d.set_item("low", f.low)?;
+            d.set_item("high", f.high)?;
+            d.set_item("sigma", f.sigma)?;
+            d.set_item("description", f.description)?;
+            out.append(d)?;
+        }
+        Ok(out)
+    }
+
+    /// Names of the reward terms.
+    fn term_names(&self) -> Vec<&'static str> {
+        self.env.term_names().to_vec()
+    }
+
+    /// Names of the episode metrics.
+    fn metric_names(&self) -> Vec<&'static str> {
+        self.env.metric_names().to_vec()
+    }
+
+    /// The resolved configuration as JSON.
+    fn config_json(&self) -> String {
+        serde_json::to_string(self.env.config()).unwrap_or_default()
+    }
+
+    /// The free-flight trim as JSON (None for the tethered task).
+    fn trim_json(&self) -> Option<String> {
+        self.env.trim().and_then(|t| serde_json::to_string(t).ok())
+    }
+
+    /// Start an episode; returns the observation (float32).
+    #[pyo3(signature = (seed=None, target_heading=None, initial_heading=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        target_heading: Option<f64>,
+        initial_heading: Option<f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let options = ResetOptions { target_heading, initial_heading };
+        let n = self.env.obs_dim();
+        let mut obs = [0f32; MAX_OBS];
+        let env = &mut self.env;
+        py.detach(|| env.reset(seed, &options, &mut obs[..n])).map_err(|e| env_err(py, e))?;
+        Ok(PyArray1::from_slice(py, &obs[..n]))
+    }
+
+    /// One control step with action (a0, a1); returns (obs, reward, terminated, truncated,
+    /// diverged, terms, episode) where `episode` is None or (is_success, metrics).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        a0: f32,
+        a1: f32,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, bool, Vec<f64>, Option<(bool, Vec<f64>)>)> {
+        let n = self.env.obs_dim();
+        let mut obs = [0f32; MAX_OBS];
+        let env = &mut self.env;
+        let out = py.detach(|| env.step(&[a0, a1], &mut obs[..n])).map_err(|e| env_err(py, e))?;
+        let terms = out.terms[..self.env.term_names().len()].to_vec();
+        let episode = out
+            .done()
+            .then(|| (out.is_success, out.metrics[..self.env.metric_names().len()].to_vec()));
+        Ok((PyArray1::from_slice(py, &obs[..n]), out.reward, out.terminated, out.truncated, out.diverged, terms, episode))
+    }
+
+    /// The true vehicle state after the last reset or step (SI units; keys carry the unit).
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        snapshot_dict(py, self.env.snapshot(), &self.env)
+    }
+
+    /// Random stream state (seed bytes, word position as a decimal string).
+    fn rng_state(&self) -> (Vec<u8>, String) {
+        let (seed, pos) = self.env.rng_state();
+        (seed.to_vec(), pos.to_string())
+    }
+
+    /// Restore a state from [`Env::rng_state`].
+    fn set_rng_state(&mut self, py: Python<'_>, seed: Vec<u8>, pos: &str) -> PyResult<()> {
+        let s: [u8; 32] = seed
+            .try_into()
+            .map_err(|_| error(py, "AifmError", "rng seed must be 32 bytes".into()))?;
+        let p: u128 = pos.parse().map_err(|_| error(py, "AifmError", format!("bad rng position {pos:?}")))?;
+        self.env.set_rng_state(s, p);
+        Ok(())
+    }
+}
+
+/// The classical baseline controller of a task (observation → action).
+#[pyclass(module = "aifm._core", name = "Baseline")]
+struct Baseline {
+    inner: CoreBaseline,
+    obs_dim: usize,
+}
+
+#[pymethods]
+impl Baseline {
+    /// `Baseline(task, trim_throttle, control_dt, obs_dim)`.
+    #[new]
+    fn new(py: Python<'_>, task: &str, trim_throttle: f64, control_dt: f64, obs_dim: usize) -> PyResult<Self> {
+        let kind = parse_task(py, task)?;
+        if !(trim_throttle.is_finite() && (0.0..=1.0).contains(&trim_throttle)) {
+            return Err(error(py, "ConfigError", format!("trim_throttle = {trim_throttle} must be in [0, 1]")));
+        }
+        if !(control_dt.is_finite() && control_dt > 0.0) {
+            return Err(error(py, "ConfigError", format!("control_dt = {control_dt} must be > 0")));
+        }
+        Ok(Self { inner: CoreBaseline::new(kind, trim_throttle, control_dt), obs_dim })
+    }
+
+    /// Forget the controller state (call at every episode start).
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Action (a0, a1) for an observation (float32 array of the task's layout).
+    fn act(&mut self, py: Python<'_>, obs: PyReadonlyArray1<'_, f32>) -> PyResult<(f32, f32)> {
+        let o = obs.as_slice().map_err(|e| error(py, "ActionError", format!("observation: {e}")))?;
+        if o.len() != self.obs_dim {
+            return Err(error(py, "ActionError", format!("observation has {} entries, expected {}", o.len(), self.obs_dim)));
+        }
+        let mut v = [0f64; MAX_OBS];
+        for (d, s) in v.iter_mut().zip(o) {
+            *d = *s as f64;
+        }
+        let a = self.inner.act(&v[..o.len()]);
+        Ok((a[0] as f32, a[1] as f32))
+    }
+}
+
+/// Default configuration of a task as JSON.
+#[pyfunction]
+fn default_config_json(py: Python<'_>, task: &str) -> PyResult<String> {
+    let kind = parse_task(py, task)?;
+    Ok(serde_json::to_string(&EnvConfig::for_task(kind)).unwrap_or_default())
+}
+
+/// Validate overrides of a task's configuration and return the resolved JSON.
+#[pyfunction]
+#[pyo3(signature = (task, config_json=None))]
+fn resolve_config_json(py: Python<'_>, task: &str, config_json: Option<&str>) -> PyResult<String> {
+    let kind = parse_task(py, task)?;
+    let cfg = EnvConfig::with_overrides(kind, parse_json(py, config_json)?).map_err(|e| config_err(py, e))?;
+    Ok(serde_json::to_string(&cfg).unwrap_or_default())
+}
+
+/// Parameters of a preset ("paper" or "free_flight"), optionally with a parameter file
+/// (.toml/.json) applied over it, as JSON.
+#[pyfunction]
+#[pyo3(signature = (preset, path=None))]
+fn params_json(py: Python<'_>, preset: &str, path: Option<std::path::PathBuf>) -> PyResult<String> {
+    let mut p = Params::preset(preset).map_err(|e| config_err(py, e))?;
+    if let Some(path) = path {
+        p = p.overlay_file(&path).map_err(|e| config_err(py, e))?;
+    }
+    Ok(serde_json::to_string(&p).unwrap_or_default())
+}
+
+/// Tethered test bed: cycle means per offset and the last cycle sampled every 1° of crank
+/// angle. Returns a list of (means_json, samples) with samples a dict of lists.
+#[pyfunction]
+#[pyo3(signature = (offsets_mm, speed=5.0, theta_a_deg=4.0, frequency=None, throttle=None, cycles=4, settle=1.5, params_json=None))]
+#[allow(clippy::too_many_arguments)]
+fn tethered_study<'py>(
+    py: Python<'py>,
+    offsets_mm: Vec<f64>,
+    speed: f64,
+    theta_a_deg: f64,
+    frequency: Option<f64>,
+    throttle: Option<f64>,
+    cycles: usize,
+    settle: f64,
+    params_json: Option<&str>,
+) -> PyResult<Bound<'py, PyList>> {
+    let base = Params::paper();
+    let p = match params_json {
+        Some(t) => base.overlay_json_str(t).map_err(|e| config_err(py, e))?,
+        None => base,
+    };
+    let drive = match (frequency, throttle) {
+        (Some(_), Some(_)) => return Err(error(py, "ConfigError", "give frequency or throttle, not both".into())),
+        (_, Some(u)) => TetheredDrive::Throttle(u),
+        (Some(f), None) => TetheredDrive::Frequency(f),
+        (None, None) => TetheredDrive::Frequency(4.0),
+    };
+    if cycles == 0 || cycles > 1000 {
+        return Err(error(py, "ConfigError", format!("cycles = {cycles} must be in 1..=1000")));
+    }
+    if !(settle.is_finite() && (0.0..=60.0).contains(&settle)) {
+        return Err(error(py, "ConfigError", format!("settle = {settle} must be in [0, 60] s")));
+    }
+    let out = PyList::empty(py);
+    for c in offsets_mm {
+        let cfg = TetheredConfig { speed, theta_a: theta_a_deg.to_radians(), drive, offset: c * 1e-3 };
+        let mut bed = TetheredBed::new(&p, cfg).map_err(|e| config_err(py, e))?;
+        let (means, samples) = py.detach(|| bed.run_cycles(settle, cycles));
+        if samples.is_empty() {
+            return Err(error(py, "ConfigError", format!("offset {c} mm: the crank did not complete {cycles} cycles")));
+        }
+        let s = PyDict::new(py);
+        let q0 = samples[0].q1;
+        s.set_item("crank_deg", samples.iter().map(|x| 90.0 + (x.q1 - q0).to_degrees()).collect::<Vec<_>>())?;
+        s.set_item("q4_deg", samples.iter().map(|x| x.q4.to_degrees()).collect::<Vec<_>>())?;
+        s.set_item("q7_deg", samples.iter().map(|x| x.q7.to_degrees()).collect::<Vec<_>>())?;
+        s.set_item("lift_right_n", samples.iter().map(|x| x.lift[0]).collect::<Vec<_>>())?;
+        s.set_item("lift_left_n", samples.iter().map(|x| x.lift[1]).collect::<Vec<_>>())?;
+        s.set_item("thrust_right_n", samples.iter().map(|x| x.thrust[0]).collect::<Vec<_>>())?;
+        s.set_item("thrust_left_n", samples.iter().map(|x| x.thrust[1]).collect::<Vec<_>>())?;
+        s.set_item("roll_moment_nm", samples.iter().map(|x| x.moment[0]).collect::<Vec<_>>())?;
+        s.set_item("pitch_moment_nm", samples.iter().map(|x| x.moment[1]).collect::<Vec<_>>())?;
+        s.set_item("yaw_moment_nm", samples.iter().map(|x| x.moment[2]).collect::<Vec<_>>())?;
+        s.set_item("crank_torque_nm", samples.iter().map(|x| x.crank_torque).collect::<Vec<_>>())?;
+        s.set_item("current_a", samples.iter().map(|x| x.current).collect::<Vec<_>>())?;
+        out.append((serde_json::to_string(&means).unwrap_or_default(), s))?;
+    }
+    Ok(out)
+}
+
+/// The compiled core's version.
+#[pyfunction]
+fn core_version() -> &'static str {
+    env!("CARGO_PKG_VERSION")
+}
+
+/// The module.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Env>()?;
+    m.add_class::<Baseline>()?;
+    m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(resolve_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(params_json, m)?)?;
+    m.add_function(wrap_pyfunction!(tethered_study, m)?)?;
+    m.add_function(wrap_pyfunction!(core_version, m)?)?;
+    Ok(())
+}

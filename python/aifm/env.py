@@ -1,0 +1,379 @@
+"""Gymnasium environment over the Rust core (:mod:`aifm._core`)."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from collections import deque
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import _core
+from ._errors import ActionError, ConfigError
+
+__all__ = ["AifmEnv", "TASKS", "ENV_IDS"]
+
+TASKS = ("tethered", "cruise", "heading")
+ENV_IDS = {"tethered": "AIFM/Tethered-v0", "cruise": "AIFM/Cruise-v0", "heading": "AIFM/Heading-v0"}
+
+_RESET_OPTIONS = {"target_heading", "initial_heading"}
+
+
+def _read_config_file(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ConfigError(f"cannot read {p}: {e}") from e
+    try:
+        if p.suffix == ".toml":
+            return tomllib.loads(text)
+        if p.suffix == ".json":
+            return json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"{p}: {e}") from e
+    raise ConfigError(f"{p}: configuration files must end in .toml or .json")
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _check_finite(value: Any, path: str) -> None:
+    if isinstance(value, float) and not np.isfinite(value):
+        raise ConfigError(f"{path} = {value} is not a finite number")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _check_finite(v, f"{path}[{i}]")
+
+
+def to_json(overrides: dict[str, Any]) -> str:
+    """Serialise overrides for the core, naming any non-finite or non-JSON value."""
+    _check_finite(overrides, "")
+    try:
+        return json.dumps(overrides, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"configuration is not representable as JSON: {e}") from e
+
+
+def build_overrides(
+    params: dict[str, Any] | None = None,
+    params_file: str | Path | None = None,
+    config: dict[str, Any] | None = None,
+    config_file: str | Path | None = None,
+    **overrides: Any,
+) -> dict[str, Any]:
+    """Merge the configuration sources, later ones winning: ``config_file``, ``config``,
+    keyword ``overrides`` (top-level keys of the environment configuration), ``params_file``
+    and ``params`` (vehicle parameters, under the ``params`` key)."""
+    out: dict[str, Any] = {}
+    if config_file is not None:
+        out = _merge(out, _read_config_file(config_file))
+    if config is not None:
+        if not isinstance(config, dict):
+            raise ConfigError(f"config must be a dict, got {type(config).__name__}")
+        out = _merge(out, config)
+    out = _merge(out, overrides)
+    if params_file is not None:
+        out = _merge(out, {"params": _read_config_file(params_file)})
+    if params is not None:
+        if not isinstance(params, dict):
+            raise ConfigError(f"params must be a dict, got {type(params).__name__}")
+        out = _merge(out, {"params": params})
+    return out
+
+
+class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
+    """AIFM flapping-wing micro air vehicle (15 g, tailed, one motor; Rust core).
+
+    ## Description
+    A 15 g Penaud-tailed flapping-wing MAV whose two wings are driven by one motor through the
+    Asymmetric In-phase Flapping Mechanism: shifting the gearbox sideways by ``c`` changes the
+    left and right flapping amplitudes while the wings stay in phase, giving a yaw moment
+    (about 0.38 mN m per mm) without a rudder. The simulator integrates the linkage kinematics,
+    the crank dynamics with the DC motor, DeLaurier strip aerodynamics on every wing strip, the
+    tail and body drag and a 6-DOF rigid body (free flight) at a fixed physics step; the
+    environment acts at 50 Hz. Tasks:
+
+    * ``tethered`` (``AIFM/Tethered-v0``): the body is held fixed in a 5 m/s airflow (the seed
+      paper's test bed); track a commanded cycle-mean yaw moment and flapping frequency that
+      change every 2-4 s.
+    * ``cruise`` (``AIFM/Cruise-v0``): free flight; hold altitude and airspeed under light
+      (MAV-scale) Dryden turbulence.
+    * ``heading`` (``AIFM/Heading-v0``): free flight; turn to a random heading within ±180° and
+      hold it without losing altitude.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)`` (values outside are clipped):
+
+    | index | action | mapping |
+    |---|---|---|
+    | 0 | gearbox offset command | × 5 mm actuator travel; > 0 toward the right wing (turns left) |
+    | 1 | throttle | ESC duty = (a + 1) / 2 |
+
+    The gearbox follows its command through a rate-limited first-order servo (50 ms, 20 mm/s).
+
+    ## Observation Space
+    ``Box(low, high, (n,), float32)``; the layout, units and bounds are in
+    ``env.unwrapped.obs_fields`` (and the README). Free-flight tasks share a 20-entry block:
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0 | altitude error (altitude − target) | m |
+    | 1 | climb rate (world z) | m/s |
+    | 2 | airspeed − trim airspeed | m/s |
+    | 3, 4 | roll (> 0 right wing down), pitch (> 0 nose up) | rad |
+    | 5-7 | body rates p, q, r (FLU) | rad/s |
+    | 8-10 | air-relative velocity, body axes (FLU) | m/s |
+    | 11 | gearbox offset / travel | - |
+    | 12 | flapping frequency | Hz |
+    | 13, 14 | sin, cos of the crank angle (flap phase) | - |
+    | 15, 16 | previous action | - |
+    | 17-19 | cycle-mean climb rate, roll, yaw rate (τ = 0.2 s) | m/s, rad, rad/s |
+
+    ``cruise`` adds the cycle-mean airspeed error (21 entries); ``heading`` adds the heading
+    error ψ* − ψ and its sine and cosine (23 entries); ``tethered`` has its own 12 entries
+    (frequency and yaw-moment errors, values, targets, offset, flap phase, previous action,
+    motor current).
+
+    ## Rewards
+    The sum of named, bounded terms reported in ``info["reward_<term>"]`` (sum in [0, 1]):
+
+    * tethered: ``frequency`` 0.45·s/(s+|Δf|) (s = 0.2 Hz), ``yaw_moment`` 0.45·s/(s+|ΔM|)
+      (s = 0.2 mN m), ``smoothness`` 0.1·(1 − |Δa|²/8);
+    * cruise: ``altitude`` 0.4 (s = 0.5 m), ``airspeed`` 0.3 (s = 0.5 m/s), ``attitude`` 0.2
+      (cycle-mean roll, s = 0.15 rad), ``smoothness`` 0.1;
+    * heading: ``heading`` 0.5 (s = 0.15 rad), ``altitude`` 0.25 (s = 0.5 m), ``attitude`` 0.15
+      (bank beyond 35°, s = 0.3 rad), ``smoothness`` 0.1.
+
+    ## Starting State
+    Free flight starts on the trimmed periodic orbit at 5 m/s (found once per environment by
+    a Newton search on the flapping 6-DOF model), 20 m up, with a random heading and small
+    random perturbations of attitude, speed, rates and crank speed. The tethered task starts
+    with the crank at 4.4 Hz and the gearbox centred.
+
+    ## Episode End
+    ``terminated``: free flight leaves its envelope (ground, altitude error > 10 m, bank > 80°,
+    pitch > 60°, airspeed outside 1.5-15 m/s) or the physics diverges (``info["diverged"]``).
+    ``truncated``: the time limit (tethered 10 s, cruise and heading 20 s at 50 Hz) handled by
+    the core. At the episode end ``info`` carries ``is_success`` and the task metrics.
+
+    ## Arguments
+    ``gymnasium.make("AIFM/Heading-v0", render_mode=None, params=None, params_file=None,
+    config=None, config_file=None, **overrides)``: ``overrides`` are top-level keys of the
+    environment configuration (``max_episode_steps``, ``control_rate_hz``, ``wind``,
+    ``sensors``, ``actuator_delay_steps``, ``randomization``, ``initial_perturbation``,
+    ``trim_airspeed``, ``start_altitude``, ``tethered``/``cruise``/``heading`` task settings);
+    ``params`` and ``params_file`` (TOML or JSON) override vehicle parameters. Unknown keys or
+    out-of-range values raise :class:`aifm.ConfigError` naming the key.
+    ``aifm.default_config("heading")`` shows every key with its default.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+
+    def __init__(
+        self,
+        task: str = "heading",
+        render_mode: str | None = None,
+        params: dict[str, Any] | None = None,
+        params_file: str | Path | None = None,
+        config: dict[str, Any] | None = None,
+        config_file: str | Path | None = None,
+        **overrides: Any,
+    ) -> None:
+        if task not in TASKS:
+            raise ConfigError(f"unknown task {task!r}: expected one of {', '.join(TASKS)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(
+                f"render_mode={render_mode!r} is not supported: "
+                "expected None, 'rgb_array' or 'human'"
+            )
+        self._init_kwargs: dict[str, Any] = dict(
+            task=task,
+            render_mode=render_mode,
+            params=params,
+            params_file=str(params_file) if params_file is not None else None,
+            config=config,
+            config_file=str(config_file) if config_file is not None else None,
+            **overrides,
+        )
+        over = build_overrides(params, params_file, config, config_file, **overrides)
+        self._core = _core.Env(task, to_json(over))
+        self.task = task
+        self.render_mode = render_mode
+        self.obs_fields: list[dict[str, Any]] = self._core.obs_fields()
+        low = np.array([f["low"] for f in self.obs_fields], dtype=np.float32)
+        high = np.array([f["high"] for f in self.obs_fields], dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.reward_terms: list[str] = self._core.term_names()
+        self.metric_names: list[str] = self._core.metric_names()
+        self.config: dict[str, Any] = json.loads(self._core.config_json())
+        trim = self._core.trim_json()
+        self.trim: dict[str, Any] | None = json.loads(trim) if trim else None
+        # replay log for pickling: rng state before the last reset, its options, actions since
+        self._log_rng: tuple[Any, str] | None = None
+        self._log_options: dict[str, float] = {}
+        self._log_actions: list[tuple[float, float]] = []
+        self._trail: deque[tuple[float, float, float]] = deque(maxlen=250)
+        self._renderer: Any = None
+
+    # ----------------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode. ``seed`` reseeds the core's stream (None continues it);
+        ``options`` may hold ``target_heading`` and ``initial_heading`` [rad]."""
+        if seed is not None and (
+            isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
+        ):
+            raise ConfigError(f"seed = {seed!r} must be a non-negative integer")
+        super().reset(seed=None if seed is None else int(seed))
+        opts = dict(options or {})
+        unknown = set(opts) - _RESET_OPTIONS
+        if unknown:
+            raise ConfigError(
+                f"unknown reset option(s) {sorted(unknown)}: expected {sorted(_RESET_OPTIONS)}"
+            )
+        for k, v in opts.items():
+            if not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ConfigError(f"reset option {k} = {v!r} must be a finite number (radians)")
+            opts[k] = float(v)
+        # replay log: a seeded reset is replayed from its seed; an unseeded one from the stream
+        # state it started from
+        if seed is not None:
+            seed = int(seed)
+            self._log_rng = ("seed", str(seed))
+        else:
+            state = self._core.rng_state()
+            self._log_rng = (bytes(state[0]), state[1])
+        obs = self._core.reset(seed, opts.get("target_heading"), opts.get("initial_heading"))
+        self._log_options = opts
+        self._log_actions = []
+        self._trail.clear()
+        self._remember()
+        return obs, self._reset_info()
+
+    def set_time_limit(self, max_episode_steps: int) -> None:
+        """Make the core end its episodes after ``max_episode_steps`` steps (rebuilds the core
+        if the limit changes; takes effect at the next reset). Called by
+        :class:`aifm.wrappers.SyncTimeLimit` so that ``gymnasium.make(..., max_episode_steps=N)``
+        and the core agree and the final step carries ``is_success`` and the metrics."""
+        n = int(max_episode_steps)
+        if n == self._core.max_episode_steps:
+            return
+        self._init_kwargs["max_episode_steps"] = n
+        kw = {k: v for k, v in self._init_kwargs.items() if k not in ("render_mode", "task")}
+        self._core = _core.Env(self.task, to_json(build_overrides(**kw)))
+        self.config = json.loads(self._core.config_json())
+
+    def _reset_info(self) -> dict[str, Any]:
+        s = self._core.state()
+        return {k: v for k, v in s.items() if k.startswith("target_")}
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = np.asarray(action)
+        if a.dtype.kind not in "fiu":
+            raise ActionError(f"action dtype {a.dtype} is not a real number type")
+        if a.shape != (2,):
+            raise ActionError(f"action shape {a.shape} is not (2,)")
+        if not np.all(np.isfinite(a)):
+            raise ActionError(f"action {a.tolist()} is not finite")
+        a32 = a.astype(np.float32)
+        a0, a1 = float(a32[0]), float(a32[1])
+        obs, reward, terminated, truncated, diverged, terms, episode = self._core.step(a0, a1)
+        self._log_actions.append((a0, a1))
+        info: dict[str, Any] = {
+            f"reward_{n}": v for n, v in zip(self.reward_terms, terms, strict=True)
+        }
+        info["diverged"] = diverged
+        if episode is not None:
+            success, metrics = episode
+            info["is_success"] = success
+            info.update(zip(self.metric_names, metrics, strict=True))
+        self._remember()
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def _remember(self) -> None:
+        if self.render_mode is not None:
+            p = self._core.state()["position_m"]
+            self._trail.append((p[0], p[1], p[2]))
+
+    # ----------------------------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        """The true vehicle state after the last reset/step, SI units (keys carry the unit):
+        ``position_m`` and ``velocity_m_s`` (world frame, z up, x along the reset heading
+        frame), ``air_velocity_body_m_s`` (FLU), ``airspeed_m_s``, ``alpha_rad``,
+        ``beta_rad``, ``roll_rad`` (> 0 right wing down), ``pitch_rad`` (> 0 nose up),
+        ``heading_rad`` (> 0 nose left), ``rates_body_rad_s``, ``crank_angle_rad``,
+        ``crank_rate_rad_s``, ``frequency_hz``, ``offset_m`` (> 0 toward the right wing),
+        ``offset_command_m``, ``throttle``, ``current_a``, ``battery_power_w``, ``energy_j``,
+        ``roll_moment_nm``/``yaw_moment_nm`` (wings), ``cycle_mean`` (filtered signals) and
+        the task targets ``target_*``."""
+        return self._core.state()
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from .render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.task)
+        frame = self._renderer.draw(self._core.state(), list(self._trail))
+        if self.render_mode == "human":
+            self._renderer.show(frame)
+            return None
+        return frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "init": self._init_kwargs,
+            "rng": self._log_rng,
+            "options": self._log_options,
+            "actions": list(self._log_actions),
+        }
+
+    def __setstate__(self, st: dict[str, Any]) -> None:
+        self.__init__(**st["init"])  # type: ignore[misc]
+        rng = st["rng"]
+        if rng is None:
+            return
+        opts = st["options"]
+        if rng[0] == "seed":
+            self._core.reset(int(rng[1]), opts.get("target_heading"), opts.get("initial_heading"))
+        else:
+            self._core.set_rng_state(list(rng[0]), rng[1])
+            self._core.reset(None, opts.get("target_heading"), opts.get("initial_heading"))
+        self._log_rng, self._log_options = rng, opts
+        self._remember()
+        for a0, a1 in st["actions"]:
+            self._core.step(a0, a1)
+            self._log_actions.append((a0, a1))
+            self._remember()
