@@ -23,6 +23,7 @@
 
 pub mod actuator;
 pub mod aero;
+pub mod batch;
 pub mod body;
 pub mod controller;
 pub mod env;

@@ -1,0 +1,338 @@
+//! `BatchEnv`: N environments stepped together across a fixed pool of threads.
+//!
+//! * Each environment is an independent [`Env`] with its own random stream; the batch only
+//!   partitions the work, so env i's results are bit-identical to a single `Env` with the same
+//!   seed and actions, whatever N, the thread count or the split.
+//! * `reset(seed = s)` seeds env i with `s + i`; per-env seeds can be given explicitly; a mask
+//!   resets only some envs.
+//! * Autoreset ([`AutoresetMode`]): `SameStep` (stable-baselines3 style: a finished env is reset
+//!   within the same step, its final observation and final info are kept aside), `NextStep`
+//!   (Gymnasium's default: the step after the end resets the env and ignores its action,
+//!   returning reward 0), or `Disabled`.
+//! * Output goes into caller-provided flat row-major buffers ([`BatchOut`]); nothing is
+//!   allocated per step. Actions are validated for every env before any env moves, so a bad
+//!   action changes no state.
+
+use rayon::prelude::*;
+
+use crate::env::{Env, EnvConfig, EnvError, ResetOptions, StepOutcome, ACTION_DIM};
+use crate::task::{MAX_METRICS, MAX_TERMS};
+
+/// What happens to an environment whose episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AutoresetMode {
+    /// Reset in the same step; the final observation and info are reported separately.
+    SameStep,
+    /// Reset on the next step (that step's action is ignored; reward 0, no flags).
+    NextStep,
+    /// Never reset automatically; stepping a finished env is an error.
+    Disabled,
+}
+
+/// Flat output buffers for one batch step (row-major, env-major). Lengths: `n` for the per-env
+/// vectors, `n · obs_dim` for observations, `n · MAX_TERMS` / `n · MAX_METRICS` for terms and
+/// metrics.
+pub struct BatchOut<'a> {
+    /// Observations after the step (after an autoreset: the reset observation).
+    pub obs: &'a mut [f32],
+    /// Rewards.
+    pub rewards: &'a mut [f64],
+    /// Terminated flags.
+    pub terminated: &'a mut [bool],
+    /// Truncated flags.
+    pub truncated: &'a mut [bool],
+    /// Divergence flags.
+    pub diverged: &'a mut [bool],
+    /// Episode ended at this step (terminated or truncated).
+    pub done: &'a mut [bool],
+    /// Success flag of a finished episode.
+    pub is_success: &'a mut [bool],
+    /// Final observation of a finished episode (`SameStep` only; otherwise untouched).
+    pub final_obs: &'a mut [f32],
+    /// Reward terms.
+    pub terms: &'a mut [f64],
+    /// Metrics of a finished episode.
+    pub metrics: &'a mut [f64],
+    /// The env was reset at the start of this step (`NextStep` only).
+    pub was_reset: &'a mut [bool],
+}
+
+struct Slot {
+    env: Env,
+    /// Episode over; waiting for a (next-step or manual) reset.
+    pending_reset: bool,
+}
+
+/// N environments and a thread pool.
+pub struct BatchEnv {
+    slots: Vec<Slot>,
+    pool: rayon::ThreadPool,
+    threads: usize,
+    obs_dim: usize,
+    mode: AutoresetMode,
+    initialized: bool,
+}
+
+impl std::fmt::Debug for BatchEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BatchEnv")
+            .field("n", &self.slots.len())
+            .field("threads", &self.threads)
+            .field("mode", &self.mode)
+            .finish()
+    }
+}
+
+impl BatchEnv {
+    /// One env per configuration (all of the same task), stepped on `threads` threads
+    /// (0 = all cores).
+    pub fn new(
+        configs: Vec<EnvConfig>,
+        threads: usize,
+        mode: AutoresetMode,
+    ) -> Result<Self, EnvError> {
+        if configs.is_empty() {
+            return Err(EnvError::Config(crate::error::ConfigError::Invalid {
+                field: "num_envs".into(),
+                message: "a batch needs at least one environment".into(),
+            }));
+        }
+        let task = configs[0].task;
+        if let Some(c) = configs.iter().find(|c| c.task != task) {
+            return Err(EnvError::Config(crate::error::ConfigError::Invalid {
+                field: "task".into(),
+                message: format!(
+                    "all envs of a batch must run the same task ({:?} vs {:?})",
+                    c.task, task
+                ),
+            }));
+        }
+        let threads = if threads == 0 {
+            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        } else {
+            threads
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("aifm-batch-{i}"))
+            .build()
+            .map_err(|e| {
+                EnvError::Config(crate::error::ConfigError::Invalid {
+                    field: "num_threads".into(),
+                    message: e.to_string(),
+                })
+            })?;
+        // building envs runs the trim: do it in parallel too; identical configs share one
+        let first = Env::new(configs[0].clone())?;
+        let mut envs: Vec<Result<Env, EnvError>> = Vec::with_capacity(configs.len());
+        pool.install(|| {
+            configs
+                .into_par_iter()
+                .enumerate()
+                .map(
+                    |(i, c)| {
+                        if i > 0 && c == *first.config() {
+                            Ok(first.clone())
+                        } else {
+                            Env::new(c)
+                        }
+                    },
+                )
+                .collect_into_vec(&mut envs)
+        });
+        let mut slots = Vec::with_capacity(envs.len());
+        for e in envs {
+            slots.push(Slot { env: e?, pending_reset: true });
+        }
+        let obs_dim = slots[0].env.obs_dim();
+        Ok(Self { slots, pool, threads, obs_dim, mode, initialized: false })
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Always false (a batch has at least one env).
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// Observation length of each env.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Threads in the pool.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Autoreset mode.
+    pub fn mode(&self) -> AutoresetMode {
+        self.mode
+    }
+
+    /// Env `i`.
+    pub fn env(&self, i: usize) -> &Env {
+        &self.slots[i].env
+    }
+
+    /// Reset the envs selected by `mask` (all if None). `seeds[i]` seeds env i (None continues
+    /// its stream); `seeds` must have length N. Observations of reset envs go into `obs`
+    /// (N · obs_dim); other rows are untouched.
+    pub fn reset(
+        &mut self,
+        seeds: &[Option<u64>],
+        mask: Option<&[bool]>,
+        obs: &mut [f32],
+    ) -> Result<(), EnvError> {
+        let n = self.slots.len();
+        let d = self.obs_dim;
+        if seeds.len() != n {
+            return Err(EnvError::Action(format!(
+                "seeds has {} entries, expected {n}",
+                seeds.len()
+            )));
+        }
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(EnvError::Action(format!(
+                    "mask has {} entries, expected {n}",
+                    m.len()
+                )));
+            }
+        }
+        if obs.len() != n * d {
+            return Err(EnvError::Buffer { got: obs.len(), expected: n * d });
+        }
+        if mask.is_some() && !self.initialized {
+            return Err(EnvError::NeedsReset("the first reset() of a batch must reset every env"));
+        }
+        let opts = ResetOptions::default();
+        self.pool.install(|| {
+            self.slots.par_iter_mut().zip(obs.par_chunks_mut(d)).enumerate().try_for_each(
+                |(i, (slot, o))| {
+                    if mask.is_some_and(|m| !m[i]) {
+                        return Ok::<(), EnvError>(());
+                    }
+                    slot.env.reset(seeds[i], &opts, o)?;
+                    slot.pending_reset = false;
+                    Ok(())
+                },
+            )
+        })?;
+        self.initialized = true;
+        Ok(())
+    }
+
+    /// Check a batch of actions (N · 2) without touching any env.
+    pub fn validate_actions(&self, actions: &[f32]) -> Result<(), EnvError> {
+        let n = self.slots.len();
+        if actions.len() != n * ACTION_DIM {
+            return Err(EnvError::Action(format!(
+                "actions have {} values, expected {n} × {ACTION_DIM} = {}",
+                actions.len(),
+                n * ACTION_DIM
+            )));
+        }
+        if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(EnvError::Action(format!(
+                "action of env {} (entry {}) = {} is not finite",
+                k / ACTION_DIM,
+                k % ACTION_DIM,
+                actions[k]
+            )));
+        }
+        if self.mode == AutoresetMode::Disabled {
+            if let Some(i) = self.slots.iter().position(|s| s.pending_reset) {
+                return Err(EnvError::NeedsReset(if i == 0 {
+                    "env 0 needs a reset (autoreset is disabled or reset() was never called)"
+                } else {
+                    "an env of the batch needs a reset (autoreset is disabled or reset() was never called)"
+                }));
+            }
+        }
+        Ok(())
+    }
+
+    /// One step of every env. Validates everything first: on error no env has moved.
+    pub fn step(&mut self, actions: &[f32], out: &mut BatchOut<'_>) -> Result<(), EnvError> {
+        self.validate_actions(actions)?;
+        let n = self.slots.len();
+        let d = self.obs_dim;
+        let lens = [
+            (out.obs.len(), n * d),
+            (out.final_obs.len(), n * d),
+            (out.rewards.len(), n),
+            (out.terminated.len(), n),
+            (out.truncated.len(), n),
+            (out.diverged.len(), n),
+            (out.done.len(), n),
+            (out.is_success.len(), n),
+            (out.was_reset.len(), n),
+            (out.terms.len(), n * MAX_TERMS),
+            (out.metrics.len(), n * MAX_METRICS),
+        ];
+        if let Some(&(got, expected)) = lens.iter().find(|(g, e)| g != e) {
+            return Err(EnvError::Buffer { got, expected });
+        }
+        if !self.initialized {
+            return Err(EnvError::NeedsReset("reset() the batch before stepping it"));
+        }
+        let mode = self.mode;
+        let opts = ResetOptions::default();
+        self.pool.install(|| {
+            self.slots
+                .par_iter_mut()
+                .zip(actions.par_chunks(ACTION_DIM))
+                .zip(out.obs.par_chunks_mut(d))
+                .zip(out.final_obs.par_chunks_mut(d))
+                .zip(out.terms.par_chunks_mut(MAX_TERMS))
+                .zip(out.metrics.par_chunks_mut(MAX_METRICS))
+                .zip(out.rewards.par_iter_mut())
+                .zip(out.terminated.par_iter_mut())
+                .zip(out.truncated.par_iter_mut())
+                .zip(out.diverged.par_iter_mut())
+                .zip(out.done.par_iter_mut())
+                .zip(out.is_success.par_iter_mut())
+                .zip(out.was_reset.par_iter_mut())
+                .try_for_each(|row| {
+                    let ((((((((((((slot, a), o), fo), te), me), r), tm), tr), dv), dn), su), wr) =
+                        row;
+                    *wr = false;
+                    if slot.pending_reset {
+                        // NextStep: this step resets and ignores the action
+                        slot.env.reset(None, &opts, o)?;
+                        slot.pending_reset = false;
+                        *wr = true;
+                        *r = 0.0;
+                        (*tm, *tr, *dv, *dn, *su) = (false, false, false, false, false);
+                        te.fill(0.0);
+                        return Ok(());
+                    }
+                    let s: StepOutcome = slot.env.step(a, o)?;
+                    *r = s.reward;
+                    *tm = s.terminated;
+                    *tr = s.truncated;
+                    *dv = s.diverged;
+                    *dn = s.done();
+                    *su = s.is_success;
+                    te.copy_from_slice(&s.terms);
+                    if s.done() {
+                        me.copy_from_slice(&s.metrics);
+                        match mode {
+                            AutoresetMode::SameStep => {
+                                fo.copy_from_slice(o);
+                                slot.env.reset(None, &opts, o)?;
+                            }
+                            AutoresetMode::NextStep | AutoresetMode::Disabled => {
+                                slot.pending_reset = true;
+                            }
+                        }
+                    }
+                    Ok(())
+                })
+        })
+    }
+}
