@@ -64,7 +64,7 @@ def test_reward_is_the_sum_of_its_terms(env_id: str) -> None:
 
 
 def test_episode_end_reports_success_and_metrics(env_id: str) -> None:
-    env = gym.make(env_id, max_episode_steps=30)
+    env = gym.make(env_id, config={"max_episode_steps": 30})
     env.reset(seed=0)
     steps = 0
     for _ in range(30):

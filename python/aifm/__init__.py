@@ -57,9 +57,15 @@ class Baseline:
 
 
 def register_envs() -> None:
-    """Register the environments with Gymnasium (idempotent)."""
+    """Register the environments with Gymnasium (idempotent).
+
+    The registered ``max_episode_steps`` is the core's default time limit, so Gymnasium's
+    ``TimeLimit`` and the core truncate at the same step. To change the episode length pass it
+    to aifm (``gymnasium.make(id, config={"max_episode_steps": N})`` or
+    ``AifmEnv(max_episode_steps=N)``): ``gymnasium.make(id, max_episode_steps=N)`` is consumed by
+    Gymnasium's own wrapper, which the core cannot see (its last step would then lack
+    ``is_success``); wrap with :class:`aifm.wrappers.SyncTimeLimit` if you must use it."""
     import gymnasium
-    from gymnasium.envs.registration import WrapperSpec
 
     for task, env_id in ENV_IDS.items():
         if env_id in gymnasium.registry:
@@ -70,9 +76,7 @@ def register_envs() -> None:
             entry_point="aifm.env:AifmEnv",
             kwargs={"task": task},
             max_episode_steps=limit,
-            additional_wrappers=(
-                WrapperSpec("SyncTimeLimit", "aifm.wrappers:SyncTimeLimit", kwargs={}),
-            ),
+            vector_entry_point="aifm.vector:AifmVectorEnv",
         )
 
 

@@ -17,9 +17,11 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyType};
 
+mod batch;
+
 /// Raise the `aifm._errors` class `name` with `msg` (falls back to `Exception` if the pure
 /// Python part of the package is missing).
-fn error(py: Python<'_>, name: &'static str, msg: String) -> PyErr {
+pub(crate) fn error(py: Python<'_>, name: &'static str, msg: String) -> PyErr {
     static MODULE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
     let cls = MODULE
         .get_or_try_init(py, || py.import("aifm._errors").map(|m| m.into_any().unbind()))
@@ -31,11 +33,11 @@ fn error(py: Python<'_>, name: &'static str, msg: String) -> PyErr {
     }
 }
 
-fn config_err(py: Python<'_>, e: ConfigError) -> PyErr {
+pub(crate) fn config_err(py: Python<'_>, e: ConfigError) -> PyErr {
     error(py, "ConfigError", e.to_string())
 }
 
-fn env_err(py: Python<'_>, e: EnvError) -> PyErr {
+pub(crate) fn env_err(py: Python<'_>, e: EnvError) -> PyErr {
     match e {
         EnvError::Config(c) => config_err(py, c),
         EnvError::Trim(t) => error(py, "TrimError", t.to_string()),
@@ -45,16 +47,21 @@ fn env_err(py: Python<'_>, e: EnvError) -> PyErr {
     }
 }
 
-fn parse_task(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
+pub(crate) fn parse_task(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
     TaskKind::parse(task).ok_or_else(|| {
-        error(py, "ConfigError", format!("unknown task {task:?}: expected \"tethered\", \"cruise\" or \"heading\""))
+        error(
+            py,
+            "ConfigError",
+            format!("unknown task {task:?}: expected \"tethered\", \"cruise\" or \"heading\""),
+        )
     })
 }
 
-fn parse_json(py: Python<'_>, text: Option<&str>) -> PyResult<serde_json::Value> {
+pub(crate) fn parse_json(py: Python<'_>, text: Option<&str>) -> PyResult<serde_json::Value> {
     match text {
         None => Ok(serde_json::Value::Object(Default::default())),
-        Some(t) => serde_json::from_str(t).map_err(|e| error(py, "ConfigError", format!("invalid JSON: {e}"))),
+        Some(t) => serde_json::from_str(t)
+            .map_err(|e| error(py, "ConfigError", format!("invalid JSON: {e}"))),
     }
 }
 
@@ -64,7 +71,11 @@ struct Env {
     env: CoreEnv,
 }
 
-fn snapshot_dict<'py>(py: Python<'py>, s: &Snapshot, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn snapshot_dict<'py>(
+    py: Python<'py>,
+    s: &Snapshot,
+    env: &CoreEnv,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("time_s", s.time)?;
     d.set_item("position_m", s.position_w.to_vec())?;
@@ -216,7 +227,15 @@ impl Env {
         py: Python<'py>,
         a0: f32,
         a1: f32,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, bool, Vec<f64>, Option<(bool, Vec<f64>)>)> {
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f64,
+        bool,
+        bool,
+        bool,
+        Vec<f64>,
+        Option<(bool, Vec<f64>)>,
+    )> {
         let n = self.env.obs_dim();
         let mut obs = [0f32; MAX_OBS];
         let env = &mut self.env;
@@ -225,7 +244,15 @@ impl Env {
         let episode = out
             .done()
             .then(|| (out.is_success, out.metrics[..self.env.metric_names().len()].to_vec()));
-        Ok((PyArray1::from_slice(py, &obs[..n]), out.reward, out.terminated, out.truncated, out.diverged, terms, episode))
+        Ok((
+            PyArray1::from_slice(py, &obs[..n]),
+            out.reward,
+            out.terminated,
+            out.truncated,
+            out.diverged,
+            terms,
+            episode,
+        ))
     }
 
     /// The true vehicle state after the last reset or step (SI units; keys carry the unit).
@@ -244,7 +271,8 @@ impl Env {
         let s: [u8; 32] = seed
             .try_into()
             .map_err(|_| error(py, "AifmError", "rng seed must be 32 bytes".into()))?;
-        let p: u128 = pos.parse().map_err(|_| error(py, "AifmError", format!("bad rng position {pos:?}")))?;
+        let p: u128 =
+            pos.parse().map_err(|_| error(py, "AifmError", format!("bad rng position {pos:?}")))?;
         self.env.set_rng_state(s, p);
         Ok(())
     }
@@ -261,10 +289,20 @@ struct Baseline {
 impl Baseline {
     /// `Baseline(task, trim_throttle, control_dt, obs_dim)`.
     #[new]
-    fn new(py: Python<'_>, task: &str, trim_throttle: f64, control_dt: f64, obs_dim: usize) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        task: &str,
+        trim_throttle: f64,
+        control_dt: f64,
+        obs_dim: usize,
+    ) -> PyResult<Self> {
         let kind = parse_task(py, task)?;
         if !(trim_throttle.is_finite() && (0.0..=1.0).contains(&trim_throttle)) {
-            return Err(error(py, "ConfigError", format!("trim_throttle = {trim_throttle} must be in [0, 1]")));
+            return Err(error(
+                py,
+                "ConfigError",
+                format!("trim_throttle = {trim_throttle} must be in [0, 1]"),
+            ));
         }
         if !(control_dt.is_finite() && control_dt > 0.0) {
             return Err(error(py, "ConfigError", format!("control_dt = {control_dt} must be > 0")));
@@ -279,9 +317,14 @@ impl Baseline {
 
     /// Action (a0, a1) for an observation (float32 array of the task's layout).
     fn act(&mut self, py: Python<'_>, obs: PyReadonlyArray1<'_, f32>) -> PyResult<(f32, f32)> {
-        let o = obs.as_slice().map_err(|e| error(py, "ActionError", format!("observation: {e}")))?;
+        let o =
+            obs.as_slice().map_err(|e| error(py, "ActionError", format!("observation: {e}")))?;
         if o.len() != self.obs_dim {
-            return Err(error(py, "ActionError", format!("observation has {} entries, expected {}", o.len(), self.obs_dim)));
+            return Err(error(
+                py,
+                "ActionError",
+                format!("observation has {} entries, expected {}", o.len(), self.obs_dim),
+            ));
         }
         let mut v = [0f64; MAX_OBS];
         for (d, s) in v.iter_mut().zip(o) {
@@ -304,7 +347,8 @@ fn default_config_json(py: Python<'_>, task: &str) -> PyResult<String> {
 #[pyo3(signature = (task, config_json=None))]
 fn resolve_config_json(py: Python<'_>, task: &str, config_json: Option<&str>) -> PyResult<String> {
     let kind = parse_task(py, task)?;
-    let cfg = EnvConfig::with_overrides(kind, parse_json(py, config_json)?).map_err(|e| config_err(py, e))?;
+    let cfg = EnvConfig::with_overrides(kind, parse_json(py, config_json)?)
+        .map_err(|e| config_err(py, e))?;
     Ok(serde_json::to_string(&cfg).unwrap_or_default())
 }
 
@@ -342,7 +386,9 @@ fn tethered_study<'py>(
         None => base,
     };
     let drive = match (frequency, throttle) {
-        (Some(_), Some(_)) => return Err(error(py, "ConfigError", "give frequency or throttle, not both".into())),
+        (Some(_), Some(_)) => {
+            return Err(error(py, "ConfigError", "give frequency or throttle, not both".into()))
+        }
         (_, Some(u)) => TetheredDrive::Throttle(u),
         (Some(f), None) => TetheredDrive::Frequency(f),
         (None, None) => TetheredDrive::Frequency(4.0),
@@ -355,15 +401,23 @@ fn tethered_study<'py>(
     }
     let out = PyList::empty(py);
     for c in offsets_mm {
-        let cfg = TetheredConfig { speed, theta_a: theta_a_deg.to_radians(), drive, offset: c * 1e-3 };
+        let cfg =
+            TetheredConfig { speed, theta_a: theta_a_deg.to_radians(), drive, offset: c * 1e-3 };
         let mut bed = TetheredBed::new(&p, cfg).map_err(|e| config_err(py, e))?;
         let (means, samples) = py.detach(|| bed.run_cycles(settle, cycles));
         if samples.is_empty() {
-            return Err(error(py, "ConfigError", format!("offset {c} mm: the crank did not complete {cycles} cycles")));
+            return Err(error(
+                py,
+                "ConfigError",
+                format!("offset {c} mm: the crank did not complete {cycles} cycles"),
+            ));
         }
         let s = PyDict::new(py);
         let q0 = samples[0].q1;
-        s.set_item("crank_deg", samples.iter().map(|x| 90.0 + (x.q1 - q0).to_degrees()).collect::<Vec<_>>())?;
+        s.set_item(
+            "crank_deg",
+            samples.iter().map(|x| 90.0 + (x.q1 - q0).to_degrees()).collect::<Vec<_>>(),
+        )?;
         s.set_item("q4_deg", samples.iter().map(|x| x.q4.to_degrees()).collect::<Vec<_>>())?;
         s.set_item("q7_deg", samples.iter().map(|x| x.q7.to_degrees()).collect::<Vec<_>>())?;
         s.set_item("lift_right_n", samples.iter().map(|x| x.lift[0]).collect::<Vec<_>>())?;
@@ -391,6 +445,7 @@ fn core_version() -> &'static str {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<Baseline>()?;
+    m.add_class::<batch::BatchEnv>()?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(params_json, m)?)?;

@@ -1,0 +1,225 @@
+//! `aifm._core.BatchEnv`: the core's batch of environments. Steps run with the GIL released;
+//! results are copied out of Rust-owned buffers into fresh numpy arrays, so arrays handed to
+//! Python never change afterwards (stable-baselines3 keeps references to them).
+
+use aifm_core::batch::{AutoresetMode, BatchEnv as CoreBatch, BatchOut};
+use aifm_core::env::EnvConfig;
+use aifm_core::task::{MAX_METRICS, MAX_TERMS};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::{config_err, env_err, error, parse_json, parse_task};
+
+struct Buffers {
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    diverged: Vec<bool>,
+    done: Vec<bool>,
+    is_success: Vec<bool>,
+    was_reset: Vec<bool>,
+    terms: Vec<f64>,
+    metrics: Vec<f64>,
+}
+
+/// N environments of one task stepped together on a thread pool.
+#[pyclass(module = "aifm._core", name = "BatchEnv")]
+pub struct BatchEnv {
+    batch: CoreBatch,
+    buf: Buffers,
+    n_terms: usize,
+    n_metrics: usize,
+}
+
+fn mode_of(py: Python<'_>, s: &str) -> PyResult<AutoresetMode> {
+    match s {
+        "same_step" => Ok(AutoresetMode::SameStep),
+        "next_step" => Ok(AutoresetMode::NextStep),
+        "disabled" => Ok(AutoresetMode::Disabled),
+        _ => Err(error(
+            py,
+            "ConfigError",
+            format!("autoreset_mode {s:?}: expected \"same_step\", \"next_step\" or \"disabled\""),
+        )),
+    }
+}
+
+#[pymethods]
+impl BatchEnv {
+    /// `BatchEnv(task, num_envs, config_json=None, configs_json=None, num_threads=0,
+    /// autoreset_mode="same_step")`: one configuration for all envs (`config_json`) or one per
+    /// env (`configs_json`, a list of JSON strings); `num_threads = 0` uses every core.
+    #[new]
+    #[pyo3(signature = (task, num_envs, config_json=None, configs_json=None, num_threads=0, autoreset_mode="same_step"))]
+    fn new(
+        py: Python<'_>,
+        task: &str,
+        num_envs: usize,
+        config_json: Option<&str>,
+        configs_json: Option<Vec<String>>,
+        num_threads: usize,
+        autoreset_mode: &str,
+    ) -> PyResult<Self> {
+        let kind = parse_task(py, task)?;
+        let mode = mode_of(py, autoreset_mode)?;
+        if num_envs == 0 || num_envs > 1 << 20 {
+            return Err(error(py, "ConfigError", format!("num_envs = {num_envs} must be in 1..=1048576")));
+        }
+        if num_threads > 1024 {
+            return Err(error(py, "ConfigError", format!("num_threads = {num_threads} must be ≤ 1024")));
+        }
+        let configs: Vec<EnvConfig> = match configs_json {
+            Some(list) => {
+                if list.len() != num_envs {
+                    return Err(error(
+                        py,
+                        "ConfigError",
+                        format!("configs has {} entries, expected num_envs = {num_envs}", list.len()),
+                    ));
+                }
+                let mut v = Vec::with_capacity(num_envs);
+                for (i, t) in list.iter().enumerate() {
+                    let c = EnvConfig::with_overrides(kind, parse_json(py, Some(t))?)
+                        .map_err(|e| error(py, "ConfigError", format!("configs[{i}]: {e}")))?;
+                    v.push(c);
+                }
+                v
+            }
+            None => {
+                let c = EnvConfig::with_overrides(kind, parse_json(py, config_json)?).map_err(|e| config_err(py, e))?;
+                vec![c; num_envs]
+            }
+        };
+        let batch = py.detach(|| CoreBatch::new(configs, num_threads, mode)).map_err(|e| env_err(py, e))?;
+        let (n, d) = (batch.len(), batch.obs_dim());
+        let n_terms = batch.env(0).term_names().len();
+        let n_metrics = batch.env(0).metric_names().len();
+        Ok(Self {
+            batch,
+            buf: Buffers {
+                obs: vec![0.0; n * d],
+                final_obs: vec![0.0; n * d],
+                rewards: vec![0.0; n],
+                terminated: vec![false; n],
+                truncated: vec![false; n],
+                diverged: vec![false; n],
+                done: vec![false; n],
+                is_success: vec![false; n],
+                was_reset: vec![false; n],
+                terms: vec![0.0; n * MAX_TERMS],
+                metrics: vec![0.0; n * MAX_METRICS],
+            },
+            n_terms,
+            n_metrics,
+        })
+    }
+
+    /// Number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+
+    /// Observation length.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.batch.obs_dim()
+    }
+
+    /// Threads in the pool.
+    #[getter]
+    fn num_threads(&self) -> usize {
+        self.batch.threads()
+    }
+
+    /// Reset the envs selected by `mask` (all if None): `seeds` is a list of N ints or None.
+    /// Returns a copy of all N observation rows, shape (N, obs_dim), float32.
+    #[pyo3(signature = (seeds, mask=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Vec<Option<u64>>,
+        mask: Option<PyReadonlyArray1<'py, bool>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let m: Option<Vec<bool>> = match mask {
+            Some(a) => Some(a.as_slice().map_err(|e| error(py, "ActionError", format!("mask: {e}")))?.to_vec()),
+            None => None,
+        };
+        let (batch, obs) = (&mut self.batch, &mut self.buf.obs);
+        py.detach(|| batch.reset(&seeds, m.as_deref(), obs)).map_err(|e| env_err(py, e))?;
+        self.obs_array(py, false)
+    }
+
+    /// Step with actions of shape (N, 2), float32. Returns a dict of fresh arrays: obs,
+    /// rewards, terminated, truncated, diverged, done, is_success, was_reset, terms (N, n_terms),
+    /// and — where an episode ended — final_obs and metrics (N, n_metrics; rows of envs that did
+    /// not finish are zero).
+    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyDict>> {
+        let n = self.batch.len();
+        let shape = actions.shape().to_vec();
+        if shape != [n, 2] {
+            return Err(error(py, "ActionError", format!("actions have shape {shape:?}, expected ({n}, 2)")));
+        }
+        let a = actions.as_slice().map_err(|e| error(py, "ActionError", format!("actions: {e}")))?;
+        let b = &mut self.buf;
+        b.metrics.fill(0.0);
+        let mut out = BatchOut {
+            obs: &mut b.obs,
+            rewards: &mut b.rewards,
+            terminated: &mut b.terminated,
+            truncated: &mut b.truncated,
+            diverged: &mut b.diverged,
+            done: &mut b.done,
+            is_success: &mut b.is_success,
+            final_obs: &mut b.final_obs,
+            terms: &mut b.terms,
+            metrics: &mut b.metrics,
+            was_reset: &mut b.was_reset,
+        };
+        let batch = &mut self.batch;
+        py.detach(|| batch.step(a, &mut out)).map_err(|e| env_err(py, e))?;
+        let d = PyDict::new(py);
+        d.set_item("obs", self.obs_array(py, false)?)?;
+        d.set_item("rewards", PyArray1::from_slice(py, &self.buf.rewards))?;
+        d.set_item("terminated", PyArray1::from_slice(py, &self.buf.terminated))?;
+        d.set_item("truncated", PyArray1::from_slice(py, &self.buf.truncated))?;
+        d.set_item("diverged", PyArray1::from_slice(py, &self.buf.diverged))?;
+        d.set_item("done", PyArray1::from_slice(py, &self.buf.done))?;
+        d.set_item("is_success", PyArray1::from_slice(py, &self.buf.is_success))?;
+        d.set_item("was_reset", PyArray1::from_slice(py, &self.buf.was_reset))?;
+        d.set_item("terms", Self::rows(py, &self.buf.terms, n, MAX_TERMS, self.n_terms)?)?;
+        if self.buf.done.iter().any(|x| *x) {
+            d.set_item("final_obs", self.obs_array(py, true)?)?;
+            d.set_item("metrics", Self::rows(py, &self.buf.metrics, n, MAX_METRICS, self.n_metrics)?)?;
+        }
+        Ok(d)
+    }
+
+    /// The true state of env `i` (same dict as `Env.state()`).
+    fn state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        if i >= self.batch.len() {
+            return Err(error(py, "ConfigError", format!("env index {i} out of range 0..{}", self.batch.len())));
+        }
+        let e = self.batch.env(i);
+        crate::snapshot_dict(py, e.snapshot(), e)
+    }
+}
+
+impl BatchEnv {
+    fn obs_array<'py>(&self, py: Python<'py>, final_rows: bool) -> PyResult<Bound<'py, PyAny>> {
+        let (n, d) = (self.batch.len(), self.batch.obs_dim());
+        let src = if final_rows { &self.buf.final_obs } else { &self.buf.obs };
+        Ok(PyArray1::from_slice(py, src).reshape([n, d])?.into_any())
+    }
+
+    fn rows<'py>(py: Python<'py>, flat: &[f64], n: usize, stride: usize, width: usize) -> PyResult<Bound<'py, PyAny>> {
+        let mut v = Vec::with_capacity(n * width);
+        for i in 0..n {
+            v.extend_from_slice(&flat[i * stride..i * stride + width]);
+        }
+        Ok(PyArray1::from_vec(py, v).reshape([n, width])?.into_any())
+    }
+}

@@ -1,0 +1,177 @@
+"""stable-baselines3 ``VecEnv`` over the native Rust batch.
+
+``AifmVecEnv("AIFM/Heading-v0", n_envs=16)`` is a drop-in for ``make_vec_env(...)``: it works
+under ``VecMonitor``, ``VecNormalize``, ``EvalCallback`` and ``evaluate_policy``. Autoreset is
+SB3's: a finished env is reset within the same step and its last observation is in
+``infos[i]["terminal_observation"]``, with ``infos[i]["TimeLimit.truncated"]`` set when the
+episode ended by the time limit only. ``seed(s)`` seeds env ``i`` with ``s + i`` at the next
+``reset()``. Returned arrays are fresh copies (SB3 keeps references to them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from . import _core
+from ._errors import ConfigError
+from .env import ENV_IDS, TASKS, AifmEnv, build_overrides, to_json
+from .vector import check_actions
+
+__all__ = ["AifmVecEnv"]
+
+
+def _task_of(env: str) -> str:
+    if env in TASKS:
+        return env
+    for task, env_id in ENV_IDS.items():
+        if env in (env_id, f"aifm:{env_id}"):
+            return task
+    raise ConfigError(f"unknown environment {env!r}: expected one of {list(ENV_IDS.values())}")
+
+
+class AifmVecEnv(VecEnv):
+    """SB3 vectorised environment of ``n_envs`` aifm environments in one Rust batch.
+
+    Args:
+        env: an env id (``"AIFM/Heading-v0"``) or a task name.
+        n_envs: number of environments.
+        num_threads: worker threads (0 = all cores).
+        seed: if given, env ``i`` is seeded with ``seed + i`` at the first reset.
+        env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
+        render_mode: ``None`` or ``"rgb_array"``.
+    """
+
+    def __init__(
+        self,
+        env: str = "AIFM/Heading-v0",
+        n_envs: int = 1,
+        num_threads: int = 0,
+        seed: int | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        task = _task_of(env)
+        kwargs = dict(env_kwargs or {})
+        self._proto = AifmEnv(task, render_mode=render_mode, **kwargs)
+        over = to_json(build_overrides(**kwargs))
+        self._batch = _core.BatchEnv(task, n_envs, over, None, num_threads, "same_step")
+        self.task = task
+        self.render_mode = render_mode
+        self._actions: np.ndarray | None = None
+        self._seeds: list[int | None] = (
+            [None] * n_envs if seed is None else [seed + i for i in range(n_envs)]
+        )
+        self._terms = self._proto.reward_terms
+        self._metrics = self._proto.metric_names
+        self._renderer: Any = None
+        super().__init__(n_envs, self._proto.observation_space, self._proto.action_space)
+        self.metadata = dict(self._proto.metadata)
+        # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
+        self._seeds = [None] * n_envs if seed is None else [seed + i for i in range(n_envs)]
+
+    # ------------------------------------------------------------------- VecEnv interface
+    def reset(self) -> VecEnvObs:
+        obs = self._batch.reset(self._seeds, None)
+        self._seeds = [None] * self.num_envs
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = check_actions(actions, self.num_envs)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise ConfigError("step_wait() called without step_async()")
+        out = self._batch.step(self._actions)
+        self._actions = None
+        infos: list[dict[str, Any]] = []
+        terms = out["terms"]
+        done = out["done"]
+        for i in range(self.num_envs):
+            info: dict[str, Any] = {
+                f"reward_{n}": float(terms[i, k]) for k, n in enumerate(self._terms)
+            }
+            info["diverged"] = bool(out["diverged"][i])
+            if done[i]:
+                info["terminal_observation"] = out["final_obs"][i]
+                info["TimeLimit.truncated"] = bool(out["truncated"][i] and not out["terminated"][i])
+                info["is_success"] = bool(out["is_success"][i])
+                for k, n in enumerate(self._metrics):
+                    info[n] = float(out["metrics"][i, k])
+            infos.append(info)
+        rewards = out["rewards"].astype(np.float32)
+        return out["obs"], rewards, done.copy(), infos
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        if seed is None:
+            self._seeds = [None] * self.num_envs
+        else:
+            self._seeds = [int(seed) + i for i in range(self.num_envs)]
+        return list(self._seeds)
+
+    def close(self) -> None:
+        self._renderer = None
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        from .render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.task)
+        return [self._renderer.draw(self._batch.state(i), []) for i in range(self.num_envs)]
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        return super().render(mode=mode or "rgb_array")
+
+    # ------------------------------------------------------------- attributes and methods
+    def _indices(self, indices: VecEnvIndices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Attributes of the (identical) envs: spaces, spec, config, reward terms..."""
+        return [getattr(self._proto, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Attributes are shared by all envs of the batch; setting one sets it for all."""
+        setattr(self._proto, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        """``state`` returns each env's true state; other methods run on a prototype env."""
+        idx = self._indices(indices)
+        if method_name == "state":
+            return [self._batch.state(i) for i in idx]
+        fn = getattr(self._proto, method_name)
+        return [fn(*method_args, **method_kwargs) for _ in idx]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def state(self, i: int) -> dict[str, Any]:
+        """The true state of env ``i``."""
+        return self._batch.state(int(i))
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved configuration of the envs."""
+        return self._proto.config
