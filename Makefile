@@ -27,8 +27,8 @@ develop: venv ## build the extension (release) into the venv
 lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
-	$(VENV)/bin/ruff check python tests
-	$(VENV)/bin/ruff format --check python tests
+	$(VENV)/bin/ruff check python tests bench
+	$(VENV)/bin/ruff format --check python tests bench
 
 pytest: develop ## the Python tests
 	$(VPY) -m pytest -q tests
@@ -40,8 +40,9 @@ test: lint ## lint, every Rust test (release) and every Python test
 fmt: ## format the code
 	$(CARGO) fmt --all
 
-bench: ## criterion benchmarks of the core (figures quoted in the README)
+bench: develop ## core criterion benchmarks, then every env-stepping path in one run (README tables)
 	$(CARGO) bench -p aifm-core --bench core -- --noplot
+	$(VPY) bench/bench_envs.py --task heading
 
 demo: ## the seed paper's tethered study, written under runs/tethered/
 	$(CARGO) build --release -p aifm-core --bin aifm-sim

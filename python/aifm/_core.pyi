@@ -94,4 +94,11 @@ def tethered_study(
     settle: float = 1.5,
     params_json: str | None = None,
 ) -> list[tuple[str, dict[str, list[float]]]]: ...
+def bench_batch(
+    task: str,
+    num_envs: int,
+    num_threads: int = 0,
+    steps: int = 100,
+    config_json: str | None = None,
+) -> float: ...
 def core_version() -> str: ...

@@ -223,3 +223,53 @@ impl BatchEnv {
         Ok(PyArray1::from_vec(py, v).reshape([n, width])?.into_any())
     }
 }
+
+/// Pure-Rust batch throughput: build `num_envs` envs, reset with seed 0, then run `steps`
+/// batch steps with fixed pseudo-random actions without returning to Python. Returns
+/// env-steps per second (wall clock of the stepping loop only).
+#[pyfunction]
+#[pyo3(signature = (task, num_envs, num_threads=0, steps=100, config_json=None))]
+pub fn bench_batch(
+    py: Python<'_>,
+    task: &str,
+    num_envs: usize,
+    num_threads: usize,
+    steps: usize,
+    config_json: Option<&str>,
+) -> PyResult<f64> {
+    let kind = parse_task(py, task)?;
+    let cfg = EnvConfig::with_overrides(kind, parse_json(py, config_json)?).map_err(|e| config_err(py, e))?;
+    py.detach(|| {
+        let mut b = CoreBatch::new(vec![cfg; num_envs], num_threads, AutoresetMode::SameStep)?;
+        let (n, d) = (b.len(), b.obs_dim());
+        let mut obs = vec![0f32; n * d];
+        let mut final_obs = vec![0f32; n * d];
+        let mut rewards = vec![0f64; n];
+        let mut flags: Vec<Vec<bool>> = (0..7).map(|_| vec![false; n]).collect();
+        let mut terms = vec![0f64; n * MAX_TERMS];
+        let mut metrics = vec![0f64; n * MAX_METRICS];
+        let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
+        b.reset(&seeds, None, &mut obs)?;
+        let actions: Vec<f32> = (0..n * 2).map(|k| ((k * 37 % 17) as f32 / 8.0 - 1.0) * 0.3).collect();
+        let t0 = std::time::Instant::now();
+        for _ in 0..steps {
+            let [te, tr, dv, dn, su, wr, _] = &mut flags[..] else { unreachable!() };
+            let mut out = BatchOut {
+                obs: &mut obs,
+                rewards: &mut rewards,
+                terminated: te,
+                truncated: tr,
+                diverged: dv,
+                done: dn,
+                is_success: su,
+                final_obs: &mut final_obs,
+                terms: &mut terms,
+                metrics: &mut metrics,
+                was_reset: wr,
+            };
+            b.step(&actions, &mut out)?;
+        }
+        Ok((n * steps) as f64 / t0.elapsed().as_secs_f64())
+    })
+    .map_err(|e| env_err(py, e))
+}
