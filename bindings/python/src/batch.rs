@@ -66,10 +66,18 @@ impl BatchEnv {
         let kind = parse_task(py, task)?;
         let mode = mode_of(py, autoreset_mode)?;
         if num_envs == 0 || num_envs > 1 << 20 {
-            return Err(error(py, "ConfigError", format!("num_envs = {num_envs} must be in 1..=1048576")));
+            return Err(error(
+                py,
+                "ConfigError",
+                format!("num_envs = {num_envs} must be in 1..=1048576"),
+            ));
         }
         if num_threads > 1024 {
-            return Err(error(py, "ConfigError", format!("num_threads = {num_threads} must be ≤ 1024")));
+            return Err(error(
+                py,
+                "ConfigError",
+                format!("num_threads = {num_threads} must be ≤ 1024"),
+            ));
         }
         let configs: Vec<EnvConfig> = match configs_json {
             Some(list) => {
@@ -77,7 +85,10 @@ impl BatchEnv {
                     return Err(error(
                         py,
                         "ConfigError",
-                        format!("configs has {} entries, expected num_envs = {num_envs}", list.len()),
+                        format!(
+                            "configs has {} entries, expected num_envs = {num_envs}",
+                            list.len()
+                        ),
                     ));
                 }
                 let mut v = Vec::with_capacity(num_envs);
@@ -89,11 +100,13 @@ impl BatchEnv {
                 v
             }
             None => {
-                let c = EnvConfig::with_overrides(kind, parse_json(py, config_json)?).map_err(|e| config_err(py, e))?;
+                let c = EnvConfig::with_overrides(kind, parse_json(py, config_json)?)
+                    .map_err(|e| config_err(py, e))?;
                 vec![c; num_envs]
             }
         };
-        let batch = py.detach(|| CoreBatch::new(configs, num_threads, mode)).map_err(|e| env_err(py, e))?;
+        let batch =
+            py.detach(|| CoreBatch::new(configs, num_threads, mode)).map_err(|e| env_err(py, e))?;
         let (n, d) = (batch.len(), batch.obs_dim());
         let n_terms = batch.env(0).term_names().len();
         let n_metrics = batch.env(0).metric_names().len();
@@ -145,7 +158,9 @@ impl BatchEnv {
         mask: Option<PyReadonlyArray1<'py, bool>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let m: Option<Vec<bool>> = match mask {
-            Some(a) => Some(a.as_slice().map_err(|e| error(py, "ActionError", format!("mask: {e}")))?.to_vec()),
+            Some(a) => Some(
+                a.as_slice().map_err(|e| error(py, "ActionError", format!("mask: {e}")))?.to_vec(),
+            ),
             None => None,
         };
         let (batch, obs) = (&mut self.batch, &mut self.buf.obs);
@@ -157,13 +172,22 @@ impl BatchEnv {
     /// rewards, terminated, truncated, diverged, done, is_success, was_reset, terms (N, n_terms),
     /// and — where an episode ended — final_obs and metrics (N, n_metrics; rows of envs that did
     /// not finish are zero).
-    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyDict>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let n = self.batch.len();
         let shape = actions.shape().to_vec();
         if shape != [n, 2] {
-            return Err(error(py, "ActionError", format!("actions have shape {shape:?}, expected ({n}, 2)")));
+            return Err(error(
+                py,
+                "ActionError",
+                format!("actions have shape {shape:?}, expected ({n}, 2)"),
+            ));
         }
-        let a = actions.as_slice().map_err(|e| error(py, "ActionError", format!("actions: {e}")))?;
+        let a =
+            actions.as_slice().map_err(|e| error(py, "ActionError", format!("actions: {e}")))?;
         let b = &mut self.buf;
         b.metrics.fill(0.0);
         let mut out = BatchOut {
@@ -193,7 +217,10 @@ impl BatchEnv {
         d.set_item("terms", Self::rows(py, &self.buf.terms, n, MAX_TERMS, self.n_terms)?)?;
         if self.buf.done.iter().any(|x| *x) {
             d.set_item("final_obs", self.obs_array(py, true)?)?;
-            d.set_item("metrics", Self::rows(py, &self.buf.metrics, n, MAX_METRICS, self.n_metrics)?)?;
+            d.set_item(
+                "metrics",
+                Self::rows(py, &self.buf.metrics, n, MAX_METRICS, self.n_metrics)?,
+            )?;
         }
         Ok(d)
     }
@@ -201,7 +228,11 @@ impl BatchEnv {
     /// The true state of env `i` (same dict as `Env.state()`).
     fn state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
         if i >= self.batch.len() {
-            return Err(error(py, "ConfigError", format!("env index {i} out of range 0..{}", self.batch.len())));
+            return Err(error(
+                py,
+                "ConfigError",
+                format!("env index {i} out of range 0..{}", self.batch.len()),
+            ));
         }
         let e = self.batch.env(i);
         crate::snapshot_dict(py, e.snapshot(), e)
@@ -215,7 +246,13 @@ impl BatchEnv {
         Ok(PyArray1::from_slice(py, src).reshape([n, d])?.into_any())
     }
 
-    fn rows<'py>(py: Python<'py>, flat: &[f64], n: usize, stride: usize, width: usize) -> PyResult<Bound<'py, PyAny>> {
+    fn rows<'py>(
+        py: Python<'py>,
+        flat: &[f64],
+        n: usize,
+        stride: usize,
+        width: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let mut v = Vec::with_capacity(n * width);
         for i in 0..n {
             v.extend_from_slice(&flat[i * stride..i * stride + width]);
@@ -238,7 +275,8 @@ pub fn bench_batch(
     config_json: Option<&str>,
 ) -> PyResult<f64> {
     let kind = parse_task(py, task)?;
-    let cfg = EnvConfig::with_overrides(kind, parse_json(py, config_json)?).map_err(|e| config_err(py, e))?;
+    let cfg = EnvConfig::with_overrides(kind, parse_json(py, config_json)?)
+        .map_err(|e| config_err(py, e))?;
     py.detach(|| {
         let mut b = CoreBatch::new(vec![cfg; num_envs], num_threads, AutoresetMode::SameStep)?;
         let (n, d) = (b.len(), b.obs_dim());
@@ -250,7 +288,8 @@ pub fn bench_batch(
         let mut metrics = vec![0f64; n * MAX_METRICS];
         let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
         b.reset(&seeds, None, &mut obs)?;
-        let actions: Vec<f32> = (0..n * 2).map(|k| ((k * 37 % 17) as f32 / 8.0 - 1.0) * 0.3).collect();
+        let actions: Vec<f32> =
+            (0..n * 2).map(|k| ((k * 37 % 17) as f32 / 8.0 - 1.0) * 0.3).collect();
         let t0 = std::time::Instant::now();
         for _ in 0..steps {
             let [te, tr, dv, dn, su, wr, _] = &mut flags[..] else { unreachable!() };
