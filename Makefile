@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --upgrade pip
 	$(VPY) -m pip install -q "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
-	    "gymnasium>=1.0" "stable-baselines3>=2.3"
+	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7"
 	touch $@
 
 venv: $(VENV)/.installed ## create the project venv with every Python dependency

@@ -146,6 +146,16 @@ impl EnvConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.params.validate()?;
         self.substeps()?;
+        if self.task != TaskKind::Tethered && self.params.numerics.dt > 1.0 / 150.0 + 1e-12 {
+            // RK4 loses the body's roll subsidence (≈ −280 1/s) above ~7 ms: at 10 ms it turns
+            // into a spurious unstable mode (docs/flight_modes.md)
+            return Err(ConfigError::OutOfRange {
+                field: "params.numerics.dt".into(),
+                value: self.params.numerics.dt,
+                lo: 1e-6,
+                hi: 1.0 / 150.0,
+            });
+        }
         if self.max_episode_steps == 0 || self.max_episode_steps > 10_000_000 {
             return Err(ConfigError::OutOfRange {
                 field: "max_episode_steps".into(),

@@ -30,6 +30,7 @@ pub mod env;
 pub mod error;
 pub mod fastmath;
 pub mod flapping;
+pub mod floquet;
 pub mod integrator;
 pub mod kinematics;
 pub mod mechanism;

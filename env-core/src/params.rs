@@ -530,9 +530,10 @@ impl Params {
         let mut p = Self::paper();
         p.wing.root_dihedral = 15.0f64.to_radians();
         p.tail = Tail::default();
-        // the coupled body adds fast modes (roll subsidence ≈ −120 1/s) and flap-rate bobbing:
-        // 5 ms matches 1 ms to 0.1° of heading after a 9 s turn; 10 ms is off by 3° at 2 s
-        // (`tests/free_flight.rs`)
+        // the coupled body adds fast modes (roll subsidence ≈ −280 1/s) and flap-rate bobbing:
+        // 5 ms matches 1 ms to 0.006° of heading 5 s into a turn; at 10 ms RK4 turns the roll
+        // subsidence into a spurious unstable mode (28° off) (`tests/free_flight.rs`,
+        // docs/flight_modes.md)
         p.numerics.dt = 0.005;
         p
     }

@@ -68,11 +68,17 @@ pub struct Trim {
     pub state: [f64; NX],
 }
 
-struct CycleResult {
-    end: [f64; NX],
-    period: f64,
-    pitch_mean: f64,
-    power: f64,
+/// One crank cycle flown from the section q1 = 90° back to it ([`one_cycle`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleResult {
+    /// State at the next section crossing (Hermite-interpolated inside the last step).
+    pub end: [f64; NX],
+    /// Time to return to the section [s].
+    pub period: f64,
+    /// Cycle-mean pitch [rad].
+    pub pitch_mean: f64,
+    /// Mean battery power over the cycle [W].
+    pub power: f64,
 }
 
 /// State on the section from the reduced longitudinal vector.
@@ -108,8 +114,11 @@ fn hermite(p0: f64, m0: f64, p1: f64, m1: f64, h: f64, s: f64) -> f64 {
         + (s3 - s2) * h * m1
 }
 
-/// Fly one crank cycle from the section back to it.
-fn one_cycle(v: &Vehicle, x0: &[f64; NX], u: &Controls, dt: f64) -> Option<CycleResult> {
+/// Fly one crank cycle from the section back to it (no wind, controls held, RK4 steps of
+/// `dt`); the crossing of q1 = 90° + 360° is located by cubic Hermite interpolation, so the
+/// result is smooth in `x0`. `x0[IQ1]` must be 90° (the section). `None` if the state turns
+/// non-finite or the crank takes longer than 2 s.
+pub fn one_cycle(v: &Vehicle, x0: &[f64; NX], u: &Controls, dt: f64) -> Option<CycleResult> {
     let zero = Vector3::zeros();
     let mut x = *x0;
     let (mut d0, _) = v.derivative(&x, u, &zero);

@@ -1,0 +1,483 @@
+//! Free flight of the trimmed vehicle: trim against the prototype, hands-off hold, turns from
+//! the gearbox offset, the physics step, the motor energy balance, the paper preset's spiral
+//! divergence and the Floquet modes (`research/flight_dynamics.md` §2–§4,
+//! `notes/free_flight_spec.md` §3).
+//!
+//! Every test prints its numbers (`cargo test --release --test free_flight -- --nocapture`).
+
+use aifm_core::body::BodyState;
+use aifm_core::floquet::{self, FloquetOptions, ModeKind, ReducedState};
+use aifm_core::params::Params;
+use aifm_core::trim::{trim, Trim};
+use aifm_core::vehicle::{Controls, Vehicle, IENERGY, NX};
+use nalgebra::{DVector, Vector3};
+
+/// Trim at 5 m/s and set the trimmed tail incidence.
+fn trimmed(mut p: Params) -> (Params, Trim, Vehicle) {
+    let tr = trim(&p, Some(5.0)).expect("trim converges at 5 m/s");
+    p.tail.horizontal.incidence = tr.tail_incidence;
+    let v = Vehicle::new(&p).expect("valid parameters");
+    (p, tr, v)
+}
+
+/// One sample of a flight record.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    t: f64,
+    pos: Vector3<f64>,
+    speed: f64,
+    roll: f64,
+    /// Unwrapped heading [rad].
+    heading: f64,
+    /// u·V_oc·i [W] at the sample.
+    power: f64,
+    energy: f64,
+}
+
+/// A flight record with one sample per physics step (including t = 0).
+struct Record {
+    s: Vec<Sample>,
+    diverged: bool,
+}
+
+impl Record {
+    /// The last sample at or before `t`.
+    fn at(&self, t: f64) -> &Sample {
+        let i = self.s.partition_point(|s| s.t <= t + 1e-9);
+        &self.s[i.max(1) - 1]
+    }
+    /// Mean of `f` over the samples in (t − window, t].
+    fn mean(&self, t: f64, window: f64, f: impl Fn(&Sample) -> f64) -> f64 {
+        let v: Vec<f64> =
+            self.s.iter().filter(|s| s.t > t - window + 1e-9 && s.t <= t + 1e-9).map(f).collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+fn sample(
+    v: &Vehicle,
+    x: &[f64; NX],
+    u: &Controls,
+    t: f64,
+    prev_heading: Option<f64>,
+    vbat: f64,
+) -> Sample {
+    let mut a = [0.0; 13];
+    a.copy_from_slice(&x[..13]);
+    let b = BodyState::from_array(&a);
+    let (roll, _, psi) = b.euler();
+    let heading = match prev_heading {
+        Some(h) => h + wrap(psi - h),
+        None => psi,
+    };
+    let (_, d, _, _) = v.evaluate(x, u, &Vector3::zeros());
+    Sample {
+        t,
+        pos: b.pos_w,
+        speed: b.vel_w.norm(),
+        roll,
+        heading,
+        power: u.throttle * vbat * d.motor.current,
+        energy: x[IENERGY],
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// Fly `x0` for `duration` s at the physics step of `p`, controls from `u(t)` (held over a
+/// step), no wind. Stops early if the state turns non-finite or absurd.
+fn fly(
+    p: &Params,
+    v: &Vehicle,
+    x0: &[f64; NX],
+    duration: f64,
+    u: impl Fn(f64) -> Controls,
+) -> Record {
+    let dt = p.numerics.dt;
+    let vbat = p.motor.battery_voltage;
+    let n = (duration / dt).round() as usize;
+    let mut x = *x0;
+    let mut s = Vec::with_capacity(n + 1);
+    s.push(sample(v, &x, &u(0.0), 0.0, None, vbat));
+    let mut diverged = false;
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let c = u(t);
+        v.step(&mut x, &c, &Vector3::zeros(), dt);
+        let speed2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5];
+        if !x.iter().all(|e| e.is_finite()) || speed2 > 2500.0 {
+            diverged = true;
+            break;
+        }
+        let h = s.last().map(|q: &Sample| q.heading);
+        s.push(sample(v, &x, &u(t + dt), t + dt, h, vbat));
+    }
+    Record { s, diverged }
+}
+
+fn hold(throttle: f64, c_mm: f64) -> impl Fn(f64) -> Controls {
+    move |_| Controls { throttle, offset_cmd: c_mm * 1e-3 }
+}
+
+#[test]
+fn trim_converges_and_matches_the_prototype() {
+    // free-flight design (spec §3.1: 0.6340, −7.970°, 4.785 Hz, 5.54°) at the default 5 ms step
+    let t0 = std::time::Instant::now();
+    let (_, tr, _) = trimmed(Params::free_flight());
+    println!(
+        "free flight: throttle {:.4} i_t {:.3}° f {:.4} Hz mean pitch {:.3}° section pitch {:.3}° V {:.4} P {:.4} W residual {:.1e} ({:?})",
+        tr.throttle,
+        tr.tail_incidence.to_degrees(),
+        tr.frequency,
+        tr.pitch_mean.to_degrees(),
+        tr.pitch_section.to_degrees(),
+        tr.airspeed,
+        tr.power,
+        tr.residual,
+        t0.elapsed()
+    );
+    assert!(tr.residual < 1e-7, "residual {}", tr.residual);
+    assert!((tr.airspeed - 5.0).abs() < 1e-6);
+    assert!((tr.throttle - 0.634).abs() < 0.01, "throttle {}", tr.throttle);
+    assert!((tr.tail_incidence.to_degrees() + 7.97).abs() < 0.2, "i_t {}", tr.tail_incidence);
+    assert!((tr.frequency - 4.785).abs() < 0.05, "f {}", tr.frequency);
+    assert!((tr.pitch_mean.to_degrees() - 5.54).abs() < 0.3, "pitch {}", tr.pitch_mean);
+    // section pitch: prototype 8.903° (spec §3.1, X0); battery power 0.337 W
+    assert!((tr.pitch_section.to_degrees() - 8.903).abs() < 0.5, "{}", tr.pitch_section);
+    assert!((tr.power - 0.337).abs() < 0.01, "power {}", tr.power);
+
+    // paper preset (spec §3.1: 0.6027, −4.222°, 4.545 Hz, 4.65°), at 5 ms (see the
+    // physics-step test: its own 10 ms default is too coarse for free flight)
+    let mut p = Params::paper();
+    p.numerics.dt = 0.005;
+    let (_, tr, _) = trimmed(p);
+    println!(
+        "paper: throttle {:.4} i_t {:.3}° f {:.4} Hz mean pitch {:.3}° P {:.4} W",
+        tr.throttle,
+        tr.tail_incidence.to_degrees(),
+        tr.frequency,
+        tr.pitch_mean.to_degrees(),
+        tr.power
+    );
+    assert!((tr.throttle - 0.6027).abs() < 0.01, "throttle {}", tr.throttle);
+    assert!((tr.tail_incidence.to_degrees() + 4.222).abs() < 0.2, "i_t {}", tr.tail_incidence);
+    assert!((tr.frequency - 4.545).abs() < 0.05, "f {}", tr.frequency);
+    assert!((tr.pitch_mean.to_degrees() - 4.65).abs() < 0.3, "pitch {}", tr.pitch_mean);
+}
+
+/// Largest |altitude|, the cycle-mean airspeed band, the lateral drift and the heading change
+/// of the hands-off trimmed vehicle over 10 s.
+fn hands_off(p: Params) -> (f64, f64, f64, f64, f64) {
+    let (p, tr, v) = trimmed(p);
+    let r = fly(&p, &v, &tr.state, 10.0, hold(tr.throttle, 0.0));
+    assert!(!r.diverged);
+    let period = 1.0 / tr.frequency;
+    let max_dz = r.s.iter().map(|s| s.pos.z.abs()).fold(0.0, f64::max);
+    let mut dv = 0.0f64;
+    let mut t = period;
+    while t <= 10.0 {
+        dv = dv.max((r.mean(t, period, |s| s.speed) - 5.0).abs());
+        t += 0.05;
+    }
+    let end = r.at(10.0);
+    let max_roll = r.s.iter().map(|s| s.roll.abs()).fold(0.0, f64::max);
+    (max_dz, dv, end.pos.y, end.heading.to_degrees(), max_roll.to_degrees())
+}
+
+#[test]
+fn untouched_trimmed_vehicle_holds_altitude_speed_and_heading() {
+    let (dz, dv, y, psi, roll) = hands_off(Params::free_flight());
+    println!(
+        "hands-off 10 s: max |Δz| {dz:.4} m, max |cycle-mean V − 5| {dv:.4} m/s, lateral drift {y:+.4} m, heading change {psi:+.4}°, max |roll| {roll:.4}°"
+    );
+    assert!(dz < 0.1, "altitude {dz}");
+    assert!(dv < 0.1, "airspeed {dv}");
+    // measured: y ≈ −0.11 m (0.13° of track over 50 m), ψ ≈ −0.2°: the rotor/crank reaction
+    // torque about x (zero mean, but it rolls the body at the flap rate) is a small asymmetry
+    assert!(y.abs() < 0.3, "lateral drift {y}");
+    assert!(psi.abs() < 0.5, "heading change {psi}");
+    assert!(roll < 0.2, "roll {roll}");
+
+    // without the mechanism's inertial reaction the vehicle is an exact mirror image: no drift
+    let mut p = Params::free_flight();
+    p.body.inertial_reaction = false;
+    let (dz0, dv0, y0, psi0, roll0) = hands_off(p);
+    println!(
+        "without the inertial reaction: max |Δz| {dz0:.4} m, max |V̄ − 5| {dv0:.4} m/s, drift {y0:+.2e} m, heading {psi0:+.2e}°, max |roll| {roll0:.2e}°"
+    );
+    assert!(dz0 < 0.1 && dv0 < 0.1);
+    assert!(y0.abs() < 1e-9, "drift without reaction {y0}");
+    assert!(psi0.abs() < 1e-9, "heading without reaction {psi0}");
+}
+
+/// Fly the trimmed vehicle with c held at `c_mm` from t = 0 (servo-limited) at trim throttle.
+fn c_hold(p: &Params, tr: &Trim, v: &Vehicle, c_mm: f64, duration: f64) -> Record {
+    let r = fly(p, v, &tr.state, duration, hold(tr.throttle, c_mm));
+    assert!(!r.diverged, "c = {c_mm} diverged");
+    r
+}
+
+#[test]
+fn offset_steps_turn_the_vehicle_with_mirror_symmetry() {
+    let (p, tr, v) = trimmed(Params::free_flight());
+    let period = 1.0 / tr.frequency;
+    let plus = c_hold(&p, &tr, &v, 2.5, 10.0);
+    let minus = c_hold(&p, &tr, &v, -2.5, 10.0);
+    for t in [2.0, 5.0] {
+        let (hp, hm) = (plus.at(t).heading.to_degrees(), minus.at(t).heading.to_degrees());
+        let bp = plus.mean(t, period, |s| s.roll).to_degrees();
+        let bm = minus.mean(t, period, |s| s.roll).to_degrees();
+        println!(
+            "t = {t} s: c = +2.5 mm ψ {hp:+.2}° φ̄ {bp:+.2}°   c = −2.5 mm ψ {hm:+.2}° φ̄ {bm:+.2}°   mirror error {:.3} %",
+            100.0 * (hp + hm).abs() / hp.abs()
+        );
+        // c > 0 turns LEFT (heading increasing) with the left wing down (bank < 0)
+        assert!(hp > 10.0, "heading {hp} at {t}");
+        assert!(bp < -5.0, "bank {bp} at {t}");
+        assert!(hm < -10.0 && bm > 5.0);
+        assert!((hp + hm).abs() < 0.03 * hp.abs(), "mirror heading {hp} {hm}");
+        assert!((bp + bm).abs() < 0.05 * bp.abs(), "mirror bank {bp} {bm}");
+    }
+    // the heading keeps increasing (a steady turn, not a transient)
+    let mut last = 0.0;
+    for k in 1..=10 {
+        let h = plus.at(k as f64).heading;
+        assert!(h > last, "heading not increasing at {k} s");
+        last = h;
+    }
+    // steady turn rates after settling (t = 8–10 s), against flight_dynamics.md §4.3
+    // (22.5 °/s at 1 mm, 50 °/s at 2.5 mm; spec §3.5: 22.9 / 51) and their bank (−11.4°, −25.2°)
+    let one = c_hold(&p, &tr, &v, 1.0, 10.0);
+    let five = c_hold(&p, &tr, &v, 5.0, 10.0);
+    for (c, r, rate_ref, bank_ref) in
+        [(1.0, &one, 22.5, -11.4), (2.5, &plus, 50.0, -25.2), (5.0, &five, 67.0, -34.0)]
+    {
+        let rate = (r.at(10.0).heading - r.at(8.0).heading).to_degrees() / 2.0;
+        let bank = r.mean(10.0, 2.0, |s| s.roll).to_degrees();
+        let speed = r.mean(10.0, 2.0, |s| s.speed);
+        let sink = (r.at(10.0).pos.z - r.at(8.0).pos.z) / 2.0;
+        let coordinated = -(speed * rate.to_radians() / 9.81).atan().to_degrees();
+        println!(
+            "c = {c} mm held: heading rate {rate:.1} °/s (FD {rate_ref}), bank {bank:.1}° (FD {bank_ref}; coordinated {coordinated:.1}°), V {speed:.2} m/s, climb {sink:+.3} m/s, Δz(10 s) {:+.2} m",
+            r.at(10.0).pos.z
+        );
+        assert!((rate - rate_ref).abs() < 0.2 * rate_ref, "turn rate {rate} vs {rate_ref}");
+        assert!((bank - bank_ref).abs() < 0.2 * bank_ref.abs(), "bank {bank} vs {bank_ref}");
+        // a coordinated turn: bank ≈ −atan(V ψ̇ / g)
+        assert!((bank - coordinated).abs() < 2.0, "bank {bank} vs coordinated {coordinated}");
+    }
+}
+
+/// Heading [deg] and altitude [m] at 5 s after a +2.5 mm offset step at physics step `dt`
+/// (`None` if the run diverged).
+fn step_response(dt: f64) -> (Option<(f64, f64)>, Trim) {
+    let mut p = Params::free_flight();
+    p.numerics.dt = dt;
+    let (p, tr, v) = trimmed(p);
+    let r = fly(&p, &v, &tr.state, 5.0, hold(tr.throttle, 2.5));
+    let end = r.at(5.0);
+    let ok = !r.diverged && (end.t - 5.0).abs() < 1e-9;
+    (ok.then(|| (end.heading.to_degrees(), end.pos.z)), tr)
+}
+
+#[test]
+fn physics_step_convergence_picks_five_milliseconds() {
+    let default_dt = Params::free_flight().numerics.dt;
+    assert_eq!(default_dt, 0.005);
+    let (reference, _) = step_response(0.001);
+    let (h_ref, z_ref) = reference.expect("1 ms run");
+    println!("dt = 1 ms: ψ(5 s) {h_ref:.3}°, z(5 s) {z_ref:+.4} m");
+    let mut within = Vec::new();
+    for dt in [0.0025, 0.005, 0.02 / 3.0, 0.01] {
+        let (r, tr) = step_response(dt);
+        match r {
+            Some((h, z)) => {
+                let ok = (h - h_ref).abs() < 0.5 && (z - z_ref).abs() < 0.02;
+                println!(
+                    "dt = {:.2} ms: trim throttle {:.4} f {:.4} Hz; ψ(5 s) {h:.3}° (Δ {:+.3}°), z(5 s) {z:+.4} m (Δ {:+.4} m) → {}",
+                    dt * 1e3,
+                    tr.throttle,
+                    tr.frequency,
+                    h - h_ref,
+                    z - z_ref,
+                    if ok { "within" } else { "NOT within" }
+                );
+                within.push((dt, ok));
+            }
+            None => {
+                println!(
+                    "dt = {:.2} ms: trim throttle {:.4} f {:.4} Hz; the run DIVERGED",
+                    dt * 1e3,
+                    tr.throttle,
+                    tr.frequency
+                );
+                within.push((dt, false));
+            }
+        }
+    }
+    // 20/3 ms (3 substeps per 20 ms control step) is printed for information only
+    within.retain(|(dt, _)| (dt * 1e4).round() as i64 % 25 == 0);
+    assert_eq!(within, vec![(0.0025, true), (0.005, true), (0.01, false)]);
+    // why 10 ms fails: the roll subsidence (≈ −284 1/s) leaves RK4's stability interval
+    // (|λ dt| < 2.785), so the discrete roll mode grows
+    let mut p = Params::free_flight();
+    p.numerics.dt = 0.01;
+    let (p, tr, _) = trimmed(p);
+    let fa = floquet::floquet(&p, &tr, &FloquetOptions::default()).unwrap();
+    let roll = fa.mode(ModeKind::RollSubsidence).unwrap();
+    println!(
+        "dt = 10 ms: discrete roll mode {:+.2} 1/s (μ = {:.2} per cycle)",
+        roll.re,
+        roll.multiplier.norm()
+    );
+    assert!(roll.re > 0.0, "roll mode at 10 ms {}", roll.re);
+}
+
+#[test]
+fn motor_energy_balance_in_free_flight() {
+    // a climbing left turn (throttle +0.1, c = +2.5 mm held): the battery-energy state is the
+    // RK4 integral of u·V·i; compare with Simpson's rule on the per-step samples of u·V_oc·i
+    let (p, tr, v) = trimmed(Params::free_flight());
+    let r = fly(&p, &v, &tr.state, 2.0, hold(tr.throttle + 0.1, 2.5));
+    assert!(!r.diverged);
+    let n = r.s.len() - 1;
+    assert_eq!(n % 2, 0);
+    let dt = p.numerics.dt;
+    let mut e_int = r.s[0].power + r.s[n].power;
+    for i in 1..n {
+        e_int += if i % 2 == 1 { 4.0 } else { 2.0 } * r.s[i].power;
+    }
+    e_int *= dt / 3.0;
+    let e_state = r.s[n].energy;
+    println!(
+        "energy over 2 s: state {e_state:.6} J, Simpson ∫u·V·i dt {e_int:.6} J (rel. diff {:.2e}); mean power {:.4} W (trim {:.4} W)",
+        (e_state - e_int) / e_int,
+        e_state / 2.0,
+        tr.power
+    );
+    assert!(((e_state - e_int) / e_int).abs() < 1e-4, "{e_state} vs {e_int}");
+    // more throttle draws more power than the trim
+    assert!(e_state / 2.0 > 1.2 * tr.power);
+    // one trimmed cycle: state energy / period = the trim's mean battery power
+    let one = fly(&p, &v, &tr.state, 1.0 / tr.frequency, hold(tr.throttle, 0.0));
+    let e = one.s.last().unwrap().energy;
+    println!("one trimmed cycle: {:.4} W (trim {:.4} W)", e * tr.frequency, tr.power);
+    assert!((e * tr.frequency - tr.power).abs() < 0.02 * tr.power);
+}
+
+#[test]
+fn paper_preset_spirals_and_free_flight_design_recovers() {
+    // a 1° right-wing-down bank on the section, hands off
+    let bank0 = 1f64.to_radians();
+    let run = |mut p: Params| {
+        p.numerics.dt = 0.005;
+        let (p, tr, v) = trimmed(p);
+        let st = floquet::reduced_states(&FloquetOptions::default());
+        let mut z = floquet::reduce(&tr.state, &st);
+        let i = st.iter().position(|s| *s == ReducedState::Roll).unwrap();
+        z[i] += bank0;
+        let x0 = floquet::expand(&tr.state, &DVector::from(z), &st);
+        let r = fly(&p, &v, &x0, 6.0, hold(tr.throttle, 0.0));
+        (r, 1.0 / tr.frequency, p, tr)
+    };
+    let (paper, period, pp, ptr) = run(Params::paper());
+    let (ff, ffperiod, _, _) = run(Params::free_flight());
+    println!("t [s] | paper φ̄ [°] ψ [°] z [m] V [m/s] | free-flight φ̄ [°] ψ [°]");
+    for t in [1.0, 2.0, 3.0, 4.0, 5.0, 6.0] {
+        let a = paper.at(t);
+        println!(
+            "{t:.0} | {:+.2} {:+.2} {:+.3} {:.2} | {:+.3} {:+.3}",
+            paper.mean(t, period, |s| s.roll).to_degrees(),
+            a.heading.to_degrees(),
+            a.pos.z,
+            paper.mean(t, period, |s| s.speed),
+            ff.mean(t, ffperiod, |s| s.roll).to_degrees(),
+            ff.at(t).heading.to_degrees()
+        );
+    }
+    assert!(!paper.diverged && !ff.diverged);
+    let b = |r: &Record, per: f64, t: f64| r.mean(t, per, |s| s.roll);
+    // paper: the bank grows, to the right, and the vehicle turns right ever faster
+    let (b2, b6) = (b(&paper, period, 2.0), b(&paper, period, 6.0));
+    let growth = (b6 / b2).ln() / 4.0;
+    let fa = floquet::floquet(&pp, &ptr, &FloquetOptions::default()).unwrap();
+    let spiral = fa.mode(ModeKind::Spiral).unwrap().re;
+    println!("paper: bank growth rate 2–6 s {growth:.3} 1/s, Floquet spiral {spiral:.3} 1/s");
+    assert!(b2 > 0.0 && b6 > 3.0 * b2, "bank {b2} → {b6}");
+    assert!((growth - spiral).abs() < 0.1, "growth {growth} vs spiral {spiral}");
+    let psi = |t: f64| paper.at(t).heading;
+    assert!(psi(6.0) < psi(4.0) && psi(4.0) - psi(6.0) > psi(2.0) - psi(4.0), "heading");
+    // the free-flight design rolls back towards level
+    let (f1, f6) = (b(&ff, ffperiod, 1.0), b(&ff, ffperiod, 6.0));
+    assert!(f6.abs() < 0.3 * f1.abs(), "free-flight bank {f1} → {f6}");
+}
+
+#[test]
+fn floquet_modes_match_the_prototype() {
+    let t0 = std::time::Instant::now();
+    let (p, tr, fa) =
+        floquet::analyse(&Params::free_flight(), 5.0, &FloquetOptions::default()).unwrap();
+    println!(
+        "free flight (dt {} ms, T {:.4} s):\n{}",
+        p.numerics.dt * 1e3,
+        fa.orbit.period,
+        fa.markdown_table()
+    );
+    let m = |k: ModeKind| fa.mode(k).unwrap_or_else(|| panic!("no {k:?}"));
+    // spec §3.8 item 3: spiral −0.40 ± 0.05, DR −5.0 ± 0.5 and 11.2 ± 0.5, phugoid −0.26 ± 0.05
+    // and 2.94 ± 0.15
+    assert!((m(ModeKind::Spiral).re + 0.40).abs() < 0.05);
+    let dr = m(ModeKind::DutchRoll);
+    assert!((dr.re + 5.0).abs() < 0.5 && (dr.im - 11.2).abs() < 0.5);
+    let ph = m(ModeKind::Phugoid);
+    assert!((ph.re + 0.26).abs() < 0.05 && (ph.im - 2.94).abs() < 0.15);
+    // heave / downwash lag −8.79 (FD §3.2)
+    assert!((m(ModeKind::Heave).re + 8.79).abs() < 0.3);
+    // short period: mean Re of its two exponents ≈ −23.2 (FD: −23.2 ± 2.3i, aliased)
+    let sp: Vec<f64> =
+        fa.modes.iter().filter(|x| x.kind == ModeKind::ShortPeriod).map(|x| x.re).collect();
+    let sp_mean = sp.iter().sum::<f64>() / sp.len() as f64;
+    assert!((sp_mean + 23.2).abs() < 2.0, "short period {sp:?}");
+    // fast modes from the Lyapunov exponents: roll ≈ −250 (RK4 at 5 ms; −284 at 1 ms), crank
+    let roll = m(ModeKind::RollSubsidence);
+    assert!(!roll.resolved && roll.re < -200.0, "roll {}", roll.re);
+    assert!(m(ModeKind::Crank).re < -50.0);
+    // all modes stable on the free-flight design, the orbit is a fixed point, and the
+    // lateral/longitudinal coupling of the (slightly asymmetric) orbit is small
+    assert!(fa.max_growth_rate() < 0.0);
+    assert!(fa.orbit.residual < 1e-10, "{}", fa.orbit.residual);
+    assert!(fa.coupling < 0.05, "coupling {}", fa.coupling);
+    assert!(tr.residual < 1e-7);
+
+    // paper preset at 5 ms: spiral +0.43 ± 0.05, DR −6.05 ± 12.99i, phugoid −0.28 ± 2.24i
+    let mut pp = Params::paper();
+    pp.numerics.dt = 0.005;
+    let (_, _, fp) = floquet::analyse(&pp, 5.0, &FloquetOptions::default()).unwrap();
+    println!("paper (dt 5 ms, T {:.4} s):\n{}", fp.orbit.period, fp.markdown_table());
+    let mp = |k: ModeKind| fp.mode(k).unwrap_or_else(|| panic!("no {k:?}"));
+    assert!((mp(ModeKind::Spiral).re - 0.43).abs() < 0.05);
+    let dr = mp(ModeKind::DutchRoll);
+    assert!((dr.re + 6.05).abs() < 0.5 && (dr.im - 12.99).abs() < 0.5);
+    let ph = mp(ModeKind::Phugoid);
+    assert!((ph.re + 0.28).abs() < 0.05 && (ph.im - 2.24).abs() < 0.15);
+    let sp = mp(ModeKind::ShortPeriod);
+    assert!((sp.re + 23.6).abs() < 1.0 && sp.pair);
+
+    // with heading and altitude included, two neutral exponents appear and nothing else moves
+    let opts =
+        FloquetOptions { include_heading: true, include_altitude: true, ..Default::default() };
+    let fn_ = floquet::floquet(&p, &tr, &opts).unwrap();
+    let neutral: Vec<f64> = fn_
+        .modes
+        .iter()
+        .filter(|x| x.kind == ModeKind::Neutral)
+        .map(|x| x.re.hypot(x.im))
+        .collect();
+    assert_eq!(neutral.len(), 2);
+    assert!(neutral.iter().all(|x| *x < 1e-6), "{neutral:?}");
+    let s2 = fn_.mode(ModeKind::Spiral).unwrap().re;
+    assert!((s2 - m(ModeKind::Spiral).re).abs() < 1e-4, "{s2}");
+    println!("Floquet test took {:?}", t0.elapsed());
+}
