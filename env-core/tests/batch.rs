@@ -43,6 +43,9 @@ impl Buffers {
     }
 }
 
+/// Per-step observation rows and rewards.
+type Rows = Vec<(Vec<f32>, Vec<f64>)>;
+
 fn action(i: usize, t: usize) -> [f32; 2] {
     // deterministic pseudo-random actions per (env, step)
     let h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -53,13 +56,7 @@ fn action(i: usize, t: usize) -> [f32; 2] {
 }
 
 /// Run single envs by hand with the same autoreset logic; return per-step (obs, reward) rows.
-fn singles(
-    cfg: &EnvConfig,
-    n: usize,
-    seed: u64,
-    steps: usize,
-    mode: AutoresetMode,
-) -> Vec<(Vec<f32>, Vec<f64>)> {
+fn singles(cfg: &EnvConfig, n: usize, seed: u64, steps: usize, mode: AutoresetMode) -> Rows {
     let proto = Env::new(cfg.clone()).unwrap();
     let d = proto.obs_dim();
     let mut envs: Vec<Env> = (0..n).map(|_| proto.clone()).collect();
@@ -100,7 +97,7 @@ fn batched(
     seed: u64,
     steps: usize,
     mode: AutoresetMode,
-) -> (Vec<(Vec<f32>, Vec<f64>)>, usize) {
+) -> (Rows, usize) {
     let mut b = BatchEnv::new(vec![cfg.clone(); n], threads, mode).unwrap();
     let d = b.obs_dim();
     let mut buf = Buffers::new(n, d);
