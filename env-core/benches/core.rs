@@ -1,11 +1,13 @@
-//! Criterion benchmarks of the physics core: one strip, one wing, one 20 ms control step of the
-//! motor-driven tethered bed and one flapping cycle, at the default (converged) fidelity.
+//! Criterion benchmarks of the physics core: one strip, one wing, the linkage, the drive, one
+//! 20 ms control step of the motor-driven tethered bed and one flapping cycle, the tail, and the
+//! free-flight derivative and control step, at the default (converged) fidelity.
 #![allow(missing_docs)]
 
 use std::hint::black_box;
 
 use aifm_core::aero::{CrankMotion, Side, StripInflow, WingModel};
-use aifm_core::aero::{SectionModel, SectionMotion, StripGeometry};
+use aifm_core::aero::{SectionModel, SectionMotion, StripGeometry, TailModel};
+use aifm_core::flapping::{Drive, FlappingModel};
 use aifm_core::kinematics::LinkageGeometry;
 use aifm_core::params::Params;
 use aifm_core::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
@@ -39,6 +41,10 @@ fn strip(c: &mut Criterion) {
     c.bench_function("strip (one DeLaurier section)", |b| {
         b.iter(|| m.loads(black_box(&g), black_box(&s)))
     });
+    let k = m.strip_consts(&g);
+    c.bench_function("strip kernel (precomputed strip constants)", |b| {
+        b.iter(|| m.loads_with(black_box(&k), black_box(&s)))
+    });
 }
 
 fn wing(c: &mut Criterion) {
@@ -61,6 +67,52 @@ fn wing(c: &mut Criterion) {
                 lift_dir: frame.normal,
                 pitch_rate: 0.0,
             })
+        })
+    });
+    c.bench_function("kinematics pair (both halves, q1 to q4''')", |b| {
+        b.iter(|| geom.pair(black_box(q1.cos()), black_box(q1.sin()), black_box(2e-3)))
+    });
+}
+
+fn drive(c: &mut Criterion) {
+    let p = Params::paper();
+    let m = FlappingModel::new(&p);
+    let (st, ct) = 4f64.to_radians().sin_cos();
+    let inflow =
+        |_: Side, _: usize, _: &Vector3<f64>, f: &aifm_core::aero::WingFrame| StripInflow {
+            u: 5.0,
+            theta_a: 4f64.to_radians(),
+            cos_theta_a: ct,
+            sin_theta_a: st,
+            thrust_dir: Vector3::x(),
+            lift_dir: f.normal,
+            pitch_rate: 0.0,
+        };
+    let g = [0.0, -9.81];
+    c.bench_function("drive evaluate (full outputs, uniform inflow)", |b| {
+        b.iter(|| {
+            m.evaluate(
+                black_box(2.0),
+                black_box(25.0),
+                black_box(2e-3),
+                Drive::Throttle(0.5424),
+                g,
+                Vector3::zeros(),
+                inflow,
+            )
+        })
+    });
+    c.bench_function("drive crank equation only (uniform inflow)", |b| {
+        b.iter(|| {
+            m.crank(
+                black_box(2.0),
+                black_box(25.0),
+                black_box(2e-3),
+                Drive::Throttle(0.5424),
+                g,
+                Vector3::zeros(),
+                inflow,
+            )
         })
     });
 }
@@ -97,6 +149,13 @@ fn free_flight(c: &mut Criterion) {
     let mut p = Params::free_flight();
     let tr = aifm_core::trim::trim(&p, Some(5.0)).unwrap();
     p.tail.horizontal.incidence = tr.tail_incidence;
+    let tail = TailModel::new(&p.tail, &p.body, p.aero.rho, p.aero.cd_cf);
+    let (v_b, w_b) = (Vector3::new(5.0, 0.1, -0.3), Vector3::new(0.1, 0.2, -0.1));
+    c.bench_function("tail and body drag", |b| {
+        b.iter(|| {
+            tail.loads(black_box(&v_b), black_box(&w_b), &Vector3::zeros(), 0.02, &Vector3::zeros())
+        })
+    });
     let v = aifm_core::vehicle::Vehicle::new(&p).unwrap();
     let mut x = tr.state;
     let u = aifm_core::vehicle::Controls { throttle: tr.throttle, offset_cmd: 1e-3 };
@@ -115,5 +174,5 @@ fn free_flight(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, strip, wing, control_step, free_flight);
+criterion_group!(benches, strip, wing, drive, control_step, free_flight);
 criterion_main!(benches);

@@ -7,11 +7,11 @@
 //! bits everywhere, and they are accurate to a few ulp on the ranges used (each function's
 //! test checks it against `std` over its range):
 //!
-//! * [`sin_cos`]: Taylor polynomials after reduction by multiples of π/2 (Cody–Waite, three
-//!   parts), |error| < 4e-16 for |x| < 1e5 (std beyond);
-//! * [`atan2`]: reduction to |t| ≤ tan(π/12) and an odd series, |error| < 5e-16;
+//! * [`sin_cos`]: fdlibm's minimax kernels after reduction by multiples of π/2 (Cody–Waite,
+//!   three parts), |error| < 4e-16 for |x| < 1e5 (std beyond);
+//! * [`atan2`]: reduction to |t| ≤ tan(π/12) and a degree-17 odd polynomial, |error| < 5e-16;
 //! * [`ln`]: exponent split and an atanh series in s = (m − 1)/(m + 1), relative error < 3e-16;
-//! * [`exp`]: reduction by multiples of ln 2 and a Taylor polynomial, relative error < 3e-16.
+//! * [`exp`]: reduction by multiples of ln 2 and a degree-11 polynomial, relative error < 4e-16.
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_6, LN_2, PI};
 
@@ -23,36 +23,41 @@ const PI_2_C: f64 = 2.022_266_248_795_950_6e-21;
 
 /// Round to nearest (ties away from zero not guaranteed) for |x| < 2^51 without a libm call:
 /// adding and subtracting 1.5·2^52 rounds to an integer in the FPU's round-to-nearest mode.
-#[inline]
-fn round(x: f64) -> f64 {
+#[inline(always)]
+fn round<T: Lane>(x: T) -> T {
     const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
-    (x + MAGIC) - MAGIC
+    (x + T::splat(MAGIC)) - T::splat(MAGIC)
 }
 
-#[inline]
-fn sin_cos_reduced(r: f64) -> (f64, f64) {
-    // |r| ≤ π/4: Taylor to r^17 / r^18 (truncation < 1e-17)
-    let r2 = r * r;
-    let s = r
-        * (1.0
-            + r2 * (-1.0 / 6.0
-                + r2 * (1.0 / 120.0
-                    + r2 * (-1.0 / 5040.0
-                        + r2 * (1.0 / 362_880.0
-                            + r2 * (-1.0 / 39_916_800.0
-                                + r2 * (1.0 / 6_227_020_800.0
-                                    + r2 * (-1.0 / 1_307_674_368_000.0
-                                        + r2 * (1.0 / 355_687_428_096_000.0)))))))));
-    let c = 1.0
-        + r2 * (-0.5
-            + r2 * (1.0 / 24.0
-                + r2 * (-1.0 / 720.0
-                    + r2 * (1.0 / 40_320.0
-                        + r2 * (-1.0 / 3_628_800.0
-                            + r2 * (1.0 / 479_001_600.0
-                                + r2 * (-1.0 / 87_178_291_200.0
-                                    + r2 * (1.0 / 20_922_789_888_000.0
-                                        + r2 * (-1.0 / 6_402_373_705_728_000.0)))))))));
+/// (sin r, cos r) for |r| ≤ π/4.
+///
+/// Minimax polynomials of degree 13 (sine) and 14 (cosine) with the coefficients of fdlibm's
+/// `__kernel_sin` / `__kernel_cos` (|truncation| < 2^-58), evaluated in a split (Estrin-like)
+/// order so the dependency chain is short; the cosine forms 1 − r²/2 with its rounding error
+/// carried (as FreeBSD's `k_cos.c`), so both stay within about one ulp.
+#[inline(always)]
+fn sin_cos_reduced<T: Lane>(r: T) -> (T, T) {
+    const S1: f64 = -1.666_666_666_666_663_243_48e-1;
+    const S2: f64 = 8.333_333_333_322_489_461_24e-3;
+    const S3: f64 = -1.984_126_982_985_794_931_34e-4;
+    const S4: f64 = 2.755_731_370_707_006_767_89e-6;
+    const S5: f64 = -2.505_076_025_340_686_341_95e-8;
+    const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+    const C1: f64 = 4.166_666_666_666_660_190_37e-2;
+    const C2: f64 = -1.388_888_888_887_410_957_49e-3;
+    const C3: f64 = 2.480_158_728_947_672_941_78e-5;
+    const C4: f64 = -2.755_731_435_139_066_330_35e-7;
+    const C5: f64 = 2.087_572_321_298_174_827_90e-9;
+    const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+    let k = T::splat;
+    let z = r * r;
+    let w = z * z;
+    let sr = k(S2) + z * (k(S3) + z * k(S4)) + z * w * (k(S5) + z * k(S6));
+    let s = r + (z * r) * (k(S1) + z * sr);
+    let cr = z * (k(C1) + z * (k(C2) + z * k(C3))) + w * w * (k(C4) + z * (k(C5) + z * k(C6)));
+    let hz = k(0.5) * z;
+    let one_minus = k(1.0) - hz;
+    let c = one_minus + (((k(1.0) - one_minus) - hz) + z * cr);
     (s, c)
 }
 
@@ -62,6 +67,12 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.abs() <= std::f64::consts::FRAC_PI_4 {
         return sin_cos_reduced(x);
     }
+    sin_cos_far(x)
+}
+
+/// [`sin_cos`] for |x| > π/4.
+#[inline]
+fn sin_cos_far(x: f64) -> (f64, f64) {
     if !x.is_finite() || x.abs() > 1e5 {
         return x.sin_cos();
     }
@@ -76,33 +87,32 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
-#[inline]
-fn atan_reduced(t: f64) -> f64 {
-    // |t| ≤ tan(π/12) ≈ 0.268: odd series to t^25 (truncation < 3e-17)
-    const C: [f64; 13] = [
-        1.0 / 25.0,
-        -1.0 / 23.0,
-        1.0 / 21.0,
-        -1.0 / 19.0,
-        1.0 / 17.0,
-        -1.0 / 15.0,
-        1.0 / 13.0,
-        -1.0 / 11.0,
-        1.0 / 9.0,
-        -1.0 / 7.0,
-        1.0 / 5.0,
-        -1.0 / 3.0,
-        1.0,
-    ];
-    let t2 = t * t;
-    let mut acc = C[0];
-    for c in &C[1..] {
-        acc = acc * t2 + c;
-    }
-    t * acc
+/// atan(t) for |t| ≤ tan(π/12) ≈ 0.268: t (1 + z q(z)), z = t², with a degree-7 polynomial q
+/// from Chebyshev interpolation (|truncation| < 1e-17), evaluated in Estrin order.
+#[inline(always)]
+fn atan_reduced<T: Lane>(t: T) -> T {
+    const A1: f64 = -0.333_333_333_333_298_8;
+    const A2: f64 = 0.199_999_999_987_140_44;
+    const A3: f64 = -0.142_857_141_011_126_37;
+    const A4: f64 = 0.111_110_978_044_861_84;
+    const A5: f64 = -0.090_903_683_657_601_28;
+    const A6: f64 = 0.076_793_230_488_841_93;
+    const A7: f64 = -0.064_828_027_107_193_4;
+    const A8: f64 = 0.044_375_920_079_045_915;
+    let k = T::splat;
+    let z = t * t;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let q = (k(A1) + k(A2) * z)
+        + z2 * (k(A3) + k(A4) * z)
+        + z4 * ((k(A5) + k(A6) * z) + z2 * (k(A7) + k(A8) * z));
+    t + (t * z) * q
 }
 
 /// Arctangent of y/x in (−π, π], like `f64::atan2` (atan2(0, 0) = 0).
+///
+/// Reduction: a = atan(min/max) ∈ [0, π/4]; above tan(π/12) it uses
+/// atan(t) = π/6 + atan((√3 t − 1)/(t + √3)), formed from the two magnitudes with one division.
 #[inline]
 pub fn atan2(y: f64, x: f64) -> f64 {
     if !(x.is_finite() && y.is_finite()) {
@@ -112,27 +122,31 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     if ax == 0.0 && ay == 0.0 {
         return y.atan2(x);
     }
-    // a = atan(min/max) ∈ [0, π/4]
-    let (num, den, swap) = if ay > ax { (ax, ay, true) } else { (ay, ax, false) };
-    let t = num / den;
+    atan2_kernel(y, x)
+}
+
+/// [`atan2`] for finite (y, x) not both zero, in lane arithmetic (branches as selects).
+#[inline(always)]
+fn atan2_kernel<T: Lane>(y: T, x: T) -> T {
+    const TINY: f64 = 5.421_010_862_427_522e-20; // 2^-64, exact
     const TAN_PI_12: f64 = 0.267_949_192_431_122_7;
     const SQRT3: f64 = 1.732_050_807_568_877_2;
-    let mut a = if t > TAN_PI_12 {
-        FRAC_PI_6 + atan_reduced((t * SQRT3 - 1.0) / (t + SQRT3))
-    } else {
-        atan_reduced(t)
-    };
-    if swap {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    if y < 0.0 {
-        -a
-    } else {
-        a
-    }
+    let k = T::splat;
+    let (ax, ay) = (x.abs(), y.abs());
+    // a = atan(num/den) ∈ [0, π/4]
+    let swap = ay.gt(ax);
+    let (num, den) = (T::select(swap, ax, ay), T::select(swap, ay, ax));
+    // keep √3·num + den finite (the ratio is unchanged up to underflow of num)
+    let big = den.gt(k(1e300));
+    let (num, den) = (T::select(big, num * k(TINY), num), T::select(big, den * k(TINY), den));
+    // above tan(π/12): atan(t) = π/6 + atan((√3 t − 1)/(t + √3)), one division either way
+    let far = num.gt(k(TAN_PI_12) * den);
+    let t = T::select(far, num * k(SQRT3) - den, num) / T::select(far, num + den * k(SQRT3), den);
+    let p = atan_reduced(t);
+    let a = T::select(far, k(FRAC_PI_6) + p, p);
+    let a = T::select(swap, k(FRAC_PI_2) - a, a);
+    let a = T::select(k(0.0).gt(x), k(PI) - a, a);
+    T::select(k(0.0).gt(y), -a, a)
 }
 
 /// Natural logarithm for finite x > 0 (NaN for x ≤ 0 or NaN; x = +∞ gives +∞).
@@ -177,34 +191,289 @@ pub fn exp(x: f64) -> f64 {
     if !x.is_finite() || x.abs() > 700.0 {
         return x.exp();
     }
+    exp_kernel(x)
+}
+
+/// [`exp`] for finite |x| ≤ 700, in lane arithmetic.
+#[inline(always)]
+fn exp_kernel<T: Lane>(x: T) -> T {
     const LN2_HI: f64 = 0.693_147_180_369_123_8;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    let k = round(x * std::f64::consts::LOG2_E);
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    // |r| ≤ 0.347: Taylor to r^14 (truncation < 3e-18), coefficients 1/n!
-    const C: [f64; 15] = [
-        1.0 / 87_178_291_200.0,
-        1.0 / 6_227_020_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 39_916_800.0,
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
+    let c = T::splat;
+    let k = round(x * c(std::f64::consts::LOG2_E));
+    let r = (x - k * c(LN2_HI)) - k * c(LN2_LO);
+    // |r| ≤ 0.347: e^r = 1 + r P(r), P of degree 10 from Chebyshev interpolation of the
+    // degree-11 polynomial (|truncation| < 2e-17), evaluated in Estrin order
+    const D: [f64; 11] = [
         1.0,
-        1.0,
+        0.500_000_000_000_001_9,
+        0.166_666_666_666_666_8,
+        0.041_666_666_666_487_95,
+        0.008_333_333_333_319_589,
+        0.001_388_888_895_235_286_3,
+        0.000_198_412_698_900_764_03,
+        2.480_148_544_156_131_3e-5,
+        2.755_724_088_722_987e-6,
+        2.763_265_472_252_779e-7,
+        2.511_004_920_481_865_8e-8,
     ];
-    let mut er = C[0];
-    for c in &C[1..] {
-        er = er * r + c;
-    }
-    let scale = f64::from_bits(((k as i64 + 1023) as u64) << 52);
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let p = (c(D[0]) + c(D[1]) * r)
+        + r2 * (c(D[2]) + c(D[3]) * r)
+        + r4 * ((c(D[4]) + c(D[5]) * r) + r2 * (c(D[6]) + c(D[7]) * r))
+        + r8 * ((c(D[8]) + c(D[9]) * r) + r2 * c(D[10]));
+    let er = c(1.0) + r * p;
+    let scale = k.map(|k| f64::from_bits(((k as i64 + 1023) as u64) << 52));
     er * scale
+}
+
+/// The arithmetic of the hot loops, generic over one `f64` or two `f64` lanes ([`F2`]: the right
+/// and left halves of the mechanism, or the two wings, computed together with packed SIMD
+/// operations). Every lane operation is the IEEE operation of `f64` on that lane, and the
+/// branches of the scalar code become per-lane selects, so each lane gives the same bits as the
+/// scalar code.
+pub(crate) trait Lane:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    /// Per-lane booleans.
+    type Mask: Copy;
+    /// Number of lanes.
+    const N: usize;
+    /// All lanes `x`.
+    fn splat(x: f64) -> Self;
+    /// Lane `i`.
+    fn get(self, i: usize) -> f64;
+    /// Lane-wise `f`.
+    fn map(self, f: impl Fn(f64) -> f64) -> Self;
+    /// Lane `i` set to `f(i)`.
+    fn map_index(self, f: impl Fn(usize) -> f64) -> Self;
+    /// Lane-wise square root.
+    fn sqrt(self) -> Self;
+    /// Lane-wise `f64::max(self, 0)`.
+    fn max0(self) -> Self;
+    /// Lane-wise |x|.
+    fn abs(self) -> Self;
+    /// Lane-wise `f64::clamp(self, 0, 1)`.
+    fn clamp01(self) -> Self;
+    /// Lane-wise ≥.
+    fn ge(self, o: Self) -> Self::Mask;
+    /// Lane-wise >.
+    fn gt(self, o: Self) -> Self::Mask;
+    /// Lane-wise ≤.
+    fn le(self, o: Self) -> Self::Mask;
+    /// Lane-wise `if m { a } else { b }`.
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// Every lane true.
+    fn all(m: Self::Mask) -> bool;
+    /// Some lane true.
+    fn any(m: Self::Mask) -> bool;
+    /// Lane-wise [`sin_cos`].
+    fn sin_cos(self) -> (Self, Self);
+    /// Lane-wise [`atan2`]`(self, x)`.
+    fn atan2(self, x: Self) -> Self;
+    /// Lane-wise [`exp`].
+    fn exp(self) -> Self;
+}
+
+impl Lane for f64 {
+    type Mask = bool;
+    const N: usize = 1;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn get(self, _: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        f(self)
+    }
+    #[inline(always)]
+    fn map_index(self, f: impl Fn(usize) -> f64) -> Self {
+        f(0)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn max0(self) -> Self {
+        self.max(0.0)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline(always)]
+    fn clamp01(self) -> Self {
+        self.clamp(0.0, 1.0)
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> bool {
+        self >= o
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> bool {
+        self > o
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> bool {
+        self <= o
+    }
+    #[inline(always)]
+    fn select(m: bool, a: Self, b: Self) -> Self {
+        if m {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    fn all(m: bool) -> bool {
+        m
+    }
+    #[inline(always)]
+    fn any(m: bool) -> bool {
+        m
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        sin_cos(self)
+    }
+    #[inline(always)]
+    fn atan2(self, x: Self) -> Self {
+        atan2(self, x)
+    }
+    #[inline(always)]
+    fn exp(self) -> Self {
+        exp(self)
+    }
+}
+
+/// Two `f64` lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct F2(pub [f64; 2]);
+
+macro_rules! lane_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl std::ops::$tr for F2 {
+            type Output = F2;
+            #[inline(always)]
+            fn $f(self, o: F2) -> F2 {
+                F2([self.0[0] $op o.0[0], self.0[1] $op o.0[1]])
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+lane_op!(Div, div, /);
+
+impl std::ops::Neg for F2 {
+    type Output = F2;
+    #[inline(always)]
+    fn neg(self) -> F2 {
+        F2([-self.0[0], -self.0[1]])
+    }
+}
+
+impl Lane for F2 {
+    type Mask = [bool; 2];
+    const N: usize = 2;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        F2([x, x])
+    }
+    #[inline(always)]
+    fn get(self, i: usize) -> f64 {
+        self.0[i]
+    }
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        F2([f(self.0[0]), f(self.0[1])])
+    }
+    #[inline(always)]
+    fn map_index(self, f: impl Fn(usize) -> f64) -> Self {
+        F2([f(0), f(1)])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F2([self.0[0].sqrt(), self.0[1].sqrt()])
+    }
+    #[inline(always)]
+    fn max0(self) -> Self {
+        F2([self.0[0].max(0.0), self.0[1].max(0.0)])
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F2([self.0[0].abs(), self.0[1].abs()])
+    }
+    #[inline(always)]
+    fn clamp01(self) -> Self {
+        F2([self.0[0].clamp(0.0, 1.0), self.0[1].clamp(0.0, 1.0)])
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> [bool; 2] {
+        [self.0[0] >= o.0[0], self.0[1] >= o.0[1]]
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> [bool; 2] {
+        [self.0[0] > o.0[0], self.0[1] > o.0[1]]
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> [bool; 2] {
+        [self.0[0] <= o.0[0], self.0[1] <= o.0[1]]
+    }
+    #[inline(always)]
+    fn select(m: [bool; 2], a: Self, b: Self) -> Self {
+        F2([if m[0] { a.0[0] } else { b.0[0] }, if m[1] { a.0[1] } else { b.0[1] }])
+    }
+    #[inline(always)]
+    fn all(m: [bool; 2]) -> bool {
+        m[0] & m[1]
+    }
+    #[inline(always)]
+    fn any(m: [bool; 2]) -> bool {
+        m[0] | m[1]
+    }
+    #[inline(always)]
+    fn sin_cos(self) -> (Self, Self) {
+        let q = std::f64::consts::FRAC_PI_4;
+        if self.0[0].abs() <= q && self.0[1].abs() <= q {
+            sin_cos_reduced(self)
+        } else {
+            let (a, b) = (sin_cos(self.0[0]), sin_cos(self.0[1]));
+            (F2([a.0, b.0]), F2([a.1, b.1]))
+        }
+    }
+    #[inline(always)]
+    fn atan2(self, x: Self) -> Self {
+        let ok = |y: f64, x: f64| x.is_finite() && y.is_finite() && (x != 0.0 || y != 0.0);
+        if ok(self.0[0], x.0[0]) && ok(self.0[1], x.0[1]) {
+            atan2_kernel(self, x)
+        } else {
+            F2([atan2(self.0[0], x.0[0]), atan2(self.0[1], x.0[1])])
+        }
+    }
+    #[inline(always)]
+    fn exp(self) -> Self {
+        let ok = |x: f64| x.is_finite() && x.abs() <= 700.0;
+        if ok(self.0[0]) && ok(self.0[1]) {
+            exp_kernel(self)
+        } else {
+            F2([exp(self.0[0]), exp(self.0[1])])
+        }
+    }
 }
 
 #[cfg(test)]

@@ -19,6 +19,7 @@
 
 use nalgebra::Vector3;
 
+use crate::aero::wing::PairFlows;
 use crate::aero::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel};
 use crate::kinematics::{LinkageGeometry, PairKinematics, V2};
 use crate::mechanism::{CrankInertia, Mechanism};
@@ -72,6 +73,56 @@ impl FlapOutput {
     }
 }
 
+/// The crank-equation part of [`FlapOutput`]: what an integrator of the crank state needs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CrankOutput {
+    /// Crank acceleration q̈1 [rad/s²].
+    pub crank_acc: f64,
+    /// Torque applied to the crank by the motor (or the prescribed drive) [N m].
+    pub crank_torque: f64,
+    /// Motor operating point (zero current for a prescribed speed).
+    pub motor: MotorOutput,
+}
+
+/// Source of the freestream of strip `i` on both wings (right, left) at once, given the strip's
+/// positions and the wing frames, with 1/U.
+pub(crate) trait FlapInflow {
+    /// Freestream and 1/U of strip `i` on each wing.
+    fn flows(
+        &mut self,
+        i: usize,
+        pos: [Vector3<f64>; 2],
+        frames: [&WingFrame; 2],
+    ) -> [(StripInflow, f64); 2];
+}
+
+/// The public per-side inflow closure as [`FlapInflow`].
+struct PerSide<F>(F);
+
+impl<F: FnMut(Side, usize, &Vector3<f64>, &WingFrame) -> StripInflow> FlapInflow for PerSide<F> {
+    #[inline(always)]
+    fn flows(
+        &mut self,
+        i: usize,
+        p: [Vector3<f64>; 2],
+        f: [&WingFrame; 2],
+    ) -> [(StripInflow, f64); 2] {
+        let r = (self.0)(Side::Right, i, &p[0], f[0]);
+        let l = (self.0)(Side::Left, i, &p[1], f[1]);
+        [(r, 1.0 / r.u), (l, 1.0 / l.u)]
+    }
+}
+
+/// A [`FlapInflow`] bound to the two wing frames.
+struct WithFrames<'a, 'b, P>(&'a mut P, [&'b WingFrame; 2]);
+
+impl<P: FlapInflow> PairFlows for WithFrames<'_, '_, P> {
+    #[inline(always)]
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> [(StripInflow, f64); 2] {
+        self.0.flows(i, pos, self.1)
+    }
+}
+
 /// Precomputed flapping drive.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlappingModel {
@@ -99,6 +150,7 @@ impl FlappingModel {
     /// Evaluate at crank angle `q1` [rad], rate `q1_rate` [rad/s], gearbox offset `c` [m].
     /// `gravity_yz` is gravity in the mechanism plane [m/s²]; `inflow(side, i, position,
     /// frame)` returns strip `i`'s local freestream.
+    #[inline]
     pub fn evaluate<F>(
         &self,
         q1: f64,
@@ -107,11 +159,62 @@ impl FlappingModel {
         drive: Drive,
         gravity_yz: V2,
         hinge_centre: Vector3<f64>,
-        mut inflow: F,
+        inflow: F,
     ) -> FlapOutput
     where
         F: FnMut(Side, usize, &Vector3<f64>, &WingFrame) -> StripInflow,
     {
+        self.evaluate_with::<true, _>(
+            q1,
+            q1_rate,
+            c,
+            drive,
+            gravity_yz,
+            hinge_centre,
+            &mut PerSide(inflow),
+        )
+    }
+
+    /// Only the crank equation of [`Self::evaluate`]: q̈1, the crank torque and the motor
+    /// operating point, bit-identical to those of `evaluate` with the same arguments, without
+    /// the wing forces and moments.
+    #[inline]
+    pub fn crank(
+        &self,
+        q1: f64,
+        q1_rate: f64,
+        c: f64,
+        drive: Drive,
+        gravity_yz: V2,
+        hinge_centre: Vector3<f64>,
+        inflow: impl FnMut(Side, usize, &Vector3<f64>, &WingFrame) -> StripInflow,
+    ) -> CrankOutput {
+        let o = self.evaluate_with::<false, _>(
+            q1,
+            q1_rate,
+            c,
+            drive,
+            gravity_yz,
+            hinge_centre,
+            &mut PerSide(inflow),
+        );
+        CrankOutput { crank_acc: o.crank_acc, crank_torque: o.crank_torque, motor: o.motor }
+    }
+
+    /// [`Self::evaluate`] with an inflow that gives strip `i` of both wings at once (positions and
+    /// frames right, left) and also returns 1/U; `FULL = false` fills only the crank equation
+    /// (wing loads hold their hinge terms alone).
+    #[inline(always)]
+    pub(crate) fn evaluate_with<const FULL: bool, F: FlapInflow>(
+        &self,
+        q1: f64,
+        q1_rate: f64,
+        c: f64,
+        drive: Drive,
+        gravity_yz: V2,
+        hinge_centre: Vector3<f64>,
+        inflow: &mut F,
+    ) -> FlapOutput {
         let (sin_q1, cos_q1) = crate::fastmath::sin_cos(q1);
         let kin = self.geometry.pair(cos_q1, sin_q1, c);
         let inertia = self.mechanism.inertia(&kin, gravity_yz);
@@ -119,11 +222,13 @@ impl FlappingModel {
         let (rm, lm) = (kin.right_wing(), kin.left_wing());
         let right_frame = self.wing.frame(Side::Right, &rm, hinge_centre);
         let left_frame = self.wing.frame(Side::Left, &lm, hinge_centre);
-        let r0 = self
-            .wing
-            .loads(&right_frame, &rm, &crank, |i, p| inflow(Side::Right, i, p, &right_frame));
-        let l0 =
-            self.wing.loads(&left_frame, &lm, &crank, |i, p| inflow(Side::Left, i, p, &left_frame));
+        let frames = [&right_frame, &left_frame];
+        let [r0, l0] = self.wing.integrate_pair::<FULL, _>(
+            frames,
+            [&rm, &lm],
+            &crank,
+            &mut WithFrames(inflow, frames),
+        );
         let q0 = r0.hinge * rm.d[0] + l0.hinge * lm.d[0];
         let added_inertia = -(r0.hinge_qdd * rm.d[0] + l0.hinge_qdd * lm.d[0]);
         let rest = 0.5 * inertia.dj * q1_rate * q1_rate + inertia.dv;

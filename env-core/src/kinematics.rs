@@ -10,8 +10,9 @@
 //! Units: metres and radians; `'` is d/dq1 (geometric derivatives; multiply by q̇1 for rates).
 //!
 //! Method: positions are trig-free (vector algebra from cos q1, sin q1; one square root per
-//! loop). Derivatives of order n = 1, 2, 3 come from differentiating the loop equations n
-//! times; each order is a 2×2 linear solve with the same matrix:
+//! loop: B from the two circle conditions |B − A| = l2, |B − C| = l3, and the length of D→E).
+//! Derivatives of order n = 1, 2, 3 come from differentiating the loop equations n times; each
+//! order is a 2×2 linear solve with the same matrix:
 //!
 //! * four-bar `A(q1) + l2 e(a) = C + l3 e(b)` (a = coupler angle θ2, b = rocker angle q3);
 //! * swinging block `E − C + l4 e(b) = s e(β)` (s = slider length |DE|, β = q4),
@@ -20,32 +21,81 @@
 //!
 //! Left half: with the mirror gearbox, the left half is the mirror image (Y → −Y) of the right
 //! half computed at the offset −c; with a single crank pin it is the mirror of the right half at
-//! crank angle π − q1 and offset −c, so odd q1-derivatives change sign.
+//! crank angle π − q1 and offset −c, so odd q1-derivatives change sign. [`LinkageGeometry::pair`]
+//! solves both halves together in two SIMD lanes (`fastmath::Lane`); each lane is
+//! bit-identical to [`LinkageGeometry::half`].
 
+use crate::fastmath::{Lane, F2};
 use crate::params::{GearboxReading, Linkage};
 
 /// A planar vector in the mechanism plane (Y, Z) [m].
 pub type V2 = [f64; 2];
 
-#[inline]
-fn dot(a: V2, b: V2) -> f64 {
+#[inline(always)]
+fn dot<T: Lane>(a: [T; 2], b: [T; 2]) -> T {
     a[0] * b[0] + a[1] * b[1]
 }
-#[inline]
-fn perp(a: V2) -> V2 {
+#[inline(always)]
+fn perp<T: Lane>(a: [T; 2]) -> [T; 2] {
     [-a[1], a[0]]
 }
-#[inline]
-fn add(a: V2, b: V2) -> V2 {
+#[inline(always)]
+fn add<T: Lane>(a: [T; 2], b: [T; 2]) -> [T; 2] {
     [a[0] + b[0], a[1] + b[1]]
 }
-#[inline]
-fn scale(k: f64, a: V2) -> V2 {
+#[inline(always)]
+fn sub<T: Lane>(a: [T; 2], b: [T; 2]) -> [T; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+#[inline(always)]
+fn scale<T: Lane>(k: T, a: [T; 2]) -> [T; 2] {
     [k * a[0], k * a[1]]
 }
-#[inline]
-fn axpy(k: f64, a: V2, b: V2) -> V2 {
+#[inline(always)]
+fn axpy<T: Lane>(k: T, a: [T; 2], b: [T; 2]) -> [T; 2] {
     [k * a[0] + b[0], k * a[1] + b[1]]
+}
+
+/// [`HalfChain`] in lane arithmetic.
+#[derive(Clone, Copy)]
+struct Chain<T> {
+    crank: [T; 2],
+    a_pin: [T; 2],
+    b_pin: [T; 2],
+    c_pin: [T; 2],
+    d_pin: [T; 2],
+    e_pin: [T; 2],
+    e_coupler: [T; 2],
+    e_rocker: [T; 2],
+    e_wing: [T; 2],
+    coupler: [T; 3],
+    rocker: [T; 3],
+    wing: [T; 3],
+    slider: [T; 3],
+}
+
+impl Chain<F2> {
+    /// Lane `l` as a [`HalfChain`].
+    #[inline(always)]
+    fn lane(&self, l: usize) -> HalfChain {
+        let v = |a: [F2; 2]| [a[0].0[l], a[1].0[l]];
+        let w = |a: [F2; 3]| [a[0].0[l], a[1].0[l], a[2].0[l]];
+        HalfChain {
+            crank: v(self.crank),
+            a_pin: v(self.a_pin),
+            b_pin: v(self.b_pin),
+            c_pin: v(self.c_pin),
+            d_pin: v(self.d_pin),
+            e_pin: v(self.e_pin),
+            e_coupler: v(self.e_coupler),
+            e_rocker: v(self.e_rocker),
+            e_wing: v(self.e_wing),
+            coupler: w(self.coupler),
+            rocker: w(self.rocker),
+            wing: w(self.wing),
+            slider: w(self.slider),
+        }
+    }
 }
 
 /// Linkage geometry in metres, ready for evaluation.
@@ -179,59 +229,87 @@ impl PairKinematics {
 
 impl LinkageGeometry {
     /// The right half at offset `c` [m] and crank direction (cos φ, sin φ).
+    #[inline]
     pub fn half(&self, crank: V2, c: f64) -> HalfChain {
-        let (l1, l2, l3, l4) = (self.l1, self.l2, self.l3, self.l4);
+        let h = self.chain(crank, c);
+        HalfChain {
+            crank: h.crank,
+            a_pin: h.a_pin,
+            b_pin: h.b_pin,
+            c_pin: h.c_pin,
+            d_pin: h.d_pin,
+            e_pin: h.e_pin,
+            e_coupler: h.e_coupler,
+            e_rocker: h.e_rocker,
+            e_wing: h.e_wing,
+            coupler: h.coupler,
+            rocker: h.rocker,
+            wing: h.wing,
+            slider: h.slider,
+        }
+    }
+
+    /// The half chain in lane arithmetic (see [`Self::half`]).
+    #[inline(always)]
+    fn chain<T: Lane>(&self, crank: [T; 2], c: T) -> Chain<T> {
+        let k = T::splat;
+        let (l1, l2, l3, l4) = (k(self.l1), k(self.l2), k(self.l3), k(self.l4));
+        let one = k(1.0);
+        let (inv_l2, inv_l3) = (one / l2, one / l3);
         // --- positions
         let a_pin = [c + l1 * crank[0], l1 * crank[1]];
-        let c_pin = [c + self.y_c, self.h_c];
-        let e_pin = [self.y_e, self.h_c];
-        let d = [c_pin[0] - a_pin[0], c_pin[1] - a_pin[1]];
+        let c_pin = [c + k(self.y_c), k(self.h_c)];
+        let e_pin = [k(self.y_e), k(self.h_c)];
+        let d = sub(c_pin, a_pin);
         let rho2 = dot(d, d);
-        let rho = rho2.sqrt();
-        let inv_rho = 1.0 / rho;
-        let cos_k = ((l2 * l2 - l3 * l3 + rho2) * (0.5 / l2) * inv_rho).clamp(-1.0, 1.0);
-        let sin_k = (1.0 - cos_k * cos_k).max(0.0).sqrt();
-        // "+κ" branch: rotate the A→C direction by +κ (B inboard of C).
-        let ea = [(d[0] * cos_k - d[1] * sin_k) * inv_rho, (d[0] * sin_k + d[1] * cos_k) * inv_rho];
-        let b_pin = axpy(l2, ea, a_pin);
-        let eb = scale(1.0 / l3, [b_pin[0] - c_pin[0], b_pin[1] - c_pin[1]]);
+        let inv_rho2 = one / rho2;
+        // B = A + α d + β d⊥ with α = l2 cos κ/ρ, β = l2 sin κ/ρ ("+κ" branch: B inboard of C),
+        // from |B − A| = l2, |B − C| = l3
+        let alpha = ((l2 * l2 - l3 * l3) + rho2) * k(0.5) * inv_rho2;
+        let beta = (l2 * l2 * inv_rho2 - alpha * alpha).max0().sqrt();
+        let ab = axpy(alpha, d, scale(beta, perp(d)));
+        let ea = scale(inv_l2, ab);
+        let b_pin = add(a_pin, ab);
+        let eb = scale(inv_l3, sub(b_pin, c_pin));
         let d_pin = axpy(-l4, eb, c_pin);
-        let p = [e_pin[0] - d_pin[0], e_pin[1] - d_pin[1]];
+        let p = sub(e_pin, d_pin);
         let s = dot(p, p).sqrt();
-        let inv_s = 1.0 / s;
+        let inv_s = one / s;
         let u = scale(inv_s, p);
 
         // --- four-bar derivatives: l2 a⁽ⁿ⁾ e⊥(a) − l3 b⁽ⁿ⁾ e⊥(b) = R_n
         let pa = perp(ea);
         let pb = perp(eb);
         let sin_ab = eb[0] * ea[1] - eb[1] * ea[0]; // sin(a − b)
-        let inv_sab = 1.0 / sin_ab;
-        let (ka, kb) = (-inv_sab / l2, -inv_sab / l3);
+        let inv_sab = one / sin_ab;
+        let (ka, kb) = (-inv_sab * inv_l2, -inv_sab * inv_l3);
         // sin(b − a) = −sin(a − b)
-        let solve = |r: V2| -> (f64, f64) { (dot(r, eb) * ka, dot(r, ea) * kb) };
+        let solve = |r: [T; 2]| -> (T, T) { (dot(r, eb) * ka, dot(r, ea) * kb) };
         let cp = perp(crank);
         // A' = l1 e⊥(φ), A'' = −l1 e(φ), A''' = −l1 e⊥(φ)
         let (a1, b1) = solve(scale(-l1, cp));
-        let r2 = add(add(scale(l1, crank), scale(l2 * a1 * a1, ea)), scale(-l3 * b1 * b1, eb));
+        let (l2a1, l3b1) = (l2 * a1, l3 * b1);
+        let r2 = add(add(scale(l1, crank), scale(l2a1 * a1, ea)), scale(-l3b1 * b1, eb));
         let (a2, b2) = solve(r2);
+        let three = k(3.0);
         let r3 = add(
-            add(scale(l1, cp), add(scale(3.0 * l2 * a1 * a2, ea), scale(l2 * a1 * a1 * a1, pa))),
-            add(scale(-3.0 * l3 * b1 * b2, eb), scale(-l3 * b1 * b1 * b1, pb)),
+            add(scale(l1, cp), add(scale(three * l2a1 * a2, ea), scale(l2a1 * a1 * a1, pa))),
+            add(scale(-three * l3b1 * b2, eb), scale(-l3b1 * b1 * b1, pb)),
         );
         let (a3, b3) = solve(r3);
 
         // --- swinging block: P = E − C + l4 e(b) = s e(β)
         let p1 = scale(l4 * b1, pb);
         let p2 = add(scale(l4 * b2, pb), scale(-l4 * b1 * b1, eb));
-        let p3 = add(scale(l4 * (b3 - b1 * b1 * b1), pb), scale(-3.0 * l4 * b1 * b2, eb));
+        let p3 = add(scale(l4 * (b3 - b1 * b1 * b1), pb), scale(-three * l4 * b1 * b2, eb));
         let up = perp(u);
         let s1 = dot(p1, u);
         let w1 = dot(p1, up) * inv_s;
         let s2 = dot(p2, u) + s * w1 * w1;
-        let w2 = (dot(p2, up) - 2.0 * s1 * w1) * inv_s;
-        let w3 = (dot(p3, up) - 3.0 * s2 * w1 - 3.0 * s1 * w2) * inv_s + w1 * w1 * w1;
+        let w2 = (dot(p2, up) - k(2.0) * s1 * w1) * inv_s;
+        let w3 = (dot(p3, up) - three * s2 * w1 - three * s1 * w2) * inv_s + w1 * w1 * w1;
 
-        HalfChain {
+        Chain {
             crank,
             a_pin,
             b_pin,
@@ -250,14 +328,15 @@ impl LinkageGeometry {
 
     /// Both halves at crank angle `q1` [rad] and gearbox offset `c` [m] (> 0 toward the right
     /// wing). Takes (cos q1, sin q1) so callers can share one sincos.
+    #[inline]
     pub fn pair(&self, cos_q1: f64, sin_q1: f64, c: f64) -> PairKinematics {
-        let right = self.half([cos_q1, sin_q1], c);
         let (left_crank, left_sign) = match self.gearbox {
             GearboxReading::Mirror => ([cos_q1, sin_q1], 1.0),
             GearboxReading::Single => ([-cos_q1, sin_q1], -1.0),
         };
-        let left = self.half(left_crank, -c);
-        PairKinematics { right, left, left_sign }
+        // both halves at once, lane 0 right, lane 1 left (bit-identical to two `half` calls)
+        let h = self.chain([F2([cos_q1, left_crank[0]]), F2([sin_q1, left_crank[1]])], F2([c, -c]));
+        PairKinematics { right: h.lane(0), left: h.lane(1), left_sign }
     }
 
     /// Peak-to-peak flapping amplitude of the right wing [rad] at offset `c` [m]: the wing

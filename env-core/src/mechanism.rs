@@ -18,6 +18,7 @@
 //! (negligible, kept for completeness); its gravity vector is given in the mechanism plane so
 //! that a banked body is handled. Units: SI; J [kg m²], torques [N m].
 
+use crate::fastmath::{Lane, F2};
 use crate::kinematics::{HalfChain, LinkageGeometry, PairKinematics, V2};
 use crate::params::{MechanismMasses, Params};
 
@@ -72,37 +73,48 @@ impl Mechanism {
     }
 
     /// Contribution of one half: (J, dJ/dφ, dV/dφ) w.r.t. that half's crank angle φ, with the
-    /// gravity vector `g_m` [m/s²] in that half's frame.
-    fn half_terms(&self, h: &HalfChain, g_m: V2) -> (f64, f64, f64) {
-        let (l1, l2) = (self.geom.l1, self.geom.l2);
-        let [a1, a2, _] = h.coupler;
-        let [b1, b2, _] = h.rocker;
-        let [w1, w2, _] = h.wing;
+    /// gravity vector `g_m` [m/s²] in that half's frame. Lane arithmetic: the two halves at once.
+    #[inline(always)]
+    fn half_terms<T: Lane>(&self, h: &[&HalfChain; 2], g_m: [T; 2]) -> (T, T, T) {
+        let k = T::splat;
+        let v = |f: &dyn Fn(&HalfChain) -> f64| {
+            let x = [f(h[0]), f(h[1])];
+            k(0.0).map_index(|l| x[l])
+        };
+        let (l1, l2) = (k(self.geom.l1), k(self.geom.l2));
+        let (a1, a2) = (v(&|h| h.coupler[0]), v(&|h| h.coupler[1]));
+        let (b1, b2) = (v(&|h| h.rocker[0]), v(&|h| h.rocker[1]));
+        let (w1, w2) = (v(&|h| h.wing[0]), v(&|h| h.wing[1]));
+        let ec = [v(&|h| h.e_coupler[0]), v(&|h| h.e_coupler[1])];
+        let er = [v(&|h| h.e_rocker[0]), v(&|h| h.e_rocker[1])];
+        let ew = [v(&|h| h.e_wing[0]), v(&|h| h.e_wing[1])];
+        let cr = [v(&|h| h.crank[0]), v(&|h| h.crank[1])];
         // cos and sin of (θ2 − φ)
-        let c = h.e_coupler[0] * h.crank[0] + h.e_coupler[1] * h.crank[1];
-        let s = h.e_coupler[1] * h.crank[0] - h.e_coupler[0] * h.crank[1];
-        let m2 = self.m.m2;
-        let j = m2 * (l1 * l1 + 0.25 * l2 * l2 * a1 * a1 + l1 * l2 * a1 * c)
-            + self.i_coupler * a1 * a1
-            + self.i_rocker * b1 * b1
-            + self.i_arm_wing * w1 * w1;
-        let dj = m2 * (0.5 * l2 * l2 * a1 * a2 + l1 * l2 * (a2 * c - a1 * (a1 - 1.0) * s))
-            + 2.0
-                * (self.i_coupler * a1 * a2 + self.i_rocker * b1 * b2 + self.i_arm_wing * w1 * w2);
+        let c = ec[0] * cr[0] + ec[1] * cr[1];
+        let s = ec[1] * cr[0] - ec[0] * cr[1];
+        let m2 = k(self.m.m2);
+        let (i_coupler, i_rocker, i_arm_wing) =
+            (k(self.i_coupler), k(self.i_rocker), k(self.i_arm_wing));
+        let j = m2 * (l1 * l1 + k(0.25) * l2 * l2 * a1 * a1 + l1 * l2 * a1 * c)
+            + i_coupler * a1 * a1
+            + i_rocker * b1 * b1
+            + i_arm_wing * w1 * w1;
+        let dj = m2 * (k(0.5) * l2 * l2 * a1 * a2 + l1 * l2 * (a2 * c - a1 * (a1 - k(1.0)) * s))
+            + k(2.0) * (i_coupler * a1 * a2 + i_rocker * b1 * b2 + i_arm_wing * w1 * w2);
         // V' = −Σ m_i g·(dp_i/dφ); p' of each centre of mass from the chain's derivatives.
-        let ea_p = [-h.e_coupler[1], h.e_coupler[0]];
-        let eb_p = [-h.e_rocker[1], h.e_rocker[0]];
-        let ew_p = [-h.e_wing[1], h.e_wing[0]];
-        let cr_p = [-h.crank[1], h.crank[0]];
-        let gdot = |v: V2| g_m[0] * v[0] + g_m[1] * v[1];
-        let (cg, sg) = self.dihedral;
+        let ea_p = [-ec[1], ec[0]];
+        let eb_p = [-er[1], er[0]];
+        let ew_p = [-ew[1], ew[0]];
+        let cr_p = [-cr[1], cr[0]];
+        let gdot = |v: [T; 2]| g_m[0] * v[0] + g_m[1] * v[1];
+        let (cg, sg) = (k(self.dihedral.0), k(self.dihedral.1));
         // wing spar direction e(q_w + Γ) and its derivative direction
-        let spar_p = [ew_p[0] * cg - h.e_wing[0] * sg, ew_p[1] * cg - h.e_wing[1] * sg];
+        let spar_p = [ew_p[0] * cg - ew[0] * sg, ew_p[1] * cg - ew[1] * sg];
         let (l3, l4, l5) = (self.geom.l3, self.geom.l4, self.geom.l5);
-        let coupler = m2 * (l1 * gdot(cr_p) + 0.5 * l2 * a1 * gdot(ea_p));
-        let rocker = (self.m.m3 * 0.5 * l3 - self.m.m4 * 0.5 * l4 - self.m.slider * l4) * b1;
-        let wing = (self.m.m5 * 0.5 * l5 * gdot(ew_p)
-            + self.m.wing * self.m.wing_cg_r * gdot(spar_p))
+        let coupler = m2 * (l1 * gdot(cr_p) + k(0.5) * l2 * a1 * gdot(ea_p));
+        let rocker = k(self.m.m3 * 0.5 * l3 - self.m.m4 * 0.5 * l4 - self.m.slider * l4) * b1;
+        let wing = (k(self.m.m5 * 0.5 * l5) * gdot(ew_p)
+            + k(self.m.wing * self.m.wing_cg_r) * gdot(spar_p))
             * w1;
         let dv = -(coupler + rocker * gdot(eb_p) + wing);
         (j, dj, dv)
@@ -110,9 +122,12 @@ impl Mechanism {
 
     /// J(q1), J'(q1) and V'(q1). `gravity_yz` is the gravity vector in the mechanism plane
     /// (Y toward the right wing, Z up) [m/s²]; (0, −g) for an upright body.
+    #[inline]
     pub fn inertia(&self, k: &PairKinematics, gravity_yz: V2) -> CrankInertia {
-        let (jr, djr, dvr) = self.half_terms(&k.right, gravity_yz);
-        let (jl, djl, dvl) = self.half_terms(&k.left, [-gravity_yz[0], gravity_yz[1]]);
+        // both halves at once: lane 0 right, lane 1 left (its mirrored frame)
+        let g = [F2([gravity_yz[0], -gravity_yz[0]]), F2([gravity_yz[1], gravity_yz[1]])];
+        let (j, dj, dv) = self.half_terms(&[&k.right, &k.left], g);
+        let ([jr, jl], [djr, djl], [dvr, dvl]) = (j.0, dj.0, dv.0);
         let s = k.left_sign;
         // crank arm m1 at O + (l1/2) e(q1)
         let cr_p = [-k.right.crank[1], k.right.crank[0]];

@@ -33,7 +33,10 @@ pub struct MotorOutput {
 /// tanh(x) from the portable exponential.
 #[inline]
 pub(crate) fn smooth_sign(x: f64) -> f64 {
-    let x = x.clamp(-20.0, 20.0);
+    // beyond |x| = 19.5, 2/(e^{2x} + 1) < 2^-54 and the result rounds to ±1 exactly
+    if x.abs() >= 19.5 {
+        return 1.0f64.copysign(x);
+    }
     1.0 - 2.0 / (crate::fastmath::exp(2.0 * x) + 1.0)
 }
 
@@ -144,6 +147,23 @@ mod tests {
                 // crank power = gear efficiency × shaft power
                 assert!((o.crank_torque * w - p.gear_efficiency * p_shaft).abs() < 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn smooth_sign_saturates_exactly_where_it_is_cut_short() {
+        let slow = |x: f64| {
+            let x = x.clamp(-20.0, 20.0);
+            1.0 - 2.0 / (crate::fastmath::exp(2.0 * x) + 1.0)
+        };
+        for i in 0..=4000 {
+            let x = 18.0 + i as f64 * 1e-3;
+            assert_eq!(smooth_sign(x).to_bits(), slow(x).to_bits(), "{x}");
+            assert_eq!(smooth_sign(-x).to_bits(), slow(-x).to_bits(), "{x}");
+        }
+        for x in [25.0, 1e3, f64::INFINITY] {
+            assert_eq!(smooth_sign(x), 1.0);
+            assert_eq!(smooth_sign(-x), -1.0);
         }
     }
 

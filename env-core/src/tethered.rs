@@ -18,9 +18,9 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::actuator::GearboxServo;
-use crate::aero::StripInflow;
+use crate::aero::{StripInflow, WingFrame};
 use crate::error::{check, ConfigError};
-use crate::flapping::{Drive, FlapOutput, FlappingModel};
+use crate::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
 use crate::integrator::rk4;
 use crate::params::Params;
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -146,12 +146,45 @@ const NOUT: usize = 13;
 /// State length: q1, q̇1, c, then the output integrals.
 const NS: usize = 3 + NOUT;
 
+/// The bed's airflow: uniform speed U along −x, the flapping axis pitched θ_a; forces in wind
+/// axes (thrust along x, lift along each wing's normal).
+struct UniformInflow {
+    u: f64,
+    inv_u: f64,
+    theta_a: f64,
+    cos_theta_a: f64,
+    sin_theta_a: f64,
+}
+
+impl FlapInflow for UniformInflow {
+    #[inline(always)]
+    fn flows(
+        &mut self,
+        _: usize,
+        _: [Vector3<f64>; 2],
+        frames: [&WingFrame; 2],
+    ) -> [(StripInflow, f64); 2] {
+        let flow = |frame: &WingFrame| StripInflow {
+            u: self.u,
+            theta_a: self.theta_a,
+            cos_theta_a: self.cos_theta_a,
+            sin_theta_a: self.sin_theta_a,
+            thrust_dir: Vector3::x(),
+            lift_dir: frame.normal,
+            pitch_rate: 0.0,
+        };
+        [(flow(frames[0]), self.inv_u), (flow(frames[1]), self.inv_u)]
+    }
+}
+
 /// The tethered test bed.
 #[derive(Debug, Clone)]
 pub struct TetheredBed {
     model: FlappingModel,
     servo: GearboxServo,
     cfg: TetheredConfig,
+    /// (sin θ_a, cos θ_a) of `cfg.theta_a`.
+    theta_a_trig: (f64, f64),
     gravity: f64,
     dt: f64,
     t: f64,
@@ -185,6 +218,7 @@ impl TetheredBed {
         Ok(Self {
             model: FlappingModel::new(p),
             servo: GearboxServo::new(&p.actuator),
+            theta_a_trig: cfg.theta_a.sin_cos(),
             cfg,
             gravity: p.gravity,
             dt: p.numerics.dt,
@@ -223,25 +257,28 @@ impl TetheredBed {
 
     #[inline]
     fn evaluate_with(&self, q1: f64, q1_rate: f64, c: f64, drive: Drive) -> FlapOutput {
-        let (u, th) = (self.cfg.speed, self.cfg.theta_a);
-        let (sin_th, cos_th) = th.sin_cos();
-        self.model.evaluate(
+        self.model.evaluate_with::<true, _>(
             q1,
             q1_rate,
             c,
             drive,
             [0.0, -self.gravity],
             Vector3::zeros(),
-            |_, _, _, frame| StripInflow {
-                u,
-                theta_a: th,
-                cos_theta_a: cos_th,
-                sin_theta_a: sin_th,
-                thrust_dir: Vector3::x(),
-                lift_dir: frame.normal,
-                pitch_rate: 0.0,
-            },
+            &mut self.inflow(),
         )
+    }
+
+    /// The bed's uniform inflow.
+    #[inline(always)]
+    fn inflow(&self) -> UniformInflow {
+        let (sin_th, cos_th) = self.theta_a_trig;
+        UniformInflow {
+            u: self.cfg.speed,
+            inv_u: 1.0 / self.cfg.speed,
+            theta_a: self.cfg.theta_a,
+            cos_theta_a: cos_th,
+            sin_theta_a: sin_th,
+        }
     }
 
     fn sample_of(&self, t: f64, q1: f64, q1_rate: f64, c: f64, o: &FlapOutput) -> TetheredSample {
@@ -311,7 +348,16 @@ impl TetheredBed {
         let y = [self.y[0], self.y[1], self.y[2], self.energy];
         let drive = self.drive();
         let y = rk4(&y, self.dt, |s| {
-            let o = self.evaluate_with(s[0], s[1], s[2], drive);
+            // only the crank equation: bit-identical to `evaluate_with(..).crank_acc`
+            let o = self.model.evaluate_with::<false, _>(
+                s[0],
+                s[1],
+                s[2],
+                drive,
+                [0.0, -self.gravity],
+                Vector3::zeros(),
+                &mut self.inflow(),
+            );
             [s[1], o.crank_acc, self.servo.rate(s[2], self.cfg.offset), o.motor.battery_power]
         });
         self.y[..3].copy_from_slice(&y[..3]);

@@ -23,10 +23,11 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::actuator::GearboxServo;
-use crate::aero::{StripInflow, TailLoads, TailModel, Wrench};
+use crate::aero::{StripInflow, TailLoads, TailModel, WingFrame, Wrench};
 use crate::body::{self, BodyState, MassProps};
 use crate::error::ConfigError;
-use crate::flapping::{Drive, FlapOutput, FlappingModel};
+use crate::fastmath::{Lane, F2};
+use crate::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
 use crate::integrator::rk4;
 use crate::motor::MotorOutput;
 use crate::params::Params;
@@ -86,6 +87,50 @@ impl Diagnostics {
             + self.tail.horizontal.force
             + self.tail.vertical.force
             + self.tail.body.force
+    }
+}
+
+/// The local inflow of the wing strips in free flight: `wind − (v + ω × p)` with the spanwise
+/// part removed (body axes).
+struct BodyInflow {
+    /// wind − v [m/s].
+    rel_air: Vector3<f64>,
+    /// Body rates ω [rad/s].
+    w_b: Vector3<f64>,
+}
+
+impl FlapInflow for BodyInflow {
+    #[inline(always)]
+    fn flows(
+        &mut self,
+        _: usize,
+        p: [Vector3<f64>; 2],
+        frames: [&WingFrame; 2],
+    ) -> [(StripInflow, f64); 2] {
+        let (rel_air, w_b) = (self.rel_air, self.w_b);
+        // both wings' strip at once (lane 0 right, lane 1 left)
+        let air = [rel_air - w_b.cross(&p[0]), rel_air - w_b.cross(&p[1])];
+        let u_fwd = F2([-air[0].x, -air[1].x]);
+        let w_down = F2([air[0].dot(&frames[0].normal), air[1].dot(&frames[1].normal)]);
+        let speed = (u_fwd * u_fwd + w_down * w_down).sqrt();
+        let inv = F2::splat(1.0) / speed;
+        let theta_a = w_down.atan2(u_fwd);
+        let (ct, st) = (u_fwd * inv, w_down * inv);
+        let flow = |l: usize| {
+            let (ct, st) = if speed.0[l] > 1e-9 { (ct.0[l], st.0[l]) } else { (1.0, 0.0) };
+            let n = frames[l].normal;
+            let f = StripInflow {
+                u: speed.0[l],
+                theta_a: theta_a.0[l],
+                cos_theta_a: ct,
+                sin_theta_a: st,
+                thrust_dir: Vector3::x() * ct - n * st,
+                lift_dir: Vector3::x() * st + n * ct,
+                pitch_rate: w_b.dot(&frames[l].pitch_axis),
+            };
+            (f, inv.0[l])
+        };
+        [flow(0), flow(1)]
     }
 }
 
@@ -185,10 +230,23 @@ impl Vehicle {
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
+        self.evaluate_with::<true>(x, u, wind_w)
+    }
+
+    /// [`Self::evaluate`]; with `DIAG = false` the diagnostics that the state derivative does not
+    /// use (airspeed, α, β) are left at zero.
+    #[inline(always)]
+    fn evaluate_with<const DIAG: bool>(
+        &self,
+        x: &[f64; NX],
+        u: &Controls,
+        wind_w: &Vector3<f64>,
+    ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
         let mut a = [0.0; 13];
         a.copy_from_slice(&x[..13]);
         let mut bs = BodyState::from_array(&a);
-        let att = UnitQuaternion::new_normalize(*bs.att.quaternion());
+        let q = *bs.att.quaternion();
+        let att = UnitQuaternion::new_unchecked(q * (1.0 / q.norm()));
         bs.att = att;
         let v_b = att.inverse_transform_vector(&bs.vel_w);
         let w_b = bs.omega_b;
@@ -197,30 +255,15 @@ impl Vehicle {
         let c = x[IC];
         let cg = Vector3::new(0.0, self.cg_per_offset * c, 0.0);
         let (q1, q1d) = (x[IQ1], x[IQ1D]);
-        let flap = self.flap.evaluate(
+        let rel_air = wind_b - v_b;
+        let flap = self.flap.evaluate_with::<true, _>(
             q1,
             q1d,
             c,
             Drive::Throttle(u.throttle),
             [-g_b.y, g_b.z],
             self.hinge - cg,
-            |_, _, p, frame| {
-                let air = wind_b - (v_b + w_b.cross(p));
-                let u_fwd = -air.x;
-                let w_down = air.dot(&frame.normal);
-                let speed = (u_fwd * u_fwd + w_down * w_down).sqrt();
-                let (ct, st) =
-                    if speed > 1e-9 { (u_fwd / speed, w_down / speed) } else { (1.0, 0.0) };
-                StripInflow {
-                    u: speed,
-                    theta_a: crate::fastmath::atan2(w_down, u_fwd),
-                    cos_theta_a: ct,
-                    sin_theta_a: st,
-                    thrust_dir: Vector3::x() * ct - frame.normal * st,
-                    lift_dir: Vector3::x() * st + frame.normal * ct,
-                    pitch_rate: w_b.dot(&frame.pitch_axis),
-                }
-            },
+            &mut BodyInflow { rel_air, w_b },
         );
         let wings = Wrench {
             force: flap.right.force + flap.left.force,
@@ -229,7 +272,6 @@ impl Vehicle {
         let reaction = if self.reaction { self.reaction(&flap, q1d) } else { Wrench::default() };
         let tail = self.tail.loads(&v_b, &w_b, &wind_b, x[IEPS], &cg);
         let rel = v_b - wind_b;
-        let airspeed = rel.norm();
         let vxz2 = rel.x * rel.x + rel.z * rel.z;
         let wing_cl = if vxz2 > 0.25 {
             // lift ⊥ the x–z velocity: direction (sin γ, cos γ) with γ = atan2(−w, u)
@@ -239,6 +281,15 @@ impl Vehicle {
         } else {
             0.0
         };
+        let (airspeed, alpha, beta) = if DIAG {
+            (
+                rel.norm(),
+                crate::fastmath::atan2(-rel.z, rel.x),
+                crate::fastmath::atan2(-rel.y, vxz2.sqrt()),
+            )
+        } else {
+            (0.0, 0.0, 0.0)
+        };
         let diag = Diagnostics {
             crank_acc: flap.crank_acc,
             motor: flap.motor,
@@ -246,8 +297,8 @@ impl Vehicle {
             reaction,
             tail,
             airspeed,
-            alpha: crate::fastmath::atan2(-rel.z, rel.x),
-            beta: crate::fastmath::atan2(-rel.y, vxz2.sqrt()),
+            alpha,
+            beta,
             attached: 0.5 * (flap.right.attached + flap.left.attached),
             wing_cl,
         };
@@ -284,7 +335,19 @@ impl Vehicle {
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> ([f64; NX], Diagnostics) {
-        let (_flap, diag, _g_b, bs) = self.evaluate(x, u, wind_w);
+        self.derivative_with::<true>(x, u, wind_w)
+    }
+
+    /// [`Self::derivative`]; `DIAG = false` skips the diagnostics it does not need (the
+    /// derivative itself is bit-identical).
+    #[inline(always)]
+    fn derivative_with<const DIAG: bool>(
+        &self,
+        x: &[f64; NX],
+        u: &Controls,
+        wind_w: &Vector3<f64>,
+    ) -> ([f64; NX], Diagnostics) {
+        let (_flap, diag, _g_b, bs) = self.evaluate_with::<DIAG>(x, u, wind_w);
         let force = diag.force();
         let moment = diag.wings.moment
             + diag.reaction.moment
@@ -307,7 +370,7 @@ impl Vehicle {
     /// Advance the state by `dt` [s] with RK4 (controls and wind held), then renormalise the
     /// attitude quaternion.
     pub fn step(&self, x: &mut [f64; NX], u: &Controls, wind_w: &Vector3<f64>, dt: f64) {
-        let next = rk4(x, dt, |s| self.derivative(s, u, wind_w).0);
+        let next = rk4(x, dt, |s| self.derivative_with::<false>(s, u, wind_w).0);
         *x = next;
         let n = (x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9]).sqrt();
         if n > 0.0 && n.is_finite() {

@@ -17,8 +17,15 @@
 //! q̈1 = 0 and also returns ∂(dN)/∂q̈1 so the crank dynamics can carry the apparent mass as
 //! inertia (physics.md §1.7). The q̈1 part of α̇ inside the lag term of α' (the Theodorsen
 //! G′ term) is neglected; see `docs/physics_decisions.md`.
+//!
+//! Implementation: `SectionModel::strip` is the kernel of the hot loop. The planform products
+//! (apparent mass, ½ρ c dr, …) come precomputed per strip ([`StripConsts`]), 1/U comes with the
+//! inflow, the skin friction is √(1/U) × a strip constant, and the kernel is generic over one
+//! lane or two (both wings at once, `fastmath::Lane`) with the branches as per-lane
+//! selects, so each lane gives the bits of the scalar code. `FULL = false` keeps only what the
+//! crank equation needs.
 
-use crate::fastmath;
+use crate::fastmath::{self, Lane};
 use crate::params::{Aero, CirculationForm, SkinFriction};
 use std::f64::consts::PI;
 
@@ -120,13 +127,108 @@ pub struct SectionModel {
     /// 2/(2 + AR) (mean downwash factor).
     downwash: f64,
     log10_nu: f64,
+    /// c2², c1 c2, 2π η_s, 2π α0: products of the constants above.
+    c2_sq: f64,
+    c1_c2: f64,
+    two_pi_eta: f64,
+    two_pi_alpha0: f64,
+}
+
+/// Per-strip products of the planform constants used by the hot loop (see
+/// [`SectionModel::strip_consts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StripConsts {
+    /// Chord c [m].
+    pub c: f64,
+    /// c/2, 3c/4, c/4 [m].
+    pub half_c: f64,
+    /// 3c/4 [m].
+    pub c34: f64,
+    /// c/4 [m].
+    pub c14: f64,
+    /// Apparent mass ρπc²/4 · dr [kg].
+    pub am: f64,
+    /// ½ρ c dr: times U·V gives q c dr [kg/m].
+    pub q: f64,
+    /// Cross-flow drag C_dcf ½ρ c dr [kg/m].
+    pub cross_flow: f64,
+    /// Laminar skin friction 2.656 √(ν/c) · ½ρ c dr; times √(1/U) vx² gives the friction drag.
+    pub laminar: f64,
+    /// C_mac c [m]: times q c dr gives dM_ac.
+    pub mac: f64,
+    /// ρπc³ dr/16 (couple of the pitch rate).
+    pub pc16: f64,
+    /// ρπc⁴ dr/128 (couple of the pitch acceleration).
+    pub pc128: f64,
+    /// The planform description the products were made from.
+    pub geom: StripGeometry,
+}
+
+/// Strip kinematics and local flow for `SectionModel::strip` (at q̈1 = 0), one value per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StripState<T> {
+    /// Local freestream speed U [m/s].
+    pub u: T,
+    /// 1/U (only used where U is above the separated-only speed) [s/m].
+    pub inv_u: T,
+    /// cos θ_a, sin θ_a.
+    pub cos_a: T,
+    /// sin θ_a.
+    pub sin_a: T,
+    /// θ̄ = θ_a + θ_w [rad].
+    pub theta_bar: T,
+    /// θ_w + δθ [rad].
+    pub pitch_rel: T,
+    /// δθ [rad].
+    pub twist: T,
+    /// θ̇ [rad/s].
+    pub theta_dot: T,
+    /// θ̈ at q̈1 = 0 [rad/s²].
+    pub theta_ddot: T,
+    /// ∂θ̈/∂q̈1.
+    pub theta_ddot_qdd: T,
+    /// ḣ (down +) [m/s].
+    pub h_dot: T,
+    /// ḧ at q̈1 = 0 [m/s²].
+    pub h_ddot: T,
+    /// ∂ḧ/∂q̈1 [m].
+    pub h_ddot_qdd: T,
+    /// ω = |q̇1| [rad/s].
+    pub omega: T,
+}
+
+/// What `SectionModel::strip` returns: the normal and chordwise forces and what the wing sums
+/// need. With `FULL = false` only the hinge terms (`dperp`, `dperp_qdd`) and `attached` are
+/// filled (the rest is zero).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StripOut<T> {
+    /// dN [N].
+    pub dn: T,
+    /// dF_x [N].
+    pub dfx: T,
+    /// ∂dN/∂q̈1.
+    pub dn_qdd: T,
+    /// dN cos(θ − θ_a) + dF_x sin(θ − θ_a) [N].
+    pub dperp: T,
+    /// ∂dperp/∂q̈1.
+    pub dperp_qdd: T,
+    /// Pitching couple about the LE spar [N m].
+    pub dm_le: T,
+    /// ∂dm_le/∂q̈1.
+    pub dm_le_qdd: T,
+    /// cos θ.
+    pub cos_theta: T,
+    /// sin θ.
+    pub sin_theta: T,
+    /// Attached-flow weight.
+    pub attached: T,
 }
 
 /// C¹ smoothstep on [0, 1].
-#[inline]
-fn smoothstep(x: f64) -> f64 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
+#[inline(always)]
+fn smoothstep<T: Lane>(x: T) -> T {
+    let x = x.clamp01();
+    x * x * (T::splat(3.0) - T::splat(2.0) * x)
 }
 
 impl SectionModel {
@@ -151,6 +253,30 @@ impl SectionModel {
             c2: 0.181 + 0.772 / aspect_ratio,
             downwash: 2.0 / (2.0 + aspect_ratio),
             log10_nu: a.nu.log10(),
+            c2_sq: (0.181 + 0.772 / aspect_ratio) * (0.181 + 0.772 / aspect_ratio),
+            c1_c2: 0.5 * aspect_ratio / (2.32 + aspect_ratio) * (0.181 + 0.772 / aspect_ratio),
+            two_pi_eta: 2.0 * PI * a.eta_s,
+            two_pi_alpha0: 2.0 * PI * alpha0,
+        }
+    }
+
+    /// The per-strip products of strip `g` used by the strip kernel (`Self::strip`).
+    pub fn strip_consts(&self, g: &StripGeometry) -> StripConsts {
+        let (c, dr, rho) = (g.chord, g.dr, self.rho);
+        let half_rho_c_dr = 0.5 * rho * c * dr;
+        StripConsts {
+            c,
+            half_c: 0.5 * c,
+            c34: 0.75 * c,
+            c14: 0.25 * c,
+            am: rho * PI * c * c * 0.25 * dr,
+            q: half_rho_c_dr,
+            cross_flow: self.cd_cf * half_rho_c_dr,
+            laminar: g.laminar_cdf * half_rho_c_dr,
+            mac: self.c_mac * c,
+            pc16: rho * PI * c * c * c * dr / 16.0,
+            pc128: rho * PI * c * c * c * c * dr / 128.0,
+            geom: *g,
         }
     }
 
@@ -159,109 +285,181 @@ impl SectionModel {
         self.log10_nu
     }
 
-    /// Skin-friction coefficient (both surfaces) of strip `g` at speed `u` > 0.
-    #[inline]
-    fn skin_friction(&self, g: &StripGeometry, u: f64) -> f64 {
+    /// Skin-friction drag ½ρ C_df vx² c dr of strip `k` at speed `u` > 0 (1/U = `inv_u`).
+    #[inline(always)]
+    fn friction_drag<T: Lane>(&self, k: &StripConsts, u: T, inv_u: T, vx2: T) -> T {
         if self.laminar {
-            g.laminar_cdf / u.sqrt()
+            T::splat(k.laminar) * inv_u.sqrt() * vx2
         } else {
-            let log10_re = fastmath::ln(u) * std::f64::consts::LOG10_E + g.log10_c_over_nu;
-            0.89 * fastmath::exp(-2.58 * fastmath::ln(log10_re.max(1.0)))
+            let lg = k.geom.log10_c_over_nu;
+            let cdf = u.map(|u| {
+                let log10_re = fastmath::ln(u) * std::f64::consts::LOG10_E + lg;
+                0.89 * fastmath::exp(-2.58 * fastmath::ln(log10_re.max(1.0)))
+            });
+            cdf * T::splat(k.q) * vx2
         }
     }
 
     /// Weight of the attached model for a leading-edge angle `a_le` [rad]: 1 inside
     /// DeLaurier's criterion, falling to 0 with a C¹ smoothstep over `δ` beyond either limit
     /// (δ = 0: the hard switch).
-    #[inline]
-    fn stall_weight(&self, a_le: f64) -> f64 {
-        let excess = (a_le - self.stall_mid).abs() - self.stall_half;
-        if excess <= 0.0 {
-            1.0
+    #[inline(always)]
+    fn stall_weight<T: Lane>(&self, a_le: T) -> T {
+        let excess = (a_le - T::splat(self.stall_mid)).abs() - T::splat(self.stall_half);
+        let inside = excess.le(T::splat(0.0));
+        if T::all(inside) {
+            T::splat(1.0)
         } else if self.inv_stall_width.is_finite() {
-            1.0 - smoothstep(excess * self.inv_stall_width)
+            let beyond = T::splat(1.0) - smoothstep(excess * T::splat(self.inv_stall_width));
+            T::select(inside, T::splat(1.0), beyond)
         } else {
-            0.0
+            T::select(inside, T::splat(1.0), T::splat(0.0))
         }
     }
 
-    /// Loads on one strip.
+    /// Loads on one strip (the planform products are formed on each call; the wing model keeps
+    /// them precomputed and calls the kernel `Self::strip`).
     pub fn loads(&self, g: &StripGeometry, m: &SectionMotion) -> SectionLoads {
-        let (c, dr, u) = (g.chord, g.dr, m.u.max(0.0));
-        let (sq, cq) = fastmath::sin_cos(m.pitch_rel); // θ − θ_a
-        let (ca, sa) = m.theta_a;
+        self.loads_with(&self.strip_consts(g), m)
+    }
+
+    /// [`Self::loads`] with the strip's products precomputed by [`Self::strip_consts`].
+    pub fn loads_with(&self, k: &StripConsts, m: &SectionMotion) -> SectionLoads {
+        let st = StripState {
+            u: m.u,
+            inv_u: 1.0 / m.u,
+            cos_a: m.theta_a.0,
+            sin_a: m.theta_a.1,
+            theta_bar: m.theta_bar,
+            pitch_rel: m.pitch_rel,
+            twist: m.twist,
+            theta_dot: m.theta_dot,
+            theta_ddot: m.theta_ddot,
+            theta_ddot_qdd: m.theta_ddot_qdd,
+            h_dot: m.h_dot,
+            h_ddot: m.h_ddot,
+            h_ddot_qdd: m.h_ddot_qdd,
+            omega: m.omega,
+        };
+        let o = self.strip::<f64, true>(k, &st);
+        let (ct, s_t) = (o.cos_theta, o.sin_theta);
+        SectionLoads {
+            dn: o.dn,
+            dfx: o.dfx,
+            dl: o.dn * ct + o.dfx * s_t,
+            dt: o.dfx * ct - o.dn * s_t,
+            dperp: o.dperp,
+            dn_qdd: o.dn_qdd,
+            dperp_qdd: o.dperp_qdd,
+            dm_le: o.dm_le,
+            dm_le_qdd: o.dm_le_qdd,
+            cos_theta: ct,
+            sin_theta: s_t,
+            attached: o.attached,
+        }
+    }
+
+    /// The strip kernel: loads of strip `k` in state `m` (per lane). `FULL = false` computes
+    /// only what the crank equation needs (hinge force and its q̈1-derivative, attached weight).
+    #[inline(always)]
+    pub(crate) fn strip<T: Lane, const FULL: bool>(
+        &self,
+        k: &StripConsts,
+        m: &StripState<T>,
+    ) -> StripOut<T> {
+        let c = T::splat;
+        let zero = c(0.0);
+        let (half_c, c34, c14) = (c(k.half_c), c(k.c34), c(k.c14));
+        let u = m.u.max0();
+        let (sq, cq) = m.pitch_rel.sin_cos(); // θ − θ_a
+        let (ca, sa) = (m.cos_a, m.sin_a);
         let cos_th = ca * cq - sa * sq;
         let sin_th = sa * cq + ca * sq;
-        let hd = m.h_dot;
+        let (hd, td) = (m.h_dot, m.theta_dot);
         let vx = u * cos_th - hd * sq;
-        let vn = hd * cq + 0.5 * c * m.theta_dot + u * sin_th;
-        // apparent mass, identical in both branches: ρπc²/4 (Uα̇ − c θ̈/4)
-        let am = self.rho * PI * c * c * 0.25 * dr;
-        let v2d = m.h_ddot * cq - hd * sq * m.theta_dot + 0.5 * c * m.theta_ddot + u * m.theta_dot;
-        let dna = am * v2d;
-        let dna_qdd = am * (m.h_ddot_qdd * cq + 0.5 * c * m.theta_ddot_qdd);
+        let vn = hd * cq + half_c * td + u * sin_th;
+        // apparent mass, identical in both branches: ρπc²/4 (Uα̇ − c θ̈/4); `acc` is the part of
+        // U α̇ without the pitch acceleration
+        let acc = m.h_ddot * cq - hd * sq * td + u * td;
+        let am = c(k.am);
+        let dna = am * (acc + half_c * m.theta_ddot);
+        let dna_qdd = am * (m.h_ddot_qdd * cq + half_c * m.theta_ddot_qdd);
 
         // separated branch
-        let vhat = (vx * vx + vn * vn).sqrt();
-        let dn_cf = self.cd_cf * 0.5 * self.rho * vhat * vn * c * dr;
+        let vx2 = vx * vx;
+        let vhat = (vx2 + vn * vn).sqrt();
+        let dn_cf = c(k.cross_flow) * vhat * vn;
 
         // attached branch (only where the speed allows)
-        let blend = smoothstep((u - self.u_lo) / (self.u_hi - self.u_lo));
-        let (mut w, mut dnc, mut dfx_att, mut dm_ac) = (0.0, 0.0, 0.0, 0.0);
-        if blend > 0.0 {
-            let inv_u = 1.0 / u;
+        let fast = u.ge(c(self.u_hi));
+        let blend = if T::all(fast) {
+            c(1.0)
+        } else {
+            let b = smoothstep((u - c(self.u_lo)) / c(self.u_hi - self.u_lo));
+            T::select(fast, c(1.0), b)
+        };
+        let (mut w, mut dnc, mut dfx_att, mut dm_ac) = (zero, zero, zero, zero);
+        let on = blend.gt(zero);
+        if T::any(on) {
+            let inv_u = m.inv_u;
             let theta_bar = m.theta_bar;
-            let k = c * m.omega * 0.5 * inv_u;
-            let den = 1.0 / (k * k + self.c2 * self.c2);
-            let f_p = 1.0 - self.c1 * k * k * den;
-            let g_over_k = -self.c1 * self.c2 * den;
-            let alpha = (hd * cq + 0.75 * c * m.theta_dot + u * m.twist) * inv_u;
-            let alpha_dot =
-                (m.h_ddot * cq - hd * sq * m.theta_dot + 0.75 * c * m.theta_ddot + u * m.theta_dot)
-                    * inv_u;
-            let w0 = self.downwash * (self.alpha0 + theta_bar);
-            let ap = self.jones * (f_p * alpha + c * 0.5 * inv_u * g_over_k * alpha_dot) - w0;
-            let vy = u * (ap + theta_bar) - 0.5 * c * m.theta_dot;
-            let v = (vx * vx + vy * vy).sqrt();
-            let qd = 0.5 * self.rho * u * v;
-            let qn = if self.v2 { 0.5 * self.rho * v * v } else { qd };
-            dnc = qn * 2.0 * PI * (ap + self.alpha0 + theta_bar) * c * dr;
-            let e = ap + theta_bar - 0.25 * c * m.theta_dot * inv_u;
-            let dts = self.eta_s * 2.0 * PI * e * e * qd * c * dr;
-            let ddc = -2.0 * PI * self.alpha0 * (ap + theta_bar) * qd * c * dr;
-            let ddf = self.skin_friction(g, u) * 0.5 * self.rho * vx * vx * c * dr;
-            dfx_att = dts - ddc - ddf;
-            let a_le = ap + theta_bar - 0.75 * c * m.theta_dot * inv_u;
-            w = blend * self.stall_weight(a_le);
-            dm_ac = self.c_mac * qd * c * c * dr;
+            let kf = half_c * m.omega * inv_u; // reduced frequency
+            let kf2 = kf * kf;
+            let den = c(1.0) / (kf2 + c(self.c2_sq));
+            let f_p = c(1.0) - c(self.c1) * kf2 * den;
+            let g_over_k = -c(self.c1_c2) * den;
+            let alpha = (hd * cq + c34 * td + u * m.twist) * inv_u;
+            let alpha_dot = (acc + c34 * m.theta_ddot) * inv_u;
+            let w0 = c(self.downwash) * (c(self.alpha0) + theta_bar);
+            let ap = c(self.jones) * (f_p * alpha + half_c * inv_u * g_over_k * alpha_dot) - w0;
+            let x = ap + theta_bar;
+            let vy = u * x - half_c * td;
+            let v = (vx2 + vy * vy).sqrt();
+            let q = c(k.q) * u * v; // q c dr with q = ½ρUV
+            let qn = if self.v2 { c(k.q) * v * v } else { q };
+            let td_u = td * inv_u;
+            let e = x - c14 * td_u;
+            // leading-edge suction − camber drag − skin friction
+            let fx = q * (c(self.two_pi_eta) * e * e + c(self.two_pi_alpha0) * x)
+                - self.friction_drag(k, u, inv_u, vx2);
+            w = T::select(on, blend * self.stall_weight(x - c34 * td_u), zero);
+            dnc = T::select(on, c(2.0 * PI) * (x + c(self.alpha0)) * qn, zero);
+            dfx_att = T::select(on, fx, zero);
+            dm_ac = T::select(on, c(k.mac) * q, zero);
         }
-        let sep = 1.0 - w;
-        let dn = w * (dnc + dna) + sep * (dn_cf + 0.5 * dna);
-        let dn_qdd = (w + 0.5 * sep) * dna_qdd;
+        let sep = c(1.0) - w;
+        let dn_sep = dn_cf + c(0.5) * dna;
+        let dn = w * (dnc + dna) + sep * dn_sep;
+        let dn_qdd = (w + c(0.5) * sep) * dna_qdd;
         let dfx = w * dfx_att;
-        // couples about the LE spar (nose-up +): circulatory at c/4, apparent mass and
-        // cross-flow at c/2, plus the section couples of §2.6.
-        let (mut dm_le, mut dm_le_qdd) = (0.0, 0.0);
-        if self.couples {
-            let pc = self.rho * PI * c * c * c * dr;
-            dm_le = w * dm_ac
-                - (0.25 * c * w * dnc + 0.5 * c * (w * dna + sep * (dn_cf + 0.5 * dna)))
-                - (pc * m.theta_dot * u / 16.0 + pc * c * m.theta_ddot / 128.0);
-            dm_le_qdd = -0.5 * c * (w + 0.5 * sep) * dna_qdd - pc * c * m.theta_ddot_qdd / 128.0;
-        }
-        SectionLoads {
-            dn,
-            dfx,
-            dl: dn * cos_th + dfx * sin_th,
-            dt: dfx * cos_th - dn * sin_th,
+        let mut out = StripOut {
+            dn: zero,
+            dfx: zero,
+            dn_qdd: zero,
             dperp: dn * cq + dfx * sq,
-            dn_qdd,
             dperp_qdd: dn_qdd * cq,
-            dm_le,
-            dm_le_qdd,
-            cos_theta: cos_th,
-            sin_theta: sin_th,
+            dm_le: zero,
+            dm_le_qdd: zero,
+            cos_theta: zero,
+            sin_theta: zero,
             attached: w,
+        };
+        if FULL {
+            out.dn = dn;
+            out.dfx = dfx;
+            out.dn_qdd = dn_qdd;
+            out.cos_theta = cos_th;
+            out.sin_theta = sin_th;
+            // couples about the LE spar (nose-up +): circulatory at c/4, apparent mass and
+            // cross-flow at c/2, plus the section couples of §2.6.
+            if self.couples {
+                let pc128 = c(k.pc128);
+                out.dm_le = w * dm_ac
+                    - (c14 * w * dnc + half_c * (w * dna + sep * dn_sep))
+                    - (c(k.pc16) * td * u + pc128 * m.theta_ddot);
+                out.dm_le_qdd = -half_c * dn_qdd - pc128 * m.theta_ddot_qdd;
+            }
         }
+        out
     }
 }

@@ -14,7 +14,7 @@
 
 use nalgebra::Vector3;
 
-use crate::fastmath;
+use crate::fastmath::{self, Lane, F2};
 use crate::params::{Body, Tail, TailSurface};
 
 /// Force and moment about the CG, body axes.
@@ -43,6 +43,8 @@ impl std::ops::Add for Wrench {
 struct Surface {
     position: Vector3<f64>,
     incidence: f64,
+    /// (sin, cos) of the incidence.
+    incidence_trig: (f64, f64),
     /// η_t ½ ρ S
     q_scale: f64,
     slope: f64,
@@ -55,6 +57,7 @@ impl Surface {
         Self {
             position: Vector3::from(s.position),
             incidence: s.incidence,
+            incidence_trig: fastmath::sin_cos(s.incidence),
             q_scale: efficiency * 0.5 * rho * s.area,
             slope: 2.0 * std::f64::consts::PI * a / (2.0 + (a * a + 4.0).sqrt()),
             induced: 1.0 / (std::f64::consts::PI * s.oswald * a),
@@ -105,14 +108,20 @@ impl TailModel {
         }
     }
 
-    /// (C_L, C_D) of a surface at angle of attack α [rad].
-    #[inline]
-    fn coefficients(&self, s: &Surface, alpha: f64) -> (f64, f64) {
-        let w = 1.0 / (1.0 + fastmath::exp(-(alpha.abs() - self.stall) * self.inv_stall_width));
-        let (sa, ca) = fastmath::sin_cos(alpha);
-        let cl_lin = s.slope * alpha;
-        let cl = (1.0 - w) * cl_lin + w * self.cd_cf * sa * ca;
-        let cd = self.cd0 + (1.0 - w) * cl_lin * cl_lin * s.induced + w * self.cd_cf * sa * sa;
+    /// (C_L, C_D) of both surfaces (lane 0 horizontal, lane 1 fin) at angles of attack α [rad]
+    /// with sin α, cos α = `sa`, `ca`.
+    #[inline(always)]
+    fn coefficients(&self, alpha: F2, sa: F2, ca: F2) -> (F2, F2) {
+        let k = F2::splat;
+        let (h, v) = (&self.horizontal, &self.vertical);
+        let one = k(1.0);
+        let w = one / (one + (-(alpha.abs() - k(self.stall)) * k(self.inv_stall_width)).exp());
+        let cl_lin = F2([h.slope, v.slope]) * alpha;
+        let cd_cf = k(self.cd_cf);
+        let cl = (one - w) * cl_lin + w * cd_cf * sa * ca;
+        let cd = k(self.cd0)
+            + (one - w) * cl_lin * cl_lin * F2([h.induced, v.induced])
+            + w * cd_cf * sa * sa;
         (cl, cd)
     }
 
@@ -132,22 +141,26 @@ impl TailModel {
         let rh = h.position - cg;
         let vt = v_b + omega_b.cross(&rh) - wind_b;
         let vxz2 = vt.x * vt.x + vt.z * vt.z;
-        let gamma = fastmath::atan2(-vt.z, vt.x) - eps;
-        let (cl, cd) = self.coefficients(h, gamma + h.incidence);
-        let q_h = h.q_scale * vxz2;
-        let (sg, cg_) = fastmath::sin_cos(gamma);
-        let f_h =
-            Vector3::new(sg, 0.0, cg_) * (q_h * cl) + Vector3::new(-cg_, 0.0, sg) * (q_h * cd);
-        let horizontal = Wrench { force: f_h, moment: rh.cross(&f_h) };
         // fin: flow in the body x–y plane
         let v = &self.vertical;
         let rv = v.position - cg;
         let vf = v_b + omega_b.cross(&rv) - wind_b;
         let vxy2 = vf.x * vf.x + vf.y * vf.y;
-        let beta = fastmath::atan2(vf.y, vf.x);
-        let (cy, cdv) = self.coefficients(v, beta);
+        // both surfaces at once: lane 0 the flight-path angle γ, lane 1 the sideslip β
+        let ang = F2([-vt.z, vf.y]).atan2(F2([vt.x, vf.x])) - F2([eps, 0.0]);
+        let (s_ang, c_ang) = ang.sin_cos();
+        let ([sg, sb], [cg_, cb]) = (s_ang.0, c_ang.0);
+        // sin, cos of α_h = γ + i_t by the angle sum; the fin's α is β
+        let (si, ci) = h.incidence_trig;
+        let sa = F2([sg * ci + cg_ * si, sb]);
+        let ca = F2([cg_ * ci - sg * si, cb]);
+        let (cl, cd) = self.coefficients(ang + F2([h.incidence, 0.0]), sa, ca);
+        let ([cl, cy], [cd, cdv]) = (cl.0, cd.0);
+        let q_h = h.q_scale * vxz2;
+        let f_h =
+            Vector3::new(sg, 0.0, cg_) * (q_h * cl) + Vector3::new(-cg_, 0.0, sg) * (q_h * cd);
+        let horizontal = Wrench { force: f_h, moment: rh.cross(&f_h) };
         let q = v.q_scale * vxy2;
-        let (sb, cb) = fastmath::sin_cos(beta);
         let f_v = Vector3::new(sb, -cb, 0.0) * (q * cy) + Vector3::new(-cb, -sb, 0.0) * (q * cdv);
         let vertical = Wrench { force: f_v, moment: rv.cross(&f_v) };
         // body drag

@@ -19,7 +19,8 @@
 
 use nalgebra::Vector3;
 
-use super::section::{SectionLoads, SectionModel, SectionMotion, StripGeometry};
+use super::section::{SectionModel, StripConsts, StripGeometry, StripState};
+use crate::fastmath::{Lane, F2};
 use crate::kinematics::WingMotion;
 use crate::params::{Params, TwistLaw};
 
@@ -85,6 +86,24 @@ fn gauss_legendre(n: usize) -> ([f64; MAX_STRIPS], [f64; MAX_STRIPS]) {
     }
     debug_assert_eq!(i, n.clamp(1, MAX_STRIPS));
     (x, w)
+}
+
+/// Source of the freestream of strip `i` on both wings (lane 0, lane 1) at once, given the
+/// strip's positions, with 1/U.
+pub(crate) trait PairFlows {
+    /// Freestream and 1/U of strip `i` on each wing.
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> [(StripInflow, f64); 2];
+}
+
+/// A per-strip closure of one wing as [`PairFlows`] (both lanes get its result).
+struct OneWing<F>(F);
+
+impl<F: FnMut(usize, &Vector3<f64>) -> StripInflow> PairFlows for OneWing<F> {
+    #[inline(always)]
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> [(StripInflow, f64); 2] {
+        let f = (self.0)(i, &pos[0]);
+        [(f, 1.0 / f.u); 2]
+    }
 }
 
 /// State of the crank that drives the wings.
@@ -161,6 +180,7 @@ pub struct WingLoads {
 
 impl WingLoads {
     /// The loads once the crank acceleration `qdd` [rad/s²] is known.
+    #[inline]
     pub fn at(&self, qdd: f64) -> WingLoads {
         WingLoads {
             force: self.force + self.force_qdd * qdd,
@@ -178,6 +198,8 @@ impl WingLoads {
 pub struct WingModel {
     section: SectionModel,
     strips: [StripGeometry; MAX_STRIPS],
+    /// Per-strip products for the strip kernel.
+    consts: [StripConsts; MAX_STRIPS],
     /// Twist gain per strip: β0 r / G0 (rate law) or β0 r (seed law) [rad].
     twist_gain: [f64; MAX_STRIPS],
     n: usize,
@@ -212,9 +234,14 @@ impl WingModel {
                 TwistLaw::Seed => w.beta0 * r,
             };
         }
+        let mut consts = [StripConsts::default(); MAX_STRIPS];
+        for i in 0..n {
+            consts[i] = section.strip_consts(&strips[i]);
+        }
         Self {
             section,
             strips,
+            consts,
             twist_gain,
             n,
             theta_w: w.theta_w,
@@ -237,6 +264,7 @@ impl WingModel {
 
     /// Body-frame geometry of a wing whose arm moves as `motion`, with the hinge line centre
     /// (mid-point between the hinges) at `hinge_centre` relative to the moment reference.
+    #[inline]
     pub fn frame(&self, side: Side, motion: &WingMotion, hinge_centre: Vector3<f64>) -> WingFrame {
         let [cq, sq] = motion.dir;
         let cpsi = cq * self.cos_dih - sq * self.sin_dih;
@@ -272,70 +300,174 @@ impl WingModel {
     }
 
     /// Loads of one wing. `inflow(i, position)` gives the local freestream of strip `i`.
+    #[inline]
     pub fn loads<F>(
         &self,
         frame: &WingFrame,
         motion: &WingMotion,
         crank: &CrankMotion,
-        mut inflow: F,
+        inflow: F,
     ) -> WingLoads
     where
         F: FnMut(usize, &Vector3<f64>) -> StripInflow,
     {
-        let qd = crank.rate;
-        let [w1, w2, w3] = motion.d;
+        self.integrate::<f64, true, _>(
+            [frame, frame],
+            [motion, motion],
+            crank,
+            &mut OneWing(inflow),
+        )[0]
+    }
+
+    /// Only the hinge moment M_w, ∂M_w/∂q̈1 and the attached weight of [`Self::loads`]
+    /// (bit-identical to those fields of it); the other fields are zero.
+    #[inline]
+    pub fn hinge_loads<F>(
+        &self,
+        frame: &WingFrame,
+        motion: &WingMotion,
+        crank: &CrankMotion,
+        inflow: F,
+    ) -> WingLoads
+    where
+        F: FnMut(usize, &Vector3<f64>) -> StripInflow,
+    {
+        self.integrate::<f64, false, _>(
+            [frame, frame],
+            [motion, motion],
+            crank,
+            &mut OneWing(inflow),
+        )[0]
+    }
+
+    /// Both wings at once (lane 0: `frames[0]`, lane 1: `frames[1]`), with packed arithmetic in
+    /// the strip kernel; each wing's loads are bit-identical to [`Self::loads`] (`FULL`) or
+    /// [`Self::hinge_loads`] of that wing. `inflow(i, positions)` returns strip `i`'s
+    /// freestream and 1/U on each wing, given the strip's position on each.
+    #[inline(always)]
+    pub(crate) fn integrate_pair<const FULL: bool, F: PairFlows>(
+        &self,
+        frames: [&WingFrame; 2],
+        motions: [&WingMotion; 2],
+        crank: &CrankMotion,
+        inflow: &mut F,
+    ) -> [WingLoads; 2] {
+        self.integrate::<F2, FULL, F>(frames, motions, crank, inflow)
+    }
+
+    /// The strip loop behind [`Self::loads`] (`FULL`), [`Self::hinge_loads`] and
+    /// [`Self::integrate_pair`], for `T::N` wings (the first `T::N` of `frames`, `motions`).
+    #[inline(always)]
+    fn integrate<T: Lane, const FULL: bool, F: PairFlows>(
+        &self,
+        frames: [&WingFrame; 2],
+        motions: [&WingMotion; 2],
+        crank: &CrankMotion,
+        inflow: &mut F,
+    ) -> [WingLoads; 2] {
+        let c = T::splat;
+        let lane = |f: &dyn Fn(&WingMotion) -> f64| {
+            let v = [f(motions[0]), f(motions[1])];
+            T::splat(0.0).map_index(|l| v[l])
+        };
+        let qd = c(crank.rate);
+        let (w1, w2, w3) = (lane(&|m| m.d[0]), lane(&|m| m.d[1]), lane(&|m| m.d[2]));
         let wing_rate = w1 * qd;
         let wing_acc0 = w2 * qd * qd;
-        let omega = qd.abs();
-        let mut out = WingLoads::default();
-        let mut attached = 0.0;
+        let omega = c(crank.rate.abs());
+        // twist rates per unit gain
+        let (t0, t1, t2, t3) = match self.twist {
+            TwistLaw::Rate => (w1, w2 * qd, w3 * qd * qd, w2),
+            TwistLaw::Seed => {
+                let (cq, sq) = (c(crank.cos_q1), c(crank.sin_q1));
+                (cq, -sq * qd, -cq * qd * qd, -sq)
+            }
+        };
+        let mut out = [WingLoads::default(); 2];
+        // Σ dF, Σ r dF (moments: Σ (E + r s) × dF = E × Σ dF + s × Σ r dF), and the couples
+        let z = Vector3::zeros();
+        let (mut f, mut fr, mut f_q, mut fr_q) = ([z; 2], [z; 2], [z; 2], [z; 2]);
+        let (mut couple, mut couple_q, mut lift, mut lift_q) =
+            ([0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2]);
+        let (mut attached, mut hinge, mut hinge_q) = (c(0.0), c(0.0), c(0.0));
+        let theta_w = c(self.theta_w);
         for i in 0..self.n {
-            let g = &self.strips[i];
-            let k = self.twist_gain[i];
-            let (twist, theta_dot, theta_ddot, theta_ddot_qdd) = match self.twist {
-                TwistLaw::Rate => (k * w1, k * w2 * qd, k * w3 * qd * qd, k * w2),
-                TwistLaw::Seed => (
-                    k * crank.cos_q1,
-                    -k * crank.sin_q1 * qd,
-                    -k * crank.cos_q1 * qd * qd,
-                    -k * crank.sin_q1,
-                ),
+            let k = &self.consts[i];
+            let r = c(self.strips[i].r);
+            let gain = c(self.twist_gain[i]);
+            let twist = gain * t0;
+            let pos = [self.strip_position(frames[0], i), self.strip_position(frames[1], i)];
+            let flows = inflow.flows(i, pos);
+            let inv = [flows[0].1, flows[1].1];
+            let fl = |l: usize| flows[l].0;
+            let pick = |g: &dyn Fn(&StripInflow) -> f64| {
+                let v = [g(&fl(0)), g(&fl(1))];
+                c(0.0).map_index(|l| v[l])
             };
-            let pos = self.strip_position(frame, i);
-            let flow = inflow(i, &pos);
-            let motion = SectionMotion {
-                u: flow.u,
-                theta_a: (flow.cos_theta_a, flow.sin_theta_a),
-                theta_bar: flow.theta_a + self.theta_w,
-                pitch_rel: self.theta_w + twist,
+            let st = StripState {
+                u: pick(&|f| f.u),
+                inv_u: c(0.0).map_index(|l| inv[l]),
+                cos_a: pick(&|f| f.cos_theta_a),
+                sin_a: pick(&|f| f.sin_theta_a),
+                theta_bar: pick(&|f| f.theta_a) + theta_w,
+                pitch_rel: theta_w + twist,
                 twist,
-                theta_dot: theta_dot + flow.pitch_rate,
-                theta_ddot,
-                theta_ddot_qdd,
-                h_dot: -g.r * wing_rate,
-                h_ddot: -g.r * wing_acc0,
-                h_ddot_qdd: -g.r * w1,
+                theta_dot: gain * t1 + pick(&|f| f.pitch_rate),
+                theta_ddot: gain * t2,
+                theta_ddot_qdd: gain * t3,
+                h_dot: -r * wing_rate,
+                h_ddot: -r * wing_acc0,
+                h_ddot_qdd: -r * w1,
                 omega,
             };
-            let s: SectionLoads = self.section.loads(g, &motion);
-            attached += s.attached;
-            let df = flow.thrust_dir * s.dt + flow.lift_dir * s.dl;
-            // only dN depends on q̈1: d(dL, dT)/dq̈1 = dN_qdd (cos θ, −sin θ)
-            let dl_q = s.dn_qdd * s.cos_theta;
-            let dt_q = -s.dn_qdd * s.sin_theta;
-            let df_q = flow.thrust_dir * dt_q + flow.lift_dir * dl_q;
-            out.force += df;
-            out.force_qdd += df_q;
-            out.moment += pos.cross(&df) + frame.pitch_axis * s.dm_le;
-            out.moment_qdd += pos.cross(&df_q) + frame.pitch_axis * s.dm_le_qdd;
-            out.lift += frame.cos_spar * s.dl;
-            out.lift_qdd += frame.cos_spar * dl_q;
-            out.thrust += s.dt;
-            out.thrust_qdd += dt_q;
-            out.hinge += g.r * s.dperp;
-            out.hinge_qdd += g.r * s.dperp_qdd;
+            let s = self.section.strip::<T, FULL>(k, &st);
+            attached = attached + s.attached;
+            hinge = hinge + r * s.dperp;
+            hinge_q = hinge_q + r * s.dperp_qdd;
+            if FULL {
+                let r = self.strips[i].r;
+                for l in 0..T::N {
+                    let flow = fl(l);
+                    let (dn, dfx, dn_q) = (s.dn.get(l), s.dfx.get(l), s.dn_qdd.get(l));
+                    let (ct, stt) = (s.cos_theta.get(l), s.sin_theta.get(l));
+                    let dl = dn * ct + dfx * stt;
+                    let dt = dfx * ct - dn * stt;
+                    // only dN depends on q̈1: d(dL, dT)/dq̈1 = dN_qdd (cos θ, −sin θ)
+                    let dl_q = dn_q * ct;
+                    let dt_q = -dn_q * stt;
+                    let df = flow.thrust_dir * dt + flow.lift_dir * dl;
+                    let df_q = flow.thrust_dir * dt_q + flow.lift_dir * dl_q;
+                    f[l] += df;
+                    fr[l] += df * r;
+                    f_q[l] += df_q;
+                    fr_q[l] += df_q * r;
+                    couple[l] += s.dm_le.get(l);
+                    couple_q[l] += s.dm_le_qdd.get(l);
+                    lift[l] += dl;
+                    lift_q[l] += dl_q;
+                    out[l].thrust += dt;
+                    out[l].thrust_qdd += dt_q;
+                }
+            }
         }
-        out.attached = attached / self.n as f64;
+        for l in 0..T::N {
+            let (o, frame) = (&mut out[l], frames[l]);
+            o.hinge = hinge.get(l);
+            o.hinge_qdd = hinge_q.get(l);
+            if FULL {
+                o.force = f[l];
+                o.force_qdd = f_q[l];
+                o.moment = frame.hinge.cross(&f[l])
+                    + frame.spar.cross(&fr[l])
+                    + frame.pitch_axis * couple[l];
+                o.moment_qdd = frame.hinge.cross(&f_q[l])
+                    + frame.spar.cross(&fr_q[l])
+                    + frame.pitch_axis * couple_q[l];
+                o.lift = frame.cos_spar * lift[l];
+                o.lift_qdd = frame.cos_spar * lift_q[l];
+            }
+            o.attached = attached.get(l) / self.n as f64;
+        }
         out
     }
 }
