@@ -7,7 +7,7 @@ VENV  ?= .venv
 VPY   := $(VENV)/bin/python
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: help test lint fmt bench demo golden clean venv develop pytest
+.PHONY: help test lint fmt bench demo train golden clean venv develop pytest
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -16,7 +16,8 @@ $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --upgrade pip
 	$(VPY) -m pip install -q "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
-	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7"
+	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
+	    "rich>=13" "tensorboard>=2.14"
 	touch $@
 
 venv: $(VENV)/.installed ## create the project venv with every Python dependency
@@ -43,6 +44,12 @@ fmt: ## format the code
 bench: develop ## core criterion benchmarks, then every env-stepping path in one run (README tables)
 	$(CARGO) bench -p aifm-core --bench core -- --noplot
 	$(VPY) bench/bench_envs.py --task heading
+
+TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v0
+
+train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~4 min on 2 cores), then its report vs the PID
+	$(VPY) -m aifm train --algo ppo --env AIFM/Heading-v0 --out $(TRAIN_RUN) --force
+	$(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
 
 demo: ## the seed paper's tethered study, written under runs/tethered/
 	$(CARGO) build --release -p aifm-core --bin aifm-sim

@@ -1,0 +1,334 @@
+"""The ``aifm`` command line (``aifm`` or ``python -m aifm``).
+
+::
+
+    aifm train    --algo ppo --env AIFM/Heading-v0 [--config FILE] [--n-envs N]
+                  [--transport inproc|shm] [--timesteps N] [--seed S] [--out DIR] ...
+    aifm evaluate RUN_DIR [--compare pid] [--episodes 100] [--seed S] [--out DIR] ...
+    aifm evaluate --controller pid --env ID [--episodes 100] [--seed S] ...
+    aifm sim tethered [--offsets=5,0,-5] [--speed 5] [--frequency 4 | --throttle U] ...
+    aifm lint-configs [FILE ...]
+
+Errors in the arguments or configuration print ``aifm: error: ...`` and exit with code 2;
+an interrupted training saves its model and exits with code 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from collections.abc import Sequence
+
+from ._errors import AifmError
+
+__all__ = ["main", "build_parser"]
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(float(text)) if "e" in text.lower() else int(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from e
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return v
+
+
+def _pos_int(text: str) -> int:
+    v = _nonneg_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .configs import ALGOS
+    from .env import ENV_IDS
+    from .evaluate import TEST_SEED
+    from .train import TRANSPORTS
+
+    envs = ", ".join(ENV_IDS.values())
+    p = argparse.ArgumentParser(
+        prog="aifm", description="aifm: flapping-wing MAV simulator — training and evaluation"
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    t = sub.add_parser(
+        "train",
+        help="train a policy (stable-baselines3) on an aifm env",
+        description="Train a policy; writes a run folder (see docs/training.md).",
+    )
+    t.add_argument("--algo", default="ppo", choices=ALGOS, help="algorithm (default ppo)")
+    t.add_argument("--env", default="AIFM/Heading-v0", help=f"env id ({envs})")
+    t.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="training config YAML (default training_configs/<algo>.yml)",
+    )
+    t.add_argument("--n-envs", type=_pos_int, default=None, help="override n_envs")
+    t.add_argument(
+        "--transport",
+        default="inproc",
+        choices=TRANSPORTS,
+        help="inproc: native batch in this process (shm: not available yet)",
+    )
+    t.add_argument("--timesteps", type=_pos_int, default=None, help="override n_timesteps")
+    t.add_argument("--seed", type=_nonneg_int, default=None, help="seed (default: entry or 0)")
+    t.add_argument(
+        "--out", default=None, metavar="DIR", help="run folder (default runs/<algo>/<env>_<n>)"
+    )
+    t.add_argument("--force", action="store_true", help="replace an earlier run folder at --out")
+    t.add_argument(
+        "--hyperparams",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help="override entries (YAML values; dotted keys for nesting, e.g. "
+        "env_kwargs.max_episode_steps=200)",
+    )
+    t.add_argument(
+        "--eval-freq",
+        type=_nonneg_int,
+        default=50_000,
+        help="env steps between evaluations (0: none; default 50000)",
+    )
+    t.add_argument(
+        "--eval-episodes",
+        type=_nonneg_int,
+        default=20,
+        help="episodes per evaluation, on fixed validation seeds (default 20)",
+    )
+    t.add_argument(
+        "--checkpoint-freq",
+        type=_nonneg_int,
+        default=250_000,
+        help="env steps between checkpoints (0: none; default 250000)",
+    )
+    t.add_argument(
+        "--num-threads", type=_nonneg_int, default=0, help="env worker threads (0: all cores)"
+    )
+    t.add_argument(
+        "--torch-threads",
+        type=_nonneg_int,
+        default=1,
+        help="torch CPU threads (default 1; 0 leaves torch's default)",
+    )
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("-v", "--verbose", type=int, default=1, choices=(0, 1, 2))
+
+    e = sub.add_parser(
+        "evaluate",
+        help="evaluate a run or the baseline on fixed seeds",
+        description="Deterministic rollouts on seeds SEED..SEED+EPISODES-1; "
+        "writes evaluation.json, evaluation.md, plots and a GIF.",
+    )
+    e.add_argument(
+        "run_dir", nargs="?", default=None, metavar="RUN_DIR", help="run folder made by aifm train"
+    )
+    e.add_argument(
+        "--controller",
+        default=None,
+        metavar="NAME",
+        help="evaluate a classical controller instead of a run: pid",
+    )
+    e.add_argument("--env", default=None, help=f"env id (needed with --controller; {envs})")
+    e.add_argument(
+        "--compare",
+        nargs="+",
+        default=[],
+        metavar="CTRL",
+        help="also evaluate these on the same seeds: pid or other run folders",
+    )
+    e.add_argument("--episodes", type=_pos_int, default=100, help="episodes (default 100)")
+    e.add_argument(
+        "--seed",
+        type=_nonneg_int,
+        default=TEST_SEED,
+        help=f"first seed (default {TEST_SEED}, held out from training)",
+    )
+    e.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="report folder (default RUN_DIR/eval or runs/eval/<ctrl>_<env>)",
+    )
+    e.add_argument(
+        "--model",
+        default="best",
+        help="best (default), final, or a model .zip inside the run folder",
+    )
+    e.add_argument(
+        "--trace-episode",
+        type=_nonneg_int,
+        default=0,
+        help="index of the episode plotted and rendered (default 0)",
+    )
+    e.add_argument(
+        "--frame-stride",
+        type=_pos_int,
+        default=4,
+        help="render every N-th control step into the GIF (default 4)",
+    )
+    e.add_argument("--no-plots", action="store_true", help="no PNG plots")
+    e.add_argument("--no-video", action="store_true", help="no GIF")
+    e.add_argument(
+        "--num-threads", type=_nonneg_int, default=0, help="env worker threads (0: all cores)"
+    )
+
+    s = sub.add_parser("sim", help="the core's test beds")
+    ss = s.add_subparsers(dest="bed", required=True, metavar="BED")
+    th = ss.add_parser(
+        "tethered",
+        help="tethered study: the seed paper's Figure 7",
+        description="Body held fixed in a uniform airflow; writes figure7.png, "
+        "means.json and per-offset CSV samples over the crank angle.",
+    )
+    th.add_argument(
+        "--offsets",
+        type=_floats,
+        default=[5.0, 0.0, -5.0],
+        metavar="C,C,...",
+        help="gearbox offsets [mm] (default 5,0,-5: the paper's column order); "
+        "write --offsets=-5,0,5 for negative first values",
+    )
+    th.add_argument("--speed", type=float, default=5.0, help="airflow speed U [m/s]")
+    th.add_argument("--theta-a", type=float, default=4.0, help="flapping-axis pitch [deg]")
+    drive = th.add_mutually_exclusive_group()
+    drive.add_argument(
+        "--frequency", type=float, default=None, help="constant crank frequency [Hz] (default 4)"
+    )
+    drive.add_argument("--throttle", type=float, default=None, help="motor throttle in [0, 1]")
+    th.add_argument("--cycles", type=_pos_int, default=4, help="crank cycles after settling")
+    th.add_argument("--settle", type=float, default=1.5, help="settling time [s]")
+    th.add_argument(
+        "--params", default=None, metavar="FILE", help="vehicle parameter overrides (TOML or JSON)"
+    )
+    th.add_argument("--out", default="runs/tethered", metavar="DIR", help="output folder")
+
+    lc = sub.add_parser("lint-configs", help="check training config files")
+    lc.add_argument("files", nargs="*", help="YAML files (default training_configs/*.yml)")
+    return p
+
+
+def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
+    from .configs import parse_overrides
+    from .train import train
+
+    res = train(
+        algo=a.algo,
+        env_id=a.env,
+        config_file=a.config,
+        n_envs=a.n_envs,
+        transport=a.transport,
+        timesteps=a.timesteps,
+        seed=a.seed,
+        out=a.out,
+        hyperparams=parse_overrides(a.hyperparams),
+        eval_freq=a.eval_freq,
+        eval_episodes=a.eval_episodes,
+        checkpoint_freq=a.checkpoint_freq,
+        num_threads=a.num_threads,
+        torch_threads=a.torch_threads,
+        progress_bar=not a.no_progress,
+        force=a.force,
+        verbose=a.verbose,
+        command=shlex.join(["aifm", *argv]),
+    )
+    return 130 if res.status == "interrupted" else 0
+
+
+def _cmd_evaluate(a: argparse.Namespace) -> int:
+    from .evaluate import evaluate
+
+    evaluate(
+        run_dir=a.run_dir,
+        controller=a.controller,
+        env_id=a.env,
+        episodes=a.episodes,
+        seed=a.seed,
+        compare=a.compare,
+        out=a.out,
+        model=a.model,
+        plots=not a.no_plots,
+        video=not a.no_video,
+        trace_episode=a.trace_episode,
+        frame_stride=a.frame_stride,
+        num_threads=a.num_threads,
+        quiet=False,
+    )
+    return 0
+
+
+def _cmd_sim(a: argparse.Namespace) -> int:
+    from .sim import tethered_figure7
+
+    files = tethered_figure7(
+        out=a.out,
+        offsets_mm=a.offsets,
+        speed=a.speed,
+        theta_a_deg=a.theta_a,
+        frequency=a.frequency,
+        throttle=a.throttle,
+        cycles=a.cycles,
+        settle=a.settle,
+        params_file=a.params,
+    )
+    for f in files:
+        print(f)
+    return 0
+
+
+def _cmd_lint(a: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .configs import config_dir, lint_file
+
+    files = [Path(f) for f in a.files] or sorted(config_dir().glob("*.yml"))
+    if not files:
+        raise AifmError(f"no training configs found in {config_dir()}")
+    for f in files:
+        keys = lint_file(f)
+        print(f"{f}: ok ({', '.join(keys)})")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    a = parser.parse_args(args)
+    try:
+        if a.command == "train":
+            return _cmd_train(a, args)
+        if a.command == "evaluate":
+            return _cmd_evaluate(a)
+        if a.command == "sim":
+            return _cmd_sim(a)
+        if a.command == "lint-configs":
+            return _cmd_lint(a)
+    except AifmError as e:
+        print(f"aifm: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("aifm: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `aifm evaluate ... | head`
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    parser.error(f"unknown command {a.command!r}")
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,130 @@
+"""Python entry to the core's tethered test bed (``aifm sim tethered``): the seed paper's
+Figure 7 from our model.
+
+The vehicle is held fixed in a uniform airflow ``speed`` [m/s] with its flapping axis pitched
+``theta_a_deg`` nose-up, the crank at a constant ``frequency`` [Hz] (the paper's case, 4 Hz by
+default) or driven by the motor at ``throttle``, and the gearbox at each offset ``c`` [mm]
+(> 0 toward the right wing). After ``settle`` seconds the last of ``cycles`` crank cycles is
+sampled every 1° of crank angle q1 from 90° (start of the downstroke) to 450° (end of the
+upstroke). Forces are in wind axes as in the paper (thrust along the flight direction, lift
+normal to it in each wing's flapping plane); moments about the centre of the hinge line, FLU
+(``M_x > 0`` right wing down).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._errors import ConfigError
+
+__all__ = ["tethered", "tethered_figure7"]
+
+
+def _params_json(params_file: str | Path | None) -> str | None:
+    if params_file is None:
+        return None
+    from .env import _read_config_file, to_json
+
+    return to_json(_read_config_file(params_file))
+
+
+def tethered(
+    offsets_mm: Sequence[float] = (5.0, 0.0, -5.0),
+    speed: float = 5.0,
+    theta_a_deg: float = 4.0,
+    frequency: float | None = None,
+    throttle: float | None = None,
+    cycles: int = 4,
+    settle: float = 1.5,
+    params_file: str | Path | None = None,
+) -> list[tuple[float, dict[str, Any], dict[str, np.ndarray]]]:
+    """Run the tethered study: per offset ``(c_mm, means, samples)``. ``means`` are the cycle
+    means (amplitudes, per-wing lift and thrust [N], moments [N m], crank torque, frequency,
+    power...); ``samples`` arrays over the crank angle (``crank_deg``, ``q4_deg``/``q7_deg``
+    right/left wing angles, ``lift_right_n``... ``crank_torque_nm``), plus the wing-angle rates
+    ``q4_rate_deg_s``/``q7_rate_deg_s`` (dq/dq1 × the mean crank rate 2π f)."""
+    from . import _core
+
+    if frequency is not None and throttle is not None:
+        raise ConfigError("give --frequency or --throttle, not both")
+    offs = [float(c) for c in offsets_mm]
+    if not offs:
+        raise ConfigError("give at least one offset (e.g. --offsets=5,0,-5)")
+    if frequency is None and throttle is None:
+        frequency = 4.0
+    raw = _core.tethered_study(
+        offs,
+        speed,
+        theta_a_deg,
+        frequency,
+        throttle,
+        int(cycles),
+        float(settle),
+        _params_json(params_file),
+    )
+    out = []
+    for c, (means_json, samples) in zip(offs, raw, strict=True):
+        means = json.loads(means_json)
+        s = {k: np.asarray(v, dtype=np.float64) for k, v in samples.items()}
+        omega_deg = 360.0 * float(means.get("frequency_hz", frequency or 4.0))
+        for q in ("q4", "q7"):
+            if f"{q}_deg" in s:
+                s[f"{q}_rate_deg_s"] = np.gradient(s[f"{q}_deg"], s["crank_deg"]) * omega_deg
+        out.append((c, means, s))
+    return out
+
+
+def tethered_figure7(
+    out: str | Path = "runs/tethered",
+    offsets_mm: Sequence[float] = (5.0, 0.0, -5.0),
+    speed: float = 5.0,
+    theta_a_deg: float = 4.0,
+    frequency: float | None = None,
+    throttle: float | None = None,
+    cycles: int = 4,
+    settle: float = 1.5,
+    params_file: str | Path | None = None,
+) -> list[Path]:
+    """Write ``figure7.png`` (the paper's 5 × 3 panel layout, one column per offset),
+    ``means.json`` (cycle means per offset) and ``samples_c<c>mm.csv`` (one row per degree of
+    crank angle) under ``out``. Returns the files written."""
+    from .plots import figure7
+
+    res = tethered(offsets_mm, speed, theta_a_deg, frequency, throttle, cycles, settle, params_file)
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    files: list[Path] = []
+    drive = f"throttle {throttle}" if throttle is not None else f"{frequency or 4.0:g} Hz"
+    title = (
+        f"aifm tethered model, U = {speed:g} m/s, θa = {theta_a_deg:g}°, {drive} "
+        "(seed paper Fig. 7 layout)"
+    )
+    files.append(figure7(res, outp / "figure7.png", title))
+    meta = {
+        "speed_m_s": speed,
+        "theta_a_deg": theta_a_deg,
+        "frequency_hz": frequency,
+        "throttle": throttle,
+        "cycles": cycles,
+        "settle_s": settle,
+        "params_file": str(params_file) if params_file else None,
+        "offsets": [{"offset_mm": c, **m} for c, m, _ in res],
+    }
+    (outp / "means.json").write_text(json.dumps(meta, indent=1))
+    files.append(outp / "means.json")
+    for c, _m, s in res:
+        p = outp / f"samples_c{c:+g}mm.csv"
+        keys = list(s)
+        with open(p, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(keys)
+            for row in zip(*(s[k] for k in keys), strict=True):
+                w.writerow([f"{v:.9g}" for v in row])
+        files.append(p)
+    return files

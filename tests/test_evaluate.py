@@ -1,0 +1,159 @@
+"""``aifm evaluate`` (API and CLI): deterministic metrics on fixed seeds, the PID baseline for
+every task, policy-vs-baseline reports, plots and GIF; ``aifm sim tethered`` (Figure 7)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import aifm
+import numpy as np
+import pytest
+from aifm import ConfigError
+from aifm.evaluate import BaselineController, evaluate, run_episodes, summarize
+from aifm.train import train
+
+SHORT = {"max_episode_steps": 60}
+HAS_RENDER = importlib.util.find_spec("aifm.render") is not None
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "aifm", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        check=False,
+    )
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny trained run (PPO on AIFM/Heading-v0, 60-step episodes)."""
+    out = tmp_path_factory.mktemp("runs") / "ppo"
+    train(
+        "ppo",
+        "AIFM/Heading-v0",
+        n_envs=2,
+        timesteps=512,
+        seed=0,
+        out=out,
+        hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "env_kwargs": SHORT},
+        eval_freq=256,
+        eval_episodes=2,
+        checkpoint_freq=0,
+        progress_bar=False,
+        verbose=0,
+    )
+    return out
+
+
+@pytest.mark.parametrize("env_id", list(aifm.ENV_IDS.values()))
+def test_pid_report_for_every_task(tmp_path: Path, env_id: str) -> None:
+    rep = evaluate(controller="pid", env_id=env_id, episodes=3, env_kwargs=SHORT,
+                   out=tmp_path, frame_stride=10)  # fmt: skip
+    s = rep["summary"]["pid"]
+    assert s["episodes"] == 3 and 0.0 <= s["success_rate"] <= 1.0
+    assert 0.0 <= s["crash_rate"] <= 1.0
+    names = aifm.AifmEnv(aifm.sb3._task_of(env_id)).metric_names
+    assert set(names) <= set(s["metrics"])
+    assert len(rep["per_episode"]["pid"]) == 3
+    for f in ("evaluation.json", "evaluation.md", "actions.png", "forces.png"):
+        assert (tmp_path / f).is_file(), f
+    track = "tracking.png" if env_id == "AIFM/Tethered-v0" else "trajectory.png"
+    assert (tmp_path / track).is_file()
+    if HAS_RENDER:
+        gif = tmp_path / "episode.gif"
+        assert gif.is_file() and gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    data = json.loads((tmp_path / "evaluation.json").read_text())
+    assert data["seeds"] == [aifm.evaluate.TEST_SEED, aifm.evaluate.TEST_SEED + 2]
+    md = (tmp_path / "evaluation.md").read_text()
+    assert "| success rate [%] |" in md and "| pid |" in md
+
+
+def test_same_seeds_same_numbers_other_seeds_other_numbers(tmp_path: Path) -> None:
+    kw = dict(controller="pid", env_id="AIFM/Cruise-v0", episodes=4, env_kwargs=SHORT,
+              plots=False, video=False)  # fmt: skip
+    a = evaluate(seed=123, out=tmp_path / "a", **kw)
+    b = evaluate(seed=123, out=tmp_path / "b", **kw)
+    c = evaluate(seed=124, out=tmp_path / "c", **kw)
+    assert a["summary"] == b["summary"] and a["per_episode"] == b["per_episode"]
+    assert a["per_episode"]["pid"][1] == c["per_episode"]["pid"][0]  # episode k has seed s + k
+    assert a["per_episode"]["pid"][0] != c["per_episode"]["pid"][0]
+
+
+def test_results_do_not_depend_on_batching() -> None:
+    seeds = list(range(50, 55))
+    ctl = BaselineController("AIFM/Heading-v0", SHORT)
+    one = summarize(run_episodes(ctl, "AIFM/Heading-v0", seeds, SHORT, batch=5))
+    two = summarize(run_episodes(ctl, "AIFM/Heading-v0", seeds, SHORT, batch=2))
+    assert one == two
+
+
+def test_evaluate_run_against_pid_cli(run_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    r = _cli("evaluate", str(run_dir), "--compare", "pid", "--episodes", "3", "--seed", "7",
+             "--out", str(out), "--frame-stride", "10")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    data = json.loads((out / "evaluation.json").read_text())
+    assert list(data["summary"]) == ["ppo", "pid"]
+    assert data["env_kwargs"] == SHORT  # the run's env configuration is used
+    assert data["controllers"]["ppo"]["model"].endswith("best_model.zip")
+    md = (out / "evaluation.md").read_text()
+    assert "| quantity | ppo | pid |" in md
+    assert (out / "learning_curve.png").is_file()
+    # the API gives the same numbers as the CLI on the same seeds
+    rep = evaluate(run_dir, episodes=3, seed=7, compare=["pid"], out=tmp_path / "api",
+                   plots=False, video=False)  # fmt: skip
+    assert rep["summary"] == data["summary"]
+
+
+def test_final_model_and_run_without_normalisation_files(run_dir: Path, tmp_path: Path) -> None:
+    rep = evaluate(run_dir, model="final", episodes=2, out=tmp_path, plots=False, video=False)
+    assert rep["controllers"]["ppo"]["model"].endswith("model.zip")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for f in ("config.yml", "model.zip"):
+        (broken / f).write_bytes((run_dir / f).read_bytes())
+    with pytest.raises(ConfigError, match="vecnormalize.pkl is missing"):
+        evaluate(broken, episodes=1, plots=False, video=False, out=tmp_path / "b")
+
+
+def test_clear_errors(tmp_path: Path) -> None:
+    r = _cli("evaluate", str(tmp_path / "missing"))
+    assert r.returncode == 2 and "does not exist" in r.stderr
+    r = _cli("evaluate", str(tmp_path))
+    assert r.returncode == 2 and "config.yml" in r.stderr
+    r = _cli("evaluate", "--controller", "pid")
+    assert r.returncode == 2 and "--env" in r.stderr
+    r = _cli("evaluate")
+    assert r.returncode == 2 and "run folder" in r.stderr
+    with pytest.raises(ConfigError, match="episodes"):
+        evaluate(controller="pid", env_id="AIFM/Heading-v0", episodes=0)
+    with pytest.raises(ConfigError, match="unknown environment"):
+        evaluate(controller="pid", env_id="AIFM/Hover-v0", episodes=1)
+
+
+def test_sim_tethered_figure7(tmp_path: Path) -> None:
+    r = _cli("sim", "tethered", "--offsets=-5,0,5", "--cycles", "1", "--settle", "0.3",
+             "--out", str(tmp_path))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "figure7.png").is_file()
+    meta = json.loads((tmp_path / "means.json").read_text())
+    offs = {o["offset_mm"]: o for o in meta["offsets"]}
+    assert set(offs) == {-5.0, 0.0, 5.0}
+    # mirror gearbox: c = ±5 mirror each other; the larger-amplitude wing thrusts more
+    assert offs[5.0]["thrust_right_n"] == pytest.approx(offs[-5.0]["thrust_left_n"])
+    assert offs[5.0]["thrust_right_n"] > offs[5.0]["thrust_left_n"]
+    rows = (tmp_path / "samples_c+5mm.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert {"crank_deg", "q4_deg", "lift_right_n", "crank_torque_nm"} <= set(header)
+    crank = np.array([float(r.split(",")[0]) for r in rows[1:]])
+    assert crank[0] == pytest.approx(90.0) and crank[-1] == pytest.approx(450.0)
+    r = _cli("sim", "tethered", "--frequency", "4", "--throttle", "0.5")
+    assert r.returncode == 2 and "not allowed with" in r.stderr

@@ -1,0 +1,44 @@
+# PPO hyperparameters for the aifm environments (rl-baselines3-zoo conventions).
+# Keys: env ids plus `default`; reserved keys n_envs, n_timesteps, policy, normalize, env_kwargs,
+# policy_kwargs, seed (see python/aifm/configs.py); every other key is a PPO keyword.
+# Schedules: lin_<v> decays linearly from v to 0. Read with `aifm train --algo ppo --env ID`.
+# "Held-out" below: `aifm evaluate RUN --episodes 100` (seeds 1000000..1000099, never used in
+# training); validation seeds 2000000.. pick the best model during training.
+
+default: &ppo-defaults
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 256
+  batch_size: 512
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    log_std_init: -1.0
+    net_arch: [64, 64]
+    activation_fn: tanh
+
+# Tuned 2026-12-13 (commit c78d116, seed 0, 2 shared cores): 100 % success on 100 held-out
+# seeds (PID 100 %) after 1.0 M steps; validation success first 100 % at 650 k steps;
+# 200 s wall time (5.0 k steps/s), 25 % of it stepping the env.
+AIFM/Heading-v0:
+  <<: *ppo-defaults
+
+# Tuned 2026-12-13 (commit 4438237, seed 0, 2 shared cores): 93 % success on 100 held-out
+# seeds (PID 94 %) after 1.0 M steps, 232 s wall time (4.3 k steps/s), 22 % stepping the env.
+# gamma 0.995 matters: with the default 0.99 the same run reached 76 % (altitude hold needs
+# the longer horizon); validation success was still rising at 1 M steps.
+AIFM/Cruise-v0:
+  <<: *ppo-defaults
+  gamma: 0.995
+
+# Untuned: the defaults, not yet measured (the PID baseline reaches 100 %).
+AIFM/Tethered-v0:
+  <<: *ppo-defaults
