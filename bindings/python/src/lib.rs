@@ -18,6 +18,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyType};
 
 mod batch;
+mod shm;
 
 /// Raise the `aifm._errors` class `name` with `msg` (falls back to `Exception` if the pure
 /// Python part of the package is missing).
@@ -452,5 +453,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(params_json, m)?)?;
     m.add_function(wrap_pyfunction!(tethered_study, m)?)?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
+    m.add_class::<shm::ShmClient>()?;
+    m.add_function(wrap_pyfunction!(shm::shm_serve, m)?)?;
+    m.add_function(wrap_pyfunction!(shm::shm_cleanup, m)?)?;
+    m.add_function(wrap_pyfunction!(shm::shm_protocol, m)?)?;
     Ok(())
 }
