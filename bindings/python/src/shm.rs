@@ -391,7 +391,7 @@ fn wait_for<T>(
         }
         // give the core away now and then: on a busy machine the server may need it
         k = k.wrapping_add(1);
-        if k % 16 == 0 {
+        if k.is_multiple_of(16) {
             std::thread::yield_now();
         } else {
             std::hint::spin_loop();
