@@ -1,4 +1,5 @@
-//! `BatchEnv`: N environments stepped together across a fixed pool of threads.
+//! `BatchEnv`: N environments stepped together across a fixed pool of threads (or, with one
+//! thread, inline on the calling thread).
 //!
 //! * Each environment is an independent [`Env`] with its own random stream; the batch only
 //!   partitions the work, so env i's results are bit-identical to a single `Env` with the same
@@ -12,6 +13,9 @@
 //! * Output goes into caller-provided flat row-major buffers ([`BatchOut`]); nothing is
 //!   allocated per step. Actions are validated for every env before any env moves, so a bad
 //!   action changes no state.
+//! * With `threads == 1` there is no pool: reset and step run on the calling thread (a pool
+//!   hand-off costs two cross-thread wake-ups per call, tens of µs, which dominates at small N).
+//!   The per-env work is the same function on both paths, so results do not depend on it.
 
 use rayon::prelude::*;
 
@@ -63,10 +67,80 @@ struct Slot {
     pending_reset: bool,
 }
 
+/// One env's share of a step: its slot, its action and its rows of every [`BatchOut`] buffer,
+/// nested as [`step_rows!`] zips them (slot, action, obs, final_obs, terms, metrics, reward,
+/// terminated, truncated, diverged, done, is_success, was_reset).
+#[rustfmt::skip]
+type StepRow<'a> = ((((((((((((
+    &'a mut Slot, &'a [f32]), &'a mut [f32]), &'a mut [f32]), &'a mut [f64]), &'a mut [f64]),
+    &'a mut f64), &'a mut bool), &'a mut bool), &'a mut bool), &'a mut bool), &'a mut bool),
+    &'a mut bool);
+
+/// Zip the slots, the actions and every output buffer into per-env [`StepRow`]s, with either
+/// the sequential slice iterators (`iter_mut, chunks, chunks_mut`) or rayon's parallel ones
+/// (`par_iter_mut, par_chunks, par_chunks_mut`): one definition for both drivers.
+macro_rules! step_rows {
+    ($slots:expr, $actions:expr, $out:expr, $d:expr,
+     $iter_mut:ident, $chunks:ident, $chunks_mut:ident) => {
+        $slots
+            .$iter_mut()
+            .zip($actions.$chunks(ACTION_DIM))
+            .zip($out.obs.$chunks_mut($d))
+            .zip($out.final_obs.$chunks_mut($d))
+            .zip($out.terms.$chunks_mut(MAX_TERMS))
+            .zip($out.metrics.$chunks_mut(MAX_METRICS))
+            .zip($out.rewards.$iter_mut())
+            .zip($out.terminated.$iter_mut())
+            .zip($out.truncated.$iter_mut())
+            .zip($out.diverged.$iter_mut())
+            .zip($out.done.$iter_mut())
+            .zip($out.is_success.$iter_mut())
+            .zip($out.was_reset.$iter_mut())
+    };
+}
+
+/// Step one env (or reset it, if a `NextStep` reset is pending) and fill its output rows.
+fn step_row(mode: AutoresetMode, opts: &ResetOptions, row: StepRow<'_>) -> Result<(), EnvError> {
+    let ((((((((((((slot, a), o), fo), te), me), r), tm), tr), dv), dn), su), wr) = row;
+    *wr = false;
+    if slot.pending_reset {
+        // NextStep: this step resets and ignores the action
+        slot.env.reset(None, opts, o)?;
+        slot.pending_reset = false;
+        *wr = true;
+        *r = 0.0;
+        (*tm, *tr, *dv, *dn, *su) = (false, false, false, false, false);
+        te.fill(0.0);
+        return Ok(());
+    }
+    let s: StepOutcome = slot.env.step(a, o)?;
+    *r = s.reward;
+    *tm = s.terminated;
+    *tr = s.truncated;
+    *dv = s.diverged;
+    *dn = s.done();
+    *su = s.is_success;
+    te.copy_from_slice(&s.terms);
+    if s.done() {
+        me.copy_from_slice(&s.metrics);
+        match mode {
+            AutoresetMode::SameStep => {
+                fo.copy_from_slice(o);
+                slot.env.reset(None, opts, o)?;
+            }
+            AutoresetMode::NextStep | AutoresetMode::Disabled => {
+                slot.pending_reset = true;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// N environments and a thread pool.
 pub struct BatchEnv {
     slots: Vec<Slot>,
-    pool: rayon::ThreadPool,
+    /// None with one thread: everything runs inline on the calling thread.
+    pool: Option<rayon::ThreadPool>,
     threads: usize,
     obs_dim: usize,
     mode: AutoresetMode,
@@ -112,34 +186,37 @@ impl BatchEnv {
         } else {
             threads
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("aifm-batch-{i}"))
-            .build()
-            .map_err(|e| {
-                EnvError::Config(crate::error::ConfigError::Invalid {
-                    field: "num_threads".into(),
-                    message: e.to_string(),
-                })
-            })?;
+        let pool = if threads == 1 {
+            None
+        } else {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|i| format!("aifm-batch-{i}"))
+                .build()
+                .map_err(|e| {
+                    EnvError::Config(crate::error::ConfigError::Invalid {
+                        field: "num_threads".into(),
+                        message: e.to_string(),
+                    })
+                })?;
+            Some(pool)
+        };
         // building envs runs the trim: do it in parallel too; identical configs share one
         let first = Env::new(configs[0].clone())?;
+        let build = |(i, c): (usize, EnvConfig)| {
+            if i > 0 && c == *first.config() {
+                Ok(first.clone())
+            } else {
+                Env::new(c)
+            }
+        };
         let mut envs: Vec<Result<Env, EnvError>> = Vec::with_capacity(configs.len());
-        pool.install(|| {
-            configs
-                .into_par_iter()
-                .enumerate()
-                .map(
-                    |(i, c)| {
-                        if i > 0 && c == *first.config() {
-                            Ok(first.clone())
-                        } else {
-                            Env::new(c)
-                        }
-                    },
-                )
-                .collect_into_vec(&mut envs)
-        });
+        match &pool {
+            None => envs.extend(configs.into_iter().enumerate().map(build)),
+            Some(pool) => pool.install(|| {
+                configs.into_par_iter().enumerate().map(build).collect_into_vec(&mut envs)
+            }),
+        }
         let mut slots = Vec::with_capacity(envs.len());
         for e in envs {
             slots.push(Slot { env: e?, pending_reset: true });
@@ -163,7 +240,7 @@ impl BatchEnv {
         self.obs_dim
     }
 
-    /// Threads in the pool.
+    /// Threads stepping the batch (1: inline on the calling thread, no pool).
     pub fn threads(&self) -> usize {
         self.threads
     }
@@ -210,18 +287,26 @@ impl BatchEnv {
             return Err(EnvError::NeedsReset("the first reset() of a batch must reset every env"));
         }
         let opts = ResetOptions::default();
-        self.pool.install(|| {
-            self.slots.par_iter_mut().zip(obs.par_chunks_mut(d)).enumerate().try_for_each(
-                |(i, (slot, o))| {
-                    if mask.is_some_and(|m| !m[i]) {
-                        return Ok::<(), EnvError>(());
-                    }
-                    slot.env.reset(seeds[i], &opts, o)?;
-                    slot.pending_reset = false;
-                    Ok(())
-                },
-            )
-        })?;
+        let reset_row = |(i, (slot, o)): (usize, (&mut Slot, &mut [f32]))| {
+            if mask.is_some_and(|m| !m[i]) {
+                return Ok::<(), EnvError>(());
+            }
+            slot.env.reset(seeds[i], &opts, o)?;
+            slot.pending_reset = false;
+            Ok(())
+        };
+        match &self.pool {
+            None => {
+                self.slots.iter_mut().zip(obs.chunks_mut(d)).enumerate().try_for_each(reset_row)
+            }
+            Some(pool) => pool.install(|| {
+                self.slots
+                    .par_iter_mut()
+                    .zip(obs.par_chunks_mut(d))
+                    .enumerate()
+                    .try_for_each(reset_row)
+            }),
+        }?;
         self.initialized = true;
         Ok(())
     }
@@ -280,59 +365,15 @@ impl BatchEnv {
         if !self.initialized {
             return Err(EnvError::NeedsReset("reset() the batch before stepping it"));
         }
-        let mode = self.mode;
-        let opts = ResetOptions::default();
-        self.pool.install(|| {
-            self.slots
-                .par_iter_mut()
-                .zip(actions.par_chunks(ACTION_DIM))
-                .zip(out.obs.par_chunks_mut(d))
-                .zip(out.final_obs.par_chunks_mut(d))
-                .zip(out.terms.par_chunks_mut(MAX_TERMS))
-                .zip(out.metrics.par_chunks_mut(MAX_METRICS))
-                .zip(out.rewards.par_iter_mut())
-                .zip(out.terminated.par_iter_mut())
-                .zip(out.truncated.par_iter_mut())
-                .zip(out.diverged.par_iter_mut())
-                .zip(out.done.par_iter_mut())
-                .zip(out.is_success.par_iter_mut())
-                .zip(out.was_reset.par_iter_mut())
-                .try_for_each(|row| {
-                    let ((((((((((((slot, a), o), fo), te), me), r), tm), tr), dv), dn), su), wr) =
-                        row;
-                    *wr = false;
-                    if slot.pending_reset {
-                        // NextStep: this step resets and ignores the action
-                        slot.env.reset(None, &opts, o)?;
-                        slot.pending_reset = false;
-                        *wr = true;
-                        *r = 0.0;
-                        (*tm, *tr, *dv, *dn, *su) = (false, false, false, false, false);
-                        te.fill(0.0);
-                        return Ok(());
-                    }
-                    let s: StepOutcome = slot.env.step(a, o)?;
-                    *r = s.reward;
-                    *tm = s.terminated;
-                    *tr = s.truncated;
-                    *dv = s.diverged;
-                    *dn = s.done();
-                    *su = s.is_success;
-                    te.copy_from_slice(&s.terms);
-                    if s.done() {
-                        me.copy_from_slice(&s.metrics);
-                        match mode {
-                            AutoresetMode::SameStep => {
-                                fo.copy_from_slice(o);
-                                slot.env.reset(None, &opts, o)?;
-                            }
-                            AutoresetMode::NextStep | AutoresetMode::Disabled => {
-                                slot.pending_reset = true;
-                            }
-                        }
-                    }
-                    Ok(())
-                })
-        })
+        let (mode, opts) = (self.mode, ResetOptions::default());
+        let step = |row: StepRow<'_>| step_row(mode, &opts, row);
+        match &self.pool {
+            None => step_rows!(self.slots, actions, out, d, iter_mut, chunks, chunks_mut)
+                .try_for_each(step),
+            Some(pool) => pool.install(|| {
+                step_rows!(self.slots, actions, out, d, par_iter_mut, par_chunks, par_chunks_mut)
+                    .try_for_each(step)
+            }),
+        }
     }
 }

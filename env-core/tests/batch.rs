@@ -153,8 +153,15 @@ fn batch_equals_single_for_every_size_thread_count_and_mode() {
 
 #[test]
 fn same_step_reports_the_final_observation_and_metrics() {
+    // threads = 1 steps inline on the calling thread, 2 on the pool
+    for threads in [1, 2] {
+        same_step_final_observation_and_metrics(threads);
+    }
+}
+
+fn same_step_final_observation_and_metrics(threads: usize) {
     let cfg = config(TaskKind::Cruise, 5);
-    let mut b = BatchEnv::new(vec![cfg.clone(); 3], 2, AutoresetMode::SameStep).unwrap();
+    let mut b = BatchEnv::new(vec![cfg.clone(); 3], threads, AutoresetMode::SameStep).unwrap();
     let mut single = Env::new(cfg).unwrap();
     let d = b.obs_dim();
     let mut buf = Buffers::new(3, d);
@@ -180,8 +187,15 @@ fn same_step_reports_the_final_observation_and_metrics() {
 
 #[test]
 fn bad_actions_and_buffers_change_nothing() {
+    for threads in [1, 2] {
+        bad_input_changes_nothing(threads);
+    }
+}
+
+fn bad_input_changes_nothing(threads: usize) {
     let cfg = config(TaskKind::Heading, 100);
-    let mut b = BatchEnv::new(vec![cfg.clone(); 4], 2, AutoresetMode::SameStep).unwrap();
+    let mut b = BatchEnv::new(vec![cfg.clone(); 4], threads, AutoresetMode::SameStep).unwrap();
+    assert_eq!(b.threads(), threads);
     let d = b.obs_dim();
     let mut buf = Buffers::new(4, d);
     let seeds = [Some(1), Some(2), Some(3), Some(4)];
