@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml
 	$(VPY) -m pip install -q --upgrade pip
 	$(VPY) -m pip install -q "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
 	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
-	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*"
+	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50"
 	touch $@
 
 venv: $(VENV)/.installed ## create the project venv with every Python dependency

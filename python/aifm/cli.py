@@ -6,6 +6,8 @@
                   [--transport inproc|shm] [--timesteps N] [--seed S] [--out DIR] ...
     aifm evaluate RUN_DIR [--compare pid] [--episodes 100] [--seed S] [--out DIR] ...
     aifm evaluate --controller pid --env ID [--episodes 100] [--seed S] ...
+    aifm evaluate ... --ray [ADDRESS] [--ray-actors N]
+    aifm rllib    [--env AIFM/Heading-v0] [--config training_configs/rllib_ppo.yml] ...
     aifm sim tethered [--offsets=5,0,-5] [--speed 5] [--frequency 4 | --throttle U] ...
     aifm lint-configs [FILE ...]
 
@@ -183,6 +185,50 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--num-threads", type=_nonneg_int, default=0, help="env worker threads (0: all cores)"
     )
+    e.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run the episodes on Ray actors (pip install 'aifm[ray]'): without ADDRESS the "
+        "cluster of RAY_ADDRESS or a new local instance; else e.g. auto or ray://host:10001. "
+        "Same numbers as the local evaluation",
+    )
+    e.add_argument(
+        "--ray-actors", type=_pos_int, default=None, help="Ray actors (default: one per CPU)"
+    )
+
+    r = sub.add_parser(
+        "rllib",
+        help="train RLlib PPO (new API stack) on Ray (pip install 'aifm[ray]')",
+        description="Train RLlib PPO with training_configs/rllib_ppo.yml; writes a run folder "
+        "(config.yml, progress.csv, checkpoint/, evaluation against the PID on held-out seeds).",
+    )
+    r.add_argument("--env", default="AIFM/Heading-v0", help=f"env id ({envs})")
+    r.add_argument(
+        "--config", default=None, metavar="FILE", help="RLlib config YAML (default rllib_ppo.yml)"
+    )
+    r.add_argument("--timesteps", type=_pos_int, default=None, help="override stop.timesteps")
+    r.add_argument("--iterations", type=_pos_int, default=None, help="stop after N iterations")
+    r.add_argument("--seed", type=_nonneg_int, default=None, help="seed (default: entry or 0)")
+    r.add_argument(
+        "--out", default=None, metavar="DIR", help="run folder (default runs/rllib_ppo/<env>)"
+    )
+    r.add_argument("--force", action="store_true", help="replace an earlier run folder at --out")
+    r.add_argument(
+        "--eval-episodes",
+        type=_nonneg_int,
+        default=100,
+        help="held-out episodes evaluated at the end (0: none; default 100)",
+    )
+    r.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="Ray cluster to join (default RAY_ADDRESS or a new local instance)",
+    )
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     s = sub.add_parser("sim", help="the core's test beds")
     ss = s.add_subparsers(dest="bed", required=True, metavar="BED")
@@ -264,7 +310,35 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         frame_stride=a.frame_stride,
         num_threads=a.num_threads,
         quiet=False,
+        ray_address=a.ray,
+        ray_actors=a.ray_actors,
     )
+    return 0
+
+
+def _cmd_rllib(a: argparse.Namespace) -> int:
+    try:
+        from .ray.rllib import train
+    except ImportError as e:
+        raise AifmError(str(e)) from e
+    res = train(
+        env_id=a.env,
+        config_file=a.config,
+        out=a.out,
+        timesteps=a.timesteps,
+        iterations=a.iterations,
+        seed=a.seed,
+        eval_episodes=a.eval_episodes,
+        address=a.ray,
+        progress=not a.no_progress,
+        force=a.force,
+    )
+    print(
+        f"{res['iterations']} iterations, {res['timesteps']} env steps in "
+        f"{res['wall_time_s']:.0f} s; checkpoint {res['checkpoint']}"
+    )
+    for name, s in res.get("evaluation", {}).items():
+        print(f"{name}: success {100 * s['success_rate']:.1f} % on {s['episodes']} held-out seeds")
     return 0
 
 
@@ -288,6 +362,7 @@ def _cmd_sim(a: argparse.Namespace) -> int:
 
 
 def _cmd_lint(a: argparse.Namespace) -> int:
+    import importlib.util
     from pathlib import Path
 
     from .configs import config_dir, lint_file
@@ -296,6 +371,9 @@ def _cmd_lint(a: argparse.Namespace) -> int:
     if not files:
         raise AifmError(f"no training configs found in {config_dir()}")
     for f in files:
+        if not a.files and f.stem.startswith("rllib_") and importlib.util.find_spec("ray") is None:
+            print(f"{f}: skipped (an RLlib config; needs Ray: pip install 'aifm[ray]')")
+            continue
         keys = lint_file(f)
         print(f"{f}: ok ({', '.join(keys)})")
     return 0
@@ -311,6 +389,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_train(a, args)
         if a.command == "evaluate":
             return _cmd_evaluate(a)
+        if a.command == "rllib":
+            return _cmd_rllib(a)
         if a.command == "sim":
             return _cmd_sim(a)
         if a.command == "lint-configs":

@@ -399,6 +399,13 @@ def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
     """Lint every entry of a training-config file (``algo`` defaults to the file stem).
     Returns the checked top-level keys; raises :class:`ConfigError` on the first problem."""
     p = Path(path)
+    if algo is None and p.stem.startswith("rllib_"):
+        # an RLlib config (aifm.ray.rllib): needs the ray extra
+        try:
+            from .ray.rllib import lint_file as lint_rllib
+        except ImportError as e:
+            raise ConfigError(f"{p}: an RLlib config; {e}") from e
+        return lint_rllib(p)
     algo = (algo or p.stem).lower()
     algo_class(algo)
     data = read_yaml(p)

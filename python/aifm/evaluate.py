@@ -27,7 +27,7 @@ import json
 import math
 import pickle
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -39,6 +39,7 @@ from ._errors import AifmError, ConfigError
 __all__ = [
     "TEST_SEED",
     "VALIDATION_SEED",
+    "POLICY_BLOCK",
     "Controller",
     "BaselineController",
     "PolicyController",
@@ -47,6 +48,7 @@ __all__ = [
     "summarize",
     "replay",
     "load_run",
+    "run_files",
     "make_controller",
     "evaluate",
     "markdown_table",
@@ -56,6 +58,9 @@ TEST_SEED = 1_000_000
 """First seed of ``aifm evaluate`` (held-out: training never resets with these seeds)."""
 VALIDATION_SEED = 2_000_000
 """First seed of the periodic evaluations during training (best-model selection)."""
+
+POLICY_BLOCK = 32
+"""Rows per forward pass of a policy in evaluation (see :meth:`PolicyController.act`)."""
 
 _BASELINE_NAMES = ("pid", "baseline")
 
@@ -140,8 +145,17 @@ class PolicyController:
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        a, _ = self.model.predict(self.normalize(obs), deterministic=True)
-        return np.asarray(a, dtype=np.float32)
+        """Deterministic actions, computed in zero-padded blocks of :data:`POLICY_BLOCK` rows:
+        a BLAS matrix product gives different bits for a row depending on how many rows it is
+        computed with, so fixed-size blocks make each episode's actions independent of the
+        batch it is evaluated in (local, distributed, any ``batch``)."""
+        x = self.normalize(obs)
+        n, b = len(x), POLICY_BLOCK
+        pad = (-n) % b
+        if pad:
+            x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=x.dtype)])
+        parts = [self.model.predict(x[s : s + b], deterministic=True)[0] for s in range(0, n, b)]
+        return np.asarray(np.concatenate(parts)[:n], dtype=np.float32)
 
 
 @dataclass
@@ -381,11 +395,12 @@ def _vecnormalize_name(model_name: str) -> str:
     return stem + "_vecnormalize.pkl"
 
 
-def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
-    """Read a run folder: its ``config.yml``, the model (``best``: ``best_model.zip`` if
-    present, else the final one; ``final``: ``model.zip``; or a path to a ``.zip``) and its
-    ``VecNormalize`` statistics (None if the run did not normalise)."""
-    from .configs import algo_class, read_yaml
+def run_files(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Path, Path | None]:
+    """The files a run's controller is made of: its parsed ``config.yml``, the model file
+    (``best``: ``best_model.zip`` if present, else the final one; ``final``: ``model.zip``;
+    or a path to a ``.zip``) and its ``VecNormalize`` statistics file (None if the run did
+    not normalise)."""
+    from .configs import read_yaml
 
     rd = Path(run_dir)
     if not rd.is_dir():
@@ -409,15 +424,25 @@ def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], 
         raise ConfigError(
             f"{rd} holds no model ({', '.join(c.name for c in cands)}): has the training saved one?"
         )
-    norm_path = model_path.parent / _vecnormalize_name(model_path.name)
-    cls = algo_class(cfg["algo"])
-    model = cls.load(str(model_path), device="cpu")
-    vecnorm = None
+    norm_path = None
     if cfg.get("hyperparams", {}).get("normalize"):
+        norm_path = model_path.parent / _vecnormalize_name(model_path.name)
         if not norm_path.exists():
             raise ConfigError(
                 f"{rd}: the run normalised observations but {norm_path.name} is missing"
             )
+    return cfg, model_path, norm_path
+
+
+def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
+    """Read a run folder (files as for :func:`run_files`): its configuration, the model and
+    its ``VecNormalize`` statistics (None if the run did not normalise)."""
+    from .configs import algo_class
+
+    cfg, model_path, norm_path = run_files(run_dir, which)
+    model = algo_class(cfg["algo"]).load(str(model_path), device="cpu")
+    vecnorm = None
+    if norm_path is not None:
         with open(norm_path, "rb") as f:
             vecnorm = pickle.load(f)
     cfg["_model_path"] = str(model_path)
@@ -552,6 +577,8 @@ def evaluate(
     num_threads: int = 0,
     torch_threads: int = 1,
     quiet: bool = True,
+    ray_address: str | None = None,
+    ray_actors: int | None = None,
 ) -> dict[str, Any]:
     """Evaluate a run (``run_dir``) or a controller (``controller="pid"`` with ``env_id``) on
     ``episodes`` episodes with seeds ``seed, seed + 1, ...``, optionally with the controllers
@@ -563,11 +590,17 @@ def evaluate(
 
     ``torch_threads`` (default 1; 0 keeps torch's setting) is used for the policy's forward
     passes and restored afterwards: one thread is fastest for these small networks and keeps
-    the numbers independent of the machine's core count."""
+    the numbers independent of the machine's core count.
+
+    ``ray_address`` runs the episodes on Ray actors (:mod:`aifm.ray`, ``pip install
+    'aifm[ray]'``): ``"local"`` joins the cluster of ``RAY_ADDRESS`` or starts a local one,
+    anything else is an address (``"auto"``, ``"ray://host:10001"``); ``ray_actors`` actors
+    (default one per CPU). The episodes are the local ones bit for bit."""
     with _torch_threads(torch_threads):
         return _evaluate(
             run_dir, controller, env_id, episodes, seed, compare, out, model, env_kwargs,
             plots, video, trace_episode, frame_stride, batch, num_threads, quiet,
+            ray_address, ray_actors,
         )  # fmt: skip
 
 
@@ -603,6 +636,8 @@ def _evaluate(
     batch: int,
     num_threads: int,
     quiet: bool,
+    ray_address: str | None = None,
+    ray_actors: int | None = None,
 ) -> dict[str, Any]:
     if run_dir is None and controller is None:
         raise ConfigError("give a run folder or --controller pid")
@@ -617,11 +652,70 @@ def _evaluate(
     primary = str(run_dir) if run_dir is not None else str(controller)
     ctl, eid, kw, desc = make_controller(primary, env_id, env_kwargs, model)
     controllers: list[tuple[Controller, dict[str, Any]]] = [(ctl, desc)]
+    specs = [primary, *compare]
     for c in compare:
         other, oeid, _, odesc = make_controller(c, eid, kw, model)
         if oeid != eid:
             raise ConfigError(f"cannot compare {c} (trained on {oeid}) on {eid}")
         controllers.append((other, odesc))
+    with _episode_runner(ray_address, ray_actors, num_threads, quiet) as (runner, where):
+        return _evaluate_controllers(
+            controllers, specs, runner, where, eid, kw, episodes, seed, out, run_dir, model,
+            plots, video, trace_episode, frame_stride, batch, quiet,
+        )  # fmt: skip
+
+
+@contextlib.contextmanager
+def _episode_runner(
+    ray_address: str | None, ray_actors: int | None, num_threads: int, quiet: bool
+) -> Iterator[tuple[Callable[..., list[Episode]], dict[str, Any]]]:
+    """``runner(controller, spec, env_id, seeds, env_kwargs, batch, record, model)`` for
+    local or Ray execution, and a description of where episodes run (for the report)."""
+    if ray_address is None:
+
+        def local(ctl: Controller, spec: str, eid: str, seeds: list[int], kw: dict[str, Any],
+                  batch: int, record: list[int], model: str) -> list[Episode]:  # fmt: skip
+            return run_episodes(ctl, eid, seeds, kw, batch=batch, record=record,
+                                num_threads=num_threads)  # fmt: skip
+
+        yield local, {"backend": "local"}
+        return
+    try:
+        from .ray import DistributedEvaluator
+    except ImportError as e:
+        raise ConfigError(str(e)) from e
+    address = None if ray_address in ("", "local") else ray_address
+    with DistributedEvaluator(ray_actors, address=address) as pool:
+        where: dict[str, Any] = {"backend": "ray", "actors": pool.num_actors}
+
+        def remote(ctl: Controller, spec: str, eid: str, seeds: list[int], kw: dict[str, Any],
+                   batch: int, record: list[int], model: str) -> list[Episode]:  # fmt: skip
+            eps = pool.run(spec, eid, seeds, kw, record=record, model=model, progress=not quiet)
+            where["replaced_actors"] = pool.replaced
+            return eps
+
+        yield remote, where
+
+
+def _evaluate_controllers(
+    controllers: list[tuple[Controller, dict[str, Any]]],
+    specs: list[str],
+    runner: Callable[..., list[Episode]],
+    where: dict[str, Any],
+    eid: str,
+    kw: dict[str, Any],
+    episodes: int,
+    seed: int,
+    out: str | Path | None,
+    run_dir: str | Path | None,
+    model: str,
+    plots: bool,
+    video: bool,
+    trace_episode: int,
+    frame_stride: int,
+    batch: int,
+    quiet: bool,
+) -> dict[str, Any]:
     seeds = list(range(seed, seed + episodes))
     labels: list[str] = []
     for c, _ in controllers:
@@ -643,11 +737,9 @@ def _evaluate(
     traces: dict[str, dict[str, np.ndarray]] = {}
     frames: list[np.ndarray] = []
     timing: dict[str, float] = {}
-    for (c, _d), label in zip(controllers, labels, strict=True):
+    for (c, _d), spec, label in zip(controllers, specs, labels, strict=True):
         t0 = time.perf_counter()
-        eps = run_episodes(
-            c, eid, seeds, kw, batch=batch, record=[trace_episode], num_threads=num_threads
-        )
+        eps = runner(c, spec, eid, seeds, kw, batch, [trace_episode], model)
         timing[label] = time.perf_counter() - t0
         summaries[label] = summarize(eps)
         per_episode[label] = [e.to_json() for e in eps]
@@ -688,6 +780,7 @@ def _evaluate(
         "per_episode": per_episode,
         "trace_episode": {"index": trace_episode, "seed": seeds[trace_episode]},
         "wall_time_s": timing,
+        "execution": where,
         "versions": _versions(),
     }
     files: list[str] = []

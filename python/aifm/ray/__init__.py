@@ -1,0 +1,53 @@
+"""aifm on Ray: batched env actors, a vector-env facade over them, distributed evaluation and
+RLlib (``pip install 'aifm[ray]'``; nothing else in aifm imports Ray).
+
+* :class:`RayVectorEnv` — a Gymnasium ``VectorEnv`` whose ``num_envs`` envs live in
+  ``num_actors`` Ray actors, each stepping its contiguous shard as one native Rust batch.
+  Env ``i`` gets the same seed and gives the same bits as env ``i`` of
+  :class:`aifm.vector.AifmVectorEnv`, whatever the number of actors or where they run.
+  :class:`RayVecEnv` is the stable-baselines3 ``VecEnv`` over the same actors.
+* :func:`run_episodes` — :func:`aifm.evaluate.run_episodes` spread over actors in chunks of
+  seeds; ``aifm evaluate ... --ray [ADDRESS]`` uses it. Episodes equal the local evaluation's
+  bit for bit (each episode depends only on its seed: env and policy are batch-invariant).
+* :mod:`aifm.ray.rllib` — RLlib (new API stack) configuration from
+  ``training_configs/rllib_ppo.yml``; ``aifm rllib`` trains with it.
+
+Fault tolerance: an actor that dies is replaced. A vector env replays the dead shard's
+history (its resets and actions, kept on the driver up to ``replay_limit`` env steps) into
+the new actor, which then holds the exact state the dead one had; an evaluation re-runs the
+lost chunk of seeds. Either way the numbers do not change.
+
+Cluster: with no Ray running, the first use starts a local instance (:func:`init`); pass
+``address`` (``"auto"``, ``"ray://host:10001"``) to join a cluster whose nodes have aifm
+installed.
+"""
+
+from __future__ import annotations
+
+try:
+    import ray as _ray  # noqa: F401
+except ImportError as e:  # pragma: no cover - exercised only without the extra
+    raise ImportError("aifm.ray needs Ray: pip install 'aifm[ray]'") from e
+
+from ._cluster import ActorLost, init, shutdown
+from .evaluate import DistributedEvaluator, run_episodes
+from .vector import RayVectorEnv
+
+__all__ = [
+    "ActorLost",
+    "DistributedEvaluator",
+    "RayVecEnv",
+    "RayVectorEnv",
+    "init",
+    "run_episodes",
+    "shutdown",
+]
+
+
+def __getattr__(name: str) -> object:
+    # RayVecEnv needs stable-baselines3 (another optional extra): build it on first use
+    if name == "RayVecEnv":
+        from .vector import _ray_vec_env
+
+        return _ray_vec_env()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,76 @@
+"""Joining or starting Ray, actor options and the errors of the Ray integration."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import ray
+from ray.exceptions import RayActorError, RayTaskError
+
+from .._errors import AifmError, ConfigError
+
+__all__ = ["ActorLost", "init", "shutdown", "actor_options", "default_num_actors", "get"]
+
+
+class ActorLost(AifmError):
+    """A Ray actor died and could not be replaced (replacements exhausted, or the history to
+    replay into a new actor was longer than ``replay_limit``)."""
+
+
+def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:
+    """Make sure this process is connected to Ray and return its cluster resources.
+
+    Already connected: nothing changes. Otherwise ``address`` (``"auto"``, ``"ray://..."``,
+    ``"host:port"``; None honours ``RAY_ADDRESS`` and else starts a local instance) and
+    ``kwargs`` go to ``ray.init``; a local instance starts without the dashboard and with
+    workers that see this process's ``sys.path``, so an in-tree aifm is importable."""
+    if not ray.is_initialized():
+        opts: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
+        if address in (None, "", "local") and not os.environ.get("RAY_ADDRESS"):
+            address = None
+        else:
+            opts.pop("include_dashboard")
+        opts.update(kwargs)
+        try:
+            ray.init(address=address, **opts)
+        except (ConnectionError, ValueError, RuntimeError) as e:
+            raise ConfigError(f"cannot connect to Ray at {address!r}: {e}") from e
+    return dict(ray.cluster_resources())
+
+
+def shutdown() -> None:
+    """Disconnect from Ray (stops a local instance this process started)."""
+    if ray.is_initialized():
+        ray.shutdown()
+
+
+def default_num_actors(cpus_per_actor: float = 1.0) -> int:
+    """One actor per ``cpus_per_actor`` CPUs of the cluster (at least one)."""
+    cpus = float(ray.cluster_resources().get("CPU", 1.0))
+    return max(1, int(cpus // max(cpus_per_actor, 1e-9)))
+
+
+def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, Any]:
+    """Options of our actors: ``num_cpus``, no automatic restarts (the driver replaces dead
+    actors itself, deterministically), plus the user's ``extra`` (resources, scheduling
+    strategy, runtime_env...)."""
+    opts: dict[str, Any] = {"num_cpus": num_cpus, "max_restarts": 0, "max_task_retries": 0}
+    opts.update(extra or {})
+    return opts
+
+
+def get(ref: Any, timeout: float | None = None) -> Any:
+    """``ray.get`` that re-raises an error of aifm raised inside an actor as itself."""
+    try:
+        return ray.get(ref, timeout=timeout)
+    except RayTaskError as e:
+        cause = getattr(e, "cause", None)
+        if isinstance(cause, (AifmError, ValueError, TypeError)):
+            raise cause from None
+        raise
+
+
+def is_actor_death(e: BaseException) -> bool:
+    """Whether ``e`` means the actor is gone (its process died or was killed)."""
+    return isinstance(e, RayActorError)

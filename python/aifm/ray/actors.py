@@ -1,0 +1,117 @@
+"""The classes our Ray actors run (plain classes; made remote with ``ray.remote`` at use).
+
+* :class:`BatchWorker` hosts one shard of a vector env: an ``aifm._core.BatchEnv`` stepped
+  in one call per step of the whole shard, and replays a recorded history into a fresh batch
+  (for replacing a dead actor).
+* :class:`EvalWorker` evaluates chunks of seeds with controllers shipped as
+  :class:`aifm.ray.evaluate.ControllerRecipe` (built once per actor and kept).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+from typing import Any
+
+import numpy as np
+
+__all__ = ["BatchWorker", "EvalWorker", "replay_log"]
+
+
+def _where() -> dict[str, Any]:
+    return {"pid": os.getpid(), "host": socket.gethostname()}
+
+
+def replay_log(batch: Any, log: list[tuple[Any, ...]]) -> None:
+    """Apply a shard history to ``batch``: ``("reset", seeds, mask)`` and ``("steps",
+    actions)`` with ``actions`` of shape (T, n, 2), in order."""
+    for op in log:
+        if op[0] == "reset":
+            batch.reset(op[1], op[2])
+        elif op[0] == "steps":
+            for a in op[1]:
+                batch.step(np.ascontiguousarray(a))
+        else:  # pragma: no cover - the driver writes only these two
+            raise ValueError(f"unknown history entry {op[0]!r}")
+
+
+class BatchWorker:
+    """One shard of a :class:`aifm.ray.RayVectorEnv`: ``num_envs`` envs in a Rust batch.
+
+    Arguments as for ``aifm._core.BatchEnv`` (configuration as JSON, per-env JSON list,
+    ``num_threads``, autoreset mode name); ``log`` is a history to replay first."""
+
+    def __init__(
+        self,
+        task: str,
+        num_envs: int,
+        config_json: str,
+        per_env: list[str] | None,
+        num_threads: int,
+        mode: str,
+        log: list[tuple[Any, ...]] | None = None,
+    ) -> None:
+        from aifm import _core
+
+        self.batch = _core.BatchEnv(task, num_envs, config_json, per_env, num_threads, mode)
+        if log:
+            replay_log(self.batch, log)
+
+    def info(self) -> dict[str, Any]:
+        return {
+            "num_envs": self.batch.num_envs,
+            "obs_dim": self.batch.obs_dim,
+            "num_threads": self.batch.num_threads,
+            **_where(),
+        }
+
+    def reset(self, seeds: list[int | None], mask: np.ndarray | None) -> np.ndarray:
+        return self.batch.reset(seeds, mask)
+
+    def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
+        return self.batch.step(np.ascontiguousarray(actions, dtype=np.float32))
+
+    def state(self, i: int) -> dict[str, Any]:
+        return self.batch.state(int(i))
+
+
+class EvalWorker:
+    """Evaluates chunks of seeds (see :func:`aifm.ray.run_episodes`).
+
+    Args:
+        num_threads: env-stepping threads inside the actor.
+        torch_threads: threads of the policy's forward passes (1, as locally)."""
+
+    def __init__(self, num_threads: int = 1, torch_threads: int = 1) -> None:
+        self.num_threads = int(num_threads)
+        self.torch_threads = int(torch_threads)
+        self._controllers: dict[str, Any] = {}
+
+    def info(self) -> dict[str, Any]:
+        return _where()
+
+    def run(
+        self,
+        recipe: Any,
+        env_id: str,
+        seeds: list[int],
+        env_kwargs: dict[str, Any],
+        record: list[int],
+    ) -> list[Any]:
+        """Episodes of ``seeds`` (in order) with the recipe's controller; ``record`` indexes
+        the episodes whose actions are kept."""
+        from aifm.evaluate import _torch_threads, run_episodes
+
+        ctl = self._controllers.get(recipe.key)
+        if ctl is None:
+            ctl = self._controllers[recipe.key] = recipe.build()
+        with _torch_threads(self.torch_threads):
+            return run_episodes(
+                ctl,
+                env_id,
+                seeds,
+                env_kwargs,
+                batch=len(seeds),
+                record=record,
+                num_threads=self.num_threads,
+            )

@@ -1,0 +1,273 @@
+"""Distributed evaluation: the episodes of :func:`aifm.evaluate.run_episodes` spread over
+Ray actors in chunks of seeds.
+
+An episode depends only on its seed and the controller: the envs of a batch are independent
+bit for bit, the PID baselines are per episode, and a policy is evaluated in fixed blocks of
+rows on one thread (:meth:`aifm.evaluate.PolicyController.act`). So each chunk can run on any
+actor, in any order, and the episodes — returned in seed order — equal the local
+evaluation's bit for bit, whatever the number of actors or the chunk size.
+
+Controllers travel as :class:`ControllerRecipe`: ``"pid"``, or the bytes of a run's files
+(configuration, model, normalisation statistics), so the actors need no shared file system.
+An actor that dies is replaced and its chunk run again (same numbers).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import math
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import ray
+
+from .._errors import ConfigError
+from ..evaluate import _BASELINE_NAMES, Episode
+from ._cluster import ActorLost, default_num_actors, get, init, is_actor_death
+from ._cluster import actor_options as _actor_options
+from .actors import EvalWorker
+
+__all__ = ["ControllerRecipe", "DistributedEvaluator", "pack_controller", "run_episodes"]
+
+
+@dataclass(frozen=True)
+class ControllerRecipe:
+    """Everything an actor needs to build a controller.
+
+    ``kind`` is ``"pid"`` (the task's baseline for ``env_id`` with ``env_kwargs``) or
+    ``"run"`` (``files``: name → bytes of a run's ``config.yml``, model and normalisation
+    statistics; ``model`` names the model file). ``key`` identifies the content."""
+
+    kind: str
+    name: str
+    env_id: str
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, bytes] = field(default_factory=dict)
+    model: str = ""
+    key: str = ""
+
+    def build(self) -> Any:
+        """The controller (on the actor)."""
+        from ..evaluate import BaselineController, make_controller
+
+        if self.kind == "pid":
+            return BaselineController(self.env_id, self.env_kwargs)
+        folder = Path(tempfile.mkdtemp(prefix="aifm-run-"))
+        for name, data in self.files.items():
+            (folder / name).write_bytes(data)
+        ctl, *_ = make_controller(folder, self.env_id, None, model=self.model)
+        return ctl
+
+
+def pack_controller(
+    spec: str | Path | ControllerRecipe,
+    env_id: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    model: str = "best",
+) -> ControllerRecipe:
+    """A recipe from ``"pid"`` (needs ``env_id``) or a run folder (``model`` as for
+    :func:`aifm.evaluate.load_run`)."""
+    if isinstance(spec, ControllerRecipe):
+        return spec
+    from ..evaluate import run_files
+
+    s = str(spec)
+    kw = dict(env_kwargs or {})
+    if s.lower() in _BASELINE_NAMES:
+        if env_id is None:
+            raise ConfigError("the pid controller needs an env id (e.g. AIFM/Heading-v0)")
+        key = hashlib.sha256(repr(("pid", env_id, sorted(kw.items()))).encode()).hexdigest()
+        return ControllerRecipe("pid", "pid", env_id, kw, key=key)
+    cfg, model_path, norm_path = run_files(s, model)
+    files = {"config.yml": (Path(s) / "config.yml").read_bytes()}
+    files[model_path.name] = model_path.read_bytes()
+    if norm_path is not None:
+        files[norm_path.name] = norm_path.read_bytes()
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name])
+    return ControllerRecipe(
+        "run", str(cfg["algo"]), str(cfg["env_id"]), kw, files, model_path.name, h.hexdigest()
+    )
+
+
+class DistributedEvaluator:
+    """A pool of evaluation actors.
+
+    Args:
+        num_actors: actors (default: one per ``num_cpus`` CPUs of the cluster).
+        num_threads: env-stepping threads per actor.
+        num_cpus: CPUs reserved per actor.
+        actor_options: more ``ray.remote`` options (``resources``, ``runtime_env``...).
+        max_replacements: dead actors replaced over the pool's life before
+            :class:`ActorLost` is raised.
+        address: Ray address if not connected (None: ``RAY_ADDRESS`` or a local instance).
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        num_actors: int | None = None,
+        num_threads: int = 1,
+        num_cpus: float = 1.0,
+        actor_options: dict[str, Any] | None = None,
+        max_replacements: int = 8,
+        address: str | None = None,
+    ) -> None:
+        if num_actors is not None and (not isinstance(num_actors, int) or num_actors < 1):
+            raise ConfigError(f"num_actors = {num_actors!r} must be a positive integer")
+        if not isinstance(num_threads, int) or num_threads < 1:
+            raise ConfigError(f"num_threads = {num_threads!r} must be a positive integer")
+        init(address)
+        self._remote = ray.remote(EvalWorker).options(**_actor_options(num_cpus, actor_options))
+        self._threads = num_threads
+        self.max_replacements = int(max_replacements)
+        self.replaced = 0
+        n = num_actors or default_num_actors(num_cpus)
+        self.actors = [self._remote.remote(num_threads) for _ in range(n)]
+
+    @property
+    def num_actors(self) -> int:
+        return len(self.actors)
+
+    def actor_pids(self) -> list[int]:
+        """Process ids of the actors (on their nodes)."""
+        return [int(get(a.info.remote())["pid"]) for a in self.actors]
+
+    def _replace(self, k: int, error: BaseException) -> None:
+        if self.replaced >= self.max_replacements:
+            raise ActorLost(
+                f"evaluation actor {k} died after {self.replaced} replacements "
+                f"(max_replacements = {self.max_replacements}): {error}"
+            ) from error
+        with contextlib.suppress(Exception):  # already dead
+            ray.kill(self.actors[k], no_restart=True)
+        self.actors[k] = self._remote.remote(self._threads)
+        self.replaced += 1
+
+    def run(
+        self,
+        controller: str | Path | ControllerRecipe,
+        env_id: str,
+        seeds: Sequence[int],
+        env_kwargs: dict[str, Any] | None = None,
+        chunk: int | None = None,
+        record: Sequence[int] = (),
+        model: str = "best",
+        progress: bool | Callable[[int, int], None] = False,
+    ) -> list[Episode]:
+        """One episode per seed (in seed order), as :func:`aifm.evaluate.run_episodes`.
+
+        ``chunk`` seeds go to an actor at a time (default: about two chunks per actor, at
+        most 100); ``progress`` shows a bar (True) or is called with (episodes done, total)."""
+        seeds = [int(s) for s in seeds]
+        if not seeds:
+            raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
+        if any(s < 0 for s in seeds):
+            raise ConfigError("evaluation seeds must be non-negative")
+        if chunk is None:
+            chunk = max(1, min(100, math.ceil(len(seeds) / (2 * self.num_actors))))
+        if not isinstance(chunk, int) or chunk < 1:
+            raise ConfigError(f"chunk = {chunk!r} must be a positive integer")
+        recipe = pack_controller(controller, env_id, env_kwargs, model)
+        rref = ray.put(recipe)
+        kw = dict(env_kwargs or {})
+        starts = list(range(0, len(seeds), chunk))
+        rec = set(record)
+        results: list[list[Episode] | None] = [None] * len(starts)
+        todo = list(reversed(range(len(starts))))
+        inflight: dict[Any, tuple[int, int]] = {}  # ref -> (chunk, actor)
+
+        def submit(c: int, k: int) -> None:
+            s0 = starts[c]
+            part = seeds[s0 : s0 + chunk]
+            local = [i - s0 for i in rec if s0 <= i < s0 + len(part)]
+            ref = self.actors[k].run.remote(rref, env_id, part, kw, local)
+            inflight[ref] = (c, k)
+
+        bar, report = _progress(progress, len(seeds))
+        done = 0
+        try:
+            for k in range(min(self.num_actors, len(starts))):
+                submit(todo.pop(), k)
+            while inflight:
+                ready, _ = ray.wait(list(inflight), num_returns=1)
+                ref = ready[0]
+                c, k = inflight.pop(ref)
+                try:
+                    eps = get(ref)
+                except Exception as e:
+                    if not is_actor_death(e):
+                        raise
+                    self._replace(k, e)
+                    submit(c, k)
+                    continue
+                results[c] = eps
+                done += len(eps)
+                report(done)
+                if todo:
+                    submit(todo.pop(), k)
+        finally:
+            if bar is not None:
+                bar.close()
+            for ref in inflight:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref)
+        return [e for part in results if part is not None for e in part]
+
+    def close(self) -> None:
+        for a in self.actors:
+            with contextlib.suppress(Exception):
+                ray.kill(a, no_restart=True)
+        self.actors = []
+
+    def __enter__(self) -> DistributedEvaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _progress(
+    progress: bool | Callable[[int, int], None], total: int
+) -> tuple[Any, Callable[[int], None]]:
+    if callable(progress):
+        cb = progress
+        return None, lambda done: cb(done, total)
+    if progress:
+        try:
+            from tqdm import tqdm
+        except ImportError:  # the bar is a nicety: plain lines without tqdm
+            return None, lambda done: print(f"  {done}/{total} episodes", flush=True)
+        bar = tqdm(total=total, unit="episode", desc="evaluating on Ray", leave=False)
+        state = {"n": 0}
+
+        def report(done: int) -> None:
+            bar.update(done - state["n"])
+            state["n"] = done
+
+        return bar, report
+    return None, lambda done: None
+
+
+def run_episodes(
+    controller: str | Path | ControllerRecipe,
+    env_id: str,
+    seeds: Sequence[int],
+    env_kwargs: dict[str, Any] | None = None,
+    num_actors: int | None = None,
+    chunk: int | None = None,
+    record: Sequence[int] = (),
+    model: str = "best",
+    progress: bool | Callable[[int, int], None] = False,
+    address: str | None = None,
+) -> list[Episode]:
+    """:func:`aifm.evaluate.run_episodes` on Ray (a pool made for this call): ``controller``
+    is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes, bit for bit."""
+    with DistributedEvaluator(num_actors, address=address) as pool:
+        return pool.run(controller, env_id, seeds, env_kwargs, chunk, record, model, progress)

@@ -1,0 +1,333 @@
+"""RLlib (new API stack) on the aifm envs: configuration from YAML, training, evaluation.
+
+The envs need no adapter: RLlib's ``SingleAgentEnvRunner`` builds its envs with
+``gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``, which for the
+aifm ids is the native Rust batch :class:`aifm.vector.AifmVectorEnv` (the id is given as
+``"aifm:AIFM/Heading-v0"`` so every env-runner process imports aifm and registers them).
+
+Config files (``training_configs/rllib_ppo.yml``) hold one entry per env id plus ``default``;
+an entry has the sections of ``AlgorithmConfig`` — ``env_runners``, ``training``,
+``rl_module``, ``learners``, ``resources`` — each passed as keyword arguments to the method
+of that name, and ``env_config`` (aifm env kwargs), ``stop`` (``timesteps`` or
+``iterations``) and ``seed``. Unknown sections or keywords are errors naming them.
+
+:func:`train` writes a run folder: ``config.yml`` (the resolved entry), ``progress.csv`` (one
+row per iteration), ``checkpoint/`` (``Algorithm.save_to_path``) and the evaluation of the
+final policy against the PID baseline on the held-out seeds (``evaluation.json``/``.md``, as
+``aifm evaluate``), with :class:`RLModuleController` acting deterministically (the mean of
+the Gaussian, clipped to the action bounds as RLlib's env runner does).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._errors import ConfigError
+from ..env import ENV_IDS
+
+__all__ = [
+    "DEFAULT_CONFIG",
+    "RLModuleController",
+    "build_config",
+    "lint_file",
+    "read_entry",
+    "train",
+]
+
+DEFAULT_CONFIG = "rllib_ppo.yml"
+"""File name of the shipped RLlib PPO configuration in ``training_configs/``."""
+
+SECTIONS = ("env_runners", "training", "rl_module", "learners", "resources")
+"""Entry sections passed to the ``AlgorithmConfig`` method of the same name."""
+_PLAIN = ("algo", "env_config", "stop", "seed")
+_FORCED_RUNNER = {"gym_env_vectorize_mode": "vector_entry_point"}
+
+
+def _default_path() -> Path:
+    from ..configs import config_dir
+
+    return config_dir() / DEFAULT_CONFIG
+
+
+def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The entry of ``env_id`` (else ``default``) of an RLlib config file, checked."""
+    from ..configs import read_yaml
+
+    p = Path(path) if path is not None else _default_path()
+    data = read_yaml(p)
+    known = set(ENV_IDS.values()) | {"default"}
+    for key in data:
+        if key not in known:
+            raise ConfigError(
+                f"{p}: top-level key {key!r} is not an environment id nor 'default' "
+                f"(expected {', '.join(sorted(known))})"
+            )
+    if env_id not in ENV_IDS.values():
+        raise ConfigError(f"unknown environment {env_id!r}: expected one of {sorted(known)}")
+    entry = data.get(env_id, data.get("default"))
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{p} has no entry for {env_id} and no default")
+    _check_entry(entry, f"{p.name}:{env_id if env_id in data else 'default'}")
+    return dict(entry)
+
+
+def _check_entry(entry: dict[str, Any], where: str) -> None:
+    for key, val in entry.items():
+        if key not in SECTIONS and key not in _PLAIN:
+            raise ConfigError(
+                f"{where}: unknown key {key!r} (expected {', '.join((*_PLAIN, *SECTIONS))})"
+            )
+        if key in (*SECTIONS, "env_config", "stop") and not isinstance(val, dict):
+            raise ConfigError(f"{where}: {key} must be a mapping, got {type(val).__name__}")
+    algo = str(entry.get("algo", "PPO"))
+    if algo.upper() != "PPO":
+        raise ConfigError(f"{where}: algo {algo!r} is not supported (PPO)")
+    stop = entry.get("stop", {})
+    bad = set(stop) - {"timesteps", "iterations"}
+    if bad:
+        raise ConfigError(f"{where}: stop has unknown key(s) {sorted(bad)}")
+    forced = set(entry.get("env_runners", {})) & set(_FORCED_RUNNER)
+    if forced:
+        raise ConfigError(f"{where}: env_runners.{forced.pop()} is set by aifm (native vector env)")
+
+
+def build_config(
+    env_id: str,
+    entry: dict[str, Any],
+    seed: int | None = None,
+    env_config: dict[str, Any] | None = None,
+) -> Any:
+    """The ``PPOConfig`` of an entry (see :func:`read_entry`); ``env_config`` overrides the
+    entry's env kwargs, ``seed`` its seed. Validated by RLlib; errors name the section."""
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    from .. import _core
+    from ..env import build_overrides, to_json
+    from ..sb3 import _task_of
+
+    _check_entry(entry, env_id)
+    env_kw = {**entry.get("env_config", {}), **(env_config or {})}
+    # aifm's own errors, naming the key, here rather than in an env runner
+    _core.Env(_task_of(env_id), to_json(build_overrides(**env_kw)))
+    cfg = PPOConfig().api_stack(
+        enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True
+    )
+    cfg = cfg.environment(f"aifm:{env_id}", env_config=env_kw)
+    cfg = cfg.env_runners(**_FORCED_RUNNER)
+    for section in SECTIONS:
+        kwargs = dict(entry.get(section, {}))
+        if not kwargs:
+            continue
+        try:
+            cfg = getattr(cfg, section)(**kwargs)
+        except TypeError as e:
+            raise ConfigError(f"{env_id}: section {section}: {e}") from e
+    s = entry.get("seed", 0) if seed is None else seed
+    cfg = cfg.debugging(seed=int(s))
+    try:
+        cfg.validate()
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"{env_id}: RLlib rejects the configuration: {e}") from e
+    return cfg
+
+
+def lint_file(path: str | Path) -> list[str]:
+    """Check every entry of an RLlib config file: its structure, aifm's env kwargs and
+    RLlib's validation of the built config. Returns the checked top-level keys."""
+    from ..configs import read_yaml
+
+    p = Path(path)
+    data = read_yaml(p)
+    for key, entry in data.items():
+        env_id = "AIFM/Heading-v0" if key == "default" else key
+        if key != "default":
+            read_entry(key, p)  # the top-level keys and this entry's structure
+        if not isinstance(entry, dict):
+            raise ConfigError(f"{p.name}:{key}: the entry must be a mapping")
+        _check_entry(entry, f"{p.name}:{key}")
+        build_config(env_id, entry)
+    return list(data)
+
+
+class RLModuleController:
+    """An RLlib ``RLModule`` as an evaluation controller (see :mod:`aifm.evaluate`):
+    deterministic actions (the action distribution's deterministic sample, clipped to
+    [-1, 1]), in fixed blocks of rows on the calling thread like
+    :class:`aifm.evaluate.PolicyController`, so episodes do not depend on batching."""
+
+    def __init__(self, module: Any, name: str = "rllib_ppo") -> None:
+        self.module = module
+        self.name = name
+
+    def start(self, n: int) -> None:
+        return None
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        import torch
+
+        from ..evaluate import POLICY_BLOCK
+
+        x = np.asarray(obs, dtype=np.float32)
+        n, b = len(x), POLICY_BLOCK
+        pad = (-n) % b
+        if pad:
+            x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=np.float32)])
+        dist_cls = self.module.get_inference_action_dist_cls()
+        parts = []
+        with torch.no_grad():
+            for s in range(0, n, b):
+                out = self.module.forward_inference({"obs": torch.from_numpy(x[s : s + b])})
+                dist = dist_cls.from_logits(out["action_dist_inputs"]).to_deterministic()
+                parts.append(dist.sample().numpy())
+        return np.clip(np.concatenate(parts)[:n], -1.0, 1.0).astype(np.float32)
+
+
+def _metric(result: dict[str, Any], *path: str) -> float:
+    cur: Any = result
+    for p in path:
+        if not isinstance(cur, dict) or p not in cur:
+            return math.nan
+        cur = cur[p]
+    try:
+        return float(cur)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def train(
+    env_id: str = "AIFM/Heading-v0",
+    config_file: str | Path | None = None,
+    out: str | Path | None = None,
+    timesteps: int | None = None,
+    iterations: int | None = None,
+    seed: int | None = None,
+    env_config: dict[str, Any] | None = None,
+    eval_episodes: int = 100,
+    address: str | None = None,
+    progress: bool = True,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Train RLlib PPO on ``env_id`` with the entry of ``config_file`` (default the shipped
+    ``training_configs/rllib_ppo.yml``) until ``timesteps`` env steps or ``iterations``
+    (default: the entry's ``stop``), then evaluate the final policy and the PID baseline on
+    ``eval_episodes`` held-out seeds (0: no evaluation). Returns a summary (also in
+    ``summary.json`` of the run folder)."""
+    import yaml
+
+    from ..evaluate import TEST_SEED, BaselineController, markdown_table, run_episodes, summarize
+    from ._cluster import init
+
+    entry = read_entry(env_id, config_file)
+    stop = dict(entry.get("stop", {}))
+    if timesteps is not None:
+        stop = {"timesteps": int(timesteps)}
+    if iterations is not None:
+        stop = {"iterations": int(iterations)}
+    if not stop:
+        raise ConfigError("no stop criterion: give timesteps or iterations")
+    for k, v in stop.items():
+        if not isinstance(v, (int, float)) or v < 1:
+            raise ConfigError(f"stop.{k} = {v!r} must be a positive number")
+    if not isinstance(eval_episodes, int) or eval_episodes < 0:
+        raise ConfigError(f"eval_episodes = {eval_episodes!r} must be a non-negative integer")
+    cfg = build_config(env_id, entry, seed, env_config)
+    outp = Path(out) if out is not None else Path("runs") / "rllib_ppo" / env_id.replace("/", "-")
+    if outp.exists() and any(outp.iterdir()):
+        if not force:
+            raise ConfigError(f"{outp} exists and is not empty (use force=True / --force)")
+        shutil.rmtree(outp)
+    outp.mkdir(parents=True, exist_ok=True)
+    resolved = {**entry, "stop": stop, "seed": cfg.seed, "env_id": env_id}
+    (outp / "config.yml").write_text(yaml.safe_dump({"framework": "rllib", **resolved}))
+    init(address)
+    algo = cfg.build_algo()
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            total = stop.get("timesteps", stop.get("iterations"))
+            bar = tqdm(total=int(total), unit="step" if "timesteps" in stop else "iter")
+        except ImportError:
+            bar = None
+    log = _CsvLog(outp / "progress.csv")
+    t0 = time.perf_counter()
+    steps, it = 0, 0
+    try:
+        while True:
+            r = algo.train()
+            it += 1
+            new_steps = int(_metric(r, "num_env_steps_sampled_lifetime") or 0)
+            row = {
+                "iteration": it,
+                "timesteps": new_steps,
+                "time_s": time.perf_counter() - t0,
+                "episode_return_mean": _metric(r, "env_runners", "episode_return_mean"),
+                "episode_len_mean": _metric(r, "env_runners", "episode_len_mean"),
+            }
+            log.write(row)
+            if bar is not None:
+                bar.update(new_steps - steps if "timesteps" in stop else 1)
+                bar.set_postfix(ret=f"{row['episode_return_mean']:.1f}")
+            steps = new_steps
+            if steps >= stop.get("timesteps", math.inf) or it >= stop.get("iterations", math.inf):
+                break
+        ckpt = outp / "checkpoint"
+        algo.save_to_path(str(ckpt.resolve()))
+        module = algo.get_module()
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+    wall = time.perf_counter() - t0
+    summary: dict[str, Any] = {
+        "env_id": env_id,
+        "iterations": it,
+        "timesteps": steps,
+        "wall_time_s": wall,
+        "env_steps_per_s": steps / wall if wall > 0 else math.nan,
+        "checkpoint": str(ckpt),
+    }
+    if eval_episodes:
+        seeds = list(range(TEST_SEED, TEST_SEED + eval_episodes))
+        kw = dict(entry.get("env_config", {}), **(env_config or {}))
+        ctls = (RLModuleController(module), BaselineController(env_id, kw))
+        sums = {c.name: summarize(run_episodes(c, env_id, seeds, kw)) for c in ctls}
+        summary["evaluation"] = sums
+        md = markdown_table(sums, f"{env_id}: {eval_episodes} episodes, seeds {seeds[0]}..")
+        (outp / "evaluation.md").write_text(md)
+        with open(outp / "evaluation.json", "w") as f:
+            json.dump({"env_id": env_id, "seeds": [seeds[0], seeds[-1]], "summary": sums}, f,
+                      indent=1, allow_nan=False)  # fmt: skip
+    algo.stop()
+    if not math.isfinite(summary["env_steps_per_s"]):
+        summary["env_steps_per_s"] = None
+    with open(outp / "summary.json", "w") as f:
+        json.dump(summary, f, indent=1, allow_nan=False)
+    return summary
+
+
+class _CsvLog:
+    """``progress.csv``, one row per iteration, flushed as it goes."""
+
+    def __init__(self, path: Path) -> None:
+        self._f = open(path, "w", newline="")  # noqa: SIM115 - closed by close()
+        self._w: csv.DictWriter[str] | None = None
+
+    def write(self, row: dict[str, float]) -> None:
+        if self._w is None:
+            self._w = csv.DictWriter(self._f, fieldnames=list(row))
+            self._w.writeheader()
+        self._w.writerow(row)
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()

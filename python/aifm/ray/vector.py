@@ -1,0 +1,462 @@
+"""A vector env whose shards are stepped by Ray actors (:class:`RayVectorEnv`,
+:class:`RayVecEnv`).
+
+Layout: ``num_envs`` envs are split into ``num_actors`` contiguous shards (sizes differ by at
+most one); actor ``k`` hosts shard ``k`` as one ``aifm._core.BatchEnv``. A step sends each
+actor its rows of the action array (all actors step concurrently) and concatenates the
+answers, so the result has exactly the layout, seeds and bits of
+:class:`aifm.vector.AifmVectorEnv` with the same ``num_envs``.
+
+Every action batch is validated on the driver before any actor moves (a bad batch changes no
+state). Every returned array is a fresh copy.
+
+Replacement of dead actors: the driver keeps each shard's history since its last full reset
+with explicit seeds (that reset makes the past irrelevant) — the reset seeds and masks and
+every action (8 bytes per env step). When an actor dies, a new one is started on the
+cluster, replays the history (bit-identical, the simulator is deterministic) and the failed
+call is repeated. A history longer than ``replay_limit`` env steps is dropped and a later
+death raises :class:`ActorLost`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import ray
+from gymnasium.vector import AutoresetMode
+
+from .._errors import ConfigError
+from ..env import build_overrides, to_json
+from ..sb3 import _task_of
+from ..shm import _spaces_from
+from ..vector import _MODES, AifmVectorEnv
+from ._cluster import ActorLost, actor_options, default_num_actors, get, init, is_actor_death
+from .actors import BatchWorker
+
+__all__ = ["RayVectorEnv", "plan"]
+
+_ZERO_FILL = ("final_obs", "metrics")
+
+
+def plan(num_envs: int, num_actors: int) -> list[int]:
+    """Shard sizes: ``num_envs`` split into ``num_actors`` contiguous parts (the first ones
+    one larger)."""
+    q, r = divmod(num_envs, num_actors)
+    return [q + (1 if k < r else 0) for k in range(num_actors)]
+
+
+class _Shard:
+    """Driver-side record of one actor: its handle, size, offset and replay history."""
+
+    def __init__(self, actor: Any, n: int, offset: int) -> None:
+        self.actor = actor
+        self.n = n
+        self.offset = offset
+        self.log: list[tuple[Any, ...]] = []
+        self.steps: list[np.ndarray] = []  # actions since the last log entry
+        self.logged = 0  # env steps in log + steps
+        self.overflow = False  # history dropped: this shard cannot be replaced
+
+    def history(self) -> list[tuple[Any, ...]]:
+        if self.steps:
+            return [*self.log, ("steps", np.stack(self.steps))]
+        return list(self.log)
+
+    def record_reset(self, seeds: list[int | None], mask: np.ndarray | None) -> None:
+        full = mask is None or bool(np.all(mask))
+        if full and all(s is not None for s in seeds):
+            self.log, self.steps, self.logged, self.overflow = [], [], 0, False
+        elif self.steps:
+            self.log.append(("steps", np.stack(self.steps)))
+            self.steps = []
+        self.log.append(("reset", list(seeds), None if mask is None else mask.copy()))
+
+    def record_step(self, actions: np.ndarray, limit: int) -> None:
+        if self.overflow:
+            return
+        self.steps.append(actions.copy())
+        self.logged += self.n
+        if self.logged > limit:
+            self.log, self.steps, self.overflow = [], [], True
+
+
+class _RayBatch:
+    """The interface of ``aifm._core.BatchEnv`` over Ray actors, with replacement."""
+
+    def __init__(
+        self,
+        task: str,
+        num_envs: int,
+        num_actors: int | None,
+        config_json: str,
+        per_env: list[str] | None,
+        num_threads: int,
+        mode: str,
+        num_cpus: float,
+        options: dict[str, Any] | None,
+        replay_limit: int,
+        max_replacements: int,
+        address: str | None,
+    ) -> None:
+        init(address)
+        if num_actors is None:
+            num_actors = min(num_envs, default_num_actors(num_cpus))
+        if not isinstance(num_actors, int) or not 1 <= num_actors <= num_envs:
+            raise ConfigError(f"num_actors = {num_actors!r} must be an integer in 1..num_envs")
+        self._args = (task, config_json, per_env, num_threads, mode)
+        self._remote = ray.remote(BatchWorker).options(**actor_options(num_cpus, options))
+        self.replay_limit = int(replay_limit)
+        self.max_replacements = int(max_replacements)
+        self.replaced = 0
+        self.shards: list[_Shard] = []
+        offset = 0
+        for n in plan(num_envs, num_actors):
+            self.shards.append(_Shard(self._spawn(offset, n, None), n, offset))
+            offset += n
+        self.infos = self._call(lambda k, a: a.info.remote())
+        self.num_envs = num_envs
+        self.obs_dim = int(self.infos[0]["obs_dim"])
+
+    def _spawn(self, offset: int, n: int, log: list[tuple[Any, ...]] | None) -> Any:
+        task, config_json, per_env, num_threads, mode = self._args
+        mine = None if per_env is None else per_env[offset : offset + n]
+        return self._remote.remote(task, n, config_json, mine, num_threads, mode, log)
+
+    def _replace(self, k: int, error: BaseException) -> None:
+        sh = self.shards[k]
+        if sh.overflow:
+            raise ActorLost(
+                f"actor of shard {k} (envs {sh.offset}..{sh.offset + sh.n - 1}) died and its "
+                f"history exceeds replay_limit = {self.replay_limit} env steps: {error}"
+            ) from error
+        if self.replaced >= self.max_replacements:
+            raise ActorLost(
+                f"actor of shard {k} died after {self.replaced} replacements "
+                f"(max_replacements = {self.max_replacements}): {error}"
+            ) from error
+        with contextlib.suppress(Exception):  # already dead
+            ray.kill(sh.actor, no_restart=True)
+        sh.actor = self._spawn(sh.offset, sh.n, sh.history())
+        self.replaced += 1
+        warnings.warn(
+            f"aifm.ray: actor of shard {k} died ({type(error).__name__}); replaced by a new "
+            f"actor that replayed {sh.logged} env steps",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+
+    def _call(
+        self,
+        submit: Callable[[int, Any], Any],
+        record: Callable[[int], None] | None = None,
+    ) -> list[Any]:
+        """``submit(k, actor)`` to every actor at once, collect in order; a dead actor is
+        replaced and its call submitted again. ``record(k)`` follows each success."""
+        refs = [submit(k, sh.actor) for k, sh in enumerate(self.shards)]
+        out: list[Any] = []
+        for k, ref in enumerate(refs):
+            while True:
+                try:
+                    out.append(get(ref))
+                    break
+                except Exception as e:
+                    if not is_actor_death(e):
+                        raise
+                    self._replace(k, e)
+                    ref = submit(k, self.shards[k].actor)
+            if record is not None:
+                record(k)
+        return out
+
+    # ------------------------------------------------------------- BatchEnv interface
+    @property
+    def num_threads(self) -> int:
+        return int(self.infos[0]["num_threads"])
+
+    def reset(self, seeds: list[int | None], mask: np.ndarray | None = None) -> np.ndarray:
+        def part(sh: _Shard) -> tuple[list[int | None], np.ndarray | None]:
+            m = None if mask is None else np.ascontiguousarray(mask[sh.offset : sh.offset + sh.n])
+            return list(seeds[sh.offset : sh.offset + sh.n]), m
+
+        parts = [part(sh) for sh in self.shards]
+        res = self._call(
+            lambda k, a: a.reset.remote(*parts[k]),
+            lambda k: self.shards[k].record_reset(*parts[k]),
+        )
+        return np.concatenate(res)
+
+    def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
+        rows = [actions[sh.offset : sh.offset + sh.n] for sh in self.shards]
+        res = self._call(
+            lambda k, a: a.step.remote(rows[k]),
+            lambda k: self.shards[k].record_step(rows[k], self.replay_limit),
+        )
+        return _merge(res, [sh.n for sh in self.shards], self.obs_dim)
+
+    def state(self, i: int) -> dict[str, Any]:
+        if not 0 <= int(i) < self.num_envs:
+            raise ConfigError(f"env index {i} out of range 0..{self.num_envs}")
+        for sh in self.shards:
+            if sh.offset <= i < sh.offset + sh.n:
+                return get(sh.actor.state.remote(int(i) - sh.offset))
+        raise AssertionError("unreachable")
+
+    def pids(self) -> list[int]:
+        return [int(x["pid"]) for x in self._call(lambda k, a: a.info.remote())]
+
+    def close(self) -> None:
+        for sh in self.shards:
+            with contextlib.suppress(Exception):  # already dead
+                ray.kill(sh.actor, no_restart=True)
+        self.shards = []
+
+
+def _merge(parts: list[dict[str, np.ndarray]], sizes: list[int], obs_dim: int) -> dict[str, Any]:
+    """Concatenate the shards' step outputs; ``final_obs``/``metrics`` (present only in
+    shards where an episode ended) are zero rows elsewhere."""
+    if len(parts) == 1:
+        return {k: np.array(v) for k, v in parts[0].items()}
+    out: dict[str, Any] = {}
+    keys = [k for k in parts[0] if k not in _ZERO_FILL]
+    for key in keys:
+        out[key] = np.concatenate([p[key] for p in parts])
+    for key in _ZERO_FILL:
+        have = [p[key] for p in parts if key in p]
+        if not have:
+            continue
+        width = have[0].shape[1]
+        out[key] = np.concatenate(
+            [
+                p[key] if key in p else np.zeros((n, width), dtype=have[0].dtype)
+                for p, n in zip(parts, sizes, strict=True)
+            ]
+        )
+    return out
+
+
+def _open(
+    env: str,
+    num_envs: int,
+    num_actors: int | None,
+    num_threads: int,
+    mode: str,
+    kwargs: dict[str, Any],
+    configs: list[dict[str, Any]] | None,
+    num_cpus: float,
+    options: dict[str, Any] | None,
+    replay_limit: int,
+    max_replacements: int,
+    address: str | None,
+) -> tuple[_RayBatch, dict[str, Any]]:
+    from .. import _core
+
+    task = _task_of(env)
+    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+        raise ConfigError(f"num_envs = {num_envs!r} must be a positive integer")
+    if not isinstance(num_threads, int) or num_threads < 1:
+        raise ConfigError(f"num_threads = {num_threads!r} must be a positive integer (per actor)")
+    if replay_limit < 0 or max_replacements < 0:
+        raise ConfigError("replay_limit and max_replacements must be non-negative")
+    over = to_json(build_overrides(**kwargs))
+    per_env = None
+    if configs is not None:
+        if len(configs) != num_envs:
+            raise ConfigError(f"configs has {len(configs)} entries, expected {num_envs}")
+        per_env = [to_json(build_overrides(**{**kwargs, **c})) for c in configs]
+    # the spaces and names come from a local probe (also validates the configuration here,
+    # with the usual errors, before any actor starts)
+    probe = _core.Env(task, over)
+    info = {
+        "task": task,
+        "obs_fields": probe.obs_fields(),
+        "term_names": probe.term_names(),
+        "metric_names": probe.metric_names(),
+        "config": json.loads(probe.config_json()),
+        "trim": json.loads(probe.trim_json()) if probe.trim_json() else None,
+    }
+    batch = _RayBatch(
+        task, num_envs, num_actors, over, per_env, num_threads, mode, num_cpus, options,
+        replay_limit, max_replacements, address,
+    )  # fmt: skip
+    return batch, info
+
+
+class RayVectorEnv(AifmVectorEnv):
+    """A Gymnasium ``VectorEnv`` of ``num_envs`` aifm envs hosted by Ray actors.
+
+    Args:
+        env: env id (``"AIFM/Heading-v0"``) or task name.
+        num_envs: number of envs.
+        num_actors: actors (shards); default one per ``num_cpus`` CPUs of the cluster, at
+            most ``num_envs``.
+        num_threads: threads of each actor's Rust batch.
+        autoreset_mode: ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
+        render_mode: None or ``"rgb_array"``.
+        configs: per-env configuration dicts (as for :class:`aifm.vector.AifmVectorEnv`).
+        num_cpus: CPUs reserved per actor (Ray resource).
+        actor_options: more ``ray.remote`` options of the actors (``resources``,
+            ``scheduling_strategy``, ``runtime_env``...).
+        replay_limit: longest shard history [env steps] kept for replacing a dead actor.
+        max_replacements: dead actors replaced over the env's life before
+            :class:`ActorLost` is raised.
+        address: Ray address to connect to if not connected (None: ``RAY_ADDRESS`` or a new
+            local instance).
+        **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
+
+    Same observations, rewards, flags and infos as :class:`aifm.vector.AifmVectorEnv`;
+    ``replaced`` counts replaced actors, ``actor_pids()`` lists the actors' process ids.
+    """
+
+    def __init__(
+        self,
+        env: str = "heading",
+        num_envs: int = 1,
+        num_actors: int | None = None,
+        num_threads: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        configs: list[dict[str, Any]] | None = None,
+        *,
+        num_cpus: float = 1.0,
+        actor_options: dict[str, Any] | None = None,
+        replay_limit: int = 10_000_000,
+        max_replacements: int = 8,
+        address: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.closed = True  # until fully open (gymnasium's __del__ checks it)
+        if isinstance(autoreset_mode, str):
+            by_name = {v: k for k, v in _MODES.items()}
+            try:
+                autoreset_mode = by_name.get(autoreset_mode) or AutoresetMode(autoreset_mode)
+            except ValueError as e:
+                raise ConfigError(f"autoreset_mode {autoreset_mode!r} is not valid") from e
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode={render_mode!r}: expected None or 'rgb_array'")
+        self._batch, info = _open(
+            env, num_envs, num_actors, num_threads, _MODES[autoreset_mode], kwargs, configs,
+            num_cpus, actor_options, replay_limit, max_replacements, address,
+        )  # fmt: skip
+        self._kwargs = dict(kwargs)
+        self.obs_fields = info["obs_fields"]
+        self.task = info["task"]
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, autoreset_mode=autoreset_mode)
+        self.reward_terms = list(info["term_names"])
+        self.metric_names = list(info["metric_names"])
+        self.config = info["config"]
+        self.trim = info["trim"]
+        (
+            self.single_observation_space,
+            self.single_action_space,
+            self.observation_space,
+            self.action_space,
+        ) = _spaces_from(info, num_envs)
+        self._mode = autoreset_mode
+        self._renderer = None
+        self.closed = False
+
+    @property
+    def num_actors(self) -> int:
+        """Number of actors (shards)."""
+        return len(self._batch.shards)
+
+    @property
+    def shard_sizes(self) -> list[int]:
+        """Envs per actor, in env order."""
+        return [sh.n for sh in self._batch.shards]
+
+    @property
+    def replaced(self) -> int:
+        """Dead actors replaced so far."""
+        return self._batch.replaced
+
+    def actor_pids(self) -> list[int]:
+        """Process ids of the actors (on their nodes), in shard order."""
+        return self._batch.pids()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._renderer = None
+        batch = getattr(self, "_batch", None)
+        if batch is not None:
+            batch.close()
+
+
+_LAZY: dict[str, type] = {}
+
+
+def _ray_vec_env() -> type:
+    if "RayVecEnv" in _LAZY:
+        return _LAZY["RayVecEnv"]
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    from ..env import AifmEnv
+    from ..sb3 import AifmVecEnv
+
+    class RayVecEnv(AifmVecEnv):
+        """SB3 ``VecEnv`` over Ray actors (the semantics of :class:`aifm.sb3.AifmVecEnv`).
+
+        Args:
+            env: env id or task name.
+            n_envs: number of envs.
+            num_actors, num_threads, num_cpus, actor_options, replay_limit,
+                max_replacements, address: as for :class:`RayVectorEnv`.
+            seed: env ``i`` is seeded with ``seed + i`` at the first reset.
+            env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
+            render_mode: None or ``"rgb_array"``.
+        """
+
+        def __init__(
+            self,
+            env: str = "AIFM/Heading-v0",
+            n_envs: int = 1,
+            num_actors: int | None = None,
+            num_threads: int = 1,
+            seed: int | None = None,
+            env_kwargs: dict[str, Any] | None = None,
+            render_mode: str | None = None,
+            *,
+            num_cpus: float = 1.0,
+            actor_options: dict[str, Any] | None = None,
+            replay_limit: int = 10_000_000,
+            max_replacements: int = 8,
+            address: str | None = None,
+        ) -> None:
+            kwargs = dict(env_kwargs or {})
+            self._proto = AifmEnv(_task_of(env), render_mode=render_mode, **kwargs)
+            self._batch, info = _open(
+                env, n_envs, num_actors, num_threads, "same_step", kwargs, None, num_cpus,
+                actor_options, replay_limit, max_replacements, address,
+            )  # fmt: skip
+            self.task = info["task"]
+            self.render_mode = render_mode
+            self._actions = None
+            self._terms = self._proto.reward_terms
+            self._metrics = self._proto.metric_names
+            self._renderer = None
+            VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
+            self.metadata = dict(self._proto.metadata)
+            self.seed(seed)
+
+        @property
+        def replaced(self) -> int:
+            """Dead actors replaced so far."""
+            return self._batch.replaced
+
+        def actor_pids(self) -> list[int]:
+            """Process ids of the actors, in shard order."""
+            return self._batch.pids()
+
+        def close(self) -> None:
+            self._renderer = None
+            self._batch.close()
+
+    RayVecEnv.__module__ = "aifm.ray"
+    _LAZY["RayVecEnv"] = RayVecEnv
+    return RayVecEnv

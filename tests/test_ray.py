@@ -1,0 +1,288 @@
+"""aifm.ray on a local Ray instance (2 CPUs): the vector-env facade over actors equals the
+in-process vector env bit for bit whatever the number of actors, dead actors are replaced
+without changing a bit, distributed evaluation equals local evaluation, RLlib PPO trains."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from aifm import ActionError, ConfigError  # noqa: E402
+from aifm.evaluate import BaselineController, evaluate, run_episodes  # noqa: E402
+from aifm.ray import ActorLost, DistributedEvaluator, RayVectorEnv  # noqa: E402
+from aifm.ray.vector import plan  # noqa: E402
+from aifm.train import train  # noqa: E402
+from aifm.vector import AifmVectorEnv  # noqa: E402
+from gymnasium.vector import AutoresetMode  # noqa: E402
+
+SHORT = {"max_episode_steps": 25}
+EVAL = {"max_episode_steps": 60}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray() -> Any:
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def actions(n: int, t: int) -> np.ndarray:
+    return np.random.default_rng(500 + t).uniform(-1, 1, (n, 2)).astype(np.float32)
+
+
+def assert_same_step(r1: tuple[Any, ...], r2: tuple[Any, ...], t: int) -> None:
+    for k in range(4):
+        assert np.asarray(r1[k]).tobytes() == np.asarray(r2[k]).tobytes(), (t, k)
+    i1, i2 = r1[4], r2[4]
+    assert set(i1) == set(i2), (t, set(i1) ^ set(i2))
+    for key in i1:
+        if key == "final_info":
+            for sub in i1[key]:
+                assert np.asarray(i1[key][sub]).tobytes() == np.asarray(i2[key][sub]).tobytes()
+        elif key == "final_obs":
+            for i in np.flatnonzero(i1["_final_obs"]):
+                assert i1[key][i].tobytes() == i2[key][i].tobytes()
+        else:
+            assert np.asarray(i1[key]).tobytes() == np.asarray(i2[key]).tobytes(), (t, key)
+
+
+def kill(pid: int) -> None:
+    os.kill(pid, signal.SIGKILL)
+
+
+def test_plan_splits_contiguously() -> None:
+    assert plan(7, 2) == [4, 3] and plan(4, 4) == [1, 1, 1, 1] and sum(plan(257, 3)) == 257
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("num_actors", [1, 2])
+def test_bit_identical_to_the_local_vector_env(mode: AutoresetMode, num_actors: int) -> None:
+    n, steps = 7, 60
+    local = AifmVectorEnv("heading", num_envs=n, num_threads=1, autoreset_mode=mode, **SHORT)
+    remote = RayVectorEnv("heading", n, num_actors, autoreset_mode=mode, **SHORT)
+    try:
+        assert remote.num_actors == num_actors and sum(remote.shard_sizes) == n
+        assert remote.single_observation_space == local.single_observation_space
+        assert remote.reward_terms == local.reward_terms
+        assert remote.metric_names == local.metric_names
+        o1, _ = local.reset(seed=40)
+        o2, _ = remote.reset(seed=40)
+        assert o1.tobytes() == o2.tobytes() and o2.flags.writeable
+        ends = 0
+        for t in range(steps):
+            if t == 30:  # a masked reset continuing the envs' own streams, then explicit seeds
+                mask = np.arange(n) % 2 == 0
+                assert local.reset(options={"reset_mask": mask})[0].tobytes() == (
+                    remote.reset(options={"reset_mask": mask})[0].tobytes()
+                )
+            r1, r2 = local.step(actions(n, t)), remote.step(actions(n, t))
+            assert_same_step(r1, r2, t)
+            ends += int(np.sum(r1[2] | r1[3]))
+        assert ends >= n  # autoresets happened
+        assert remote.state(5)["position_m"] == local.state(5)["position_m"]
+    finally:
+        remote.close()
+
+
+def test_a_killed_actor_is_replaced_and_replays_bit_identically() -> None:
+    n = 5
+    local = AifmVectorEnv("cruise", num_envs=n, num_threads=1, **SHORT)
+    remote = RayVectorEnv("cruise", n, 2, **SHORT)
+    try:
+        local.reset(seed=3)
+        remote.reset(seed=3)
+        for t in range(70):
+            if t in (20, 45):
+                kill(remote.actor_pids()[t // 40])  # shard 0 at t=20, shard 1 at t=45
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                assert_same_step(local.step(actions(n, t)), remote.step(actions(n, t)), t)
+        assert remote.replaced == 2
+    finally:
+        remote.close()
+
+
+def test_history_beyond_replay_limit_makes_a_death_fatal() -> None:
+    remote = RayVectorEnv("heading", 2, 2, replay_limit=10, **SHORT)
+    try:
+        remote.reset(seed=0)
+        for t in range(12):  # 12 env steps per shard > 10: the history is dropped
+            remote.step(actions(2, t))
+        kill(remote.actor_pids()[0])
+        with pytest.raises(ActorLost, match="replay_limit"):
+            remote.step(actions(2, 99))
+    finally:
+        remote.close()
+
+
+def test_bad_input_raises_and_changes_nothing() -> None:
+    local = AifmVectorEnv("heading", num_envs=3, num_threads=1, **SHORT)
+    remote = RayVectorEnv("heading", 3, 2, **SHORT)
+    try:
+        local.reset(seed=9)
+        remote.reset(seed=9)
+        for bad in (np.zeros((2, 2)), np.full((3, 2), np.nan), np.zeros((3, 2), dtype=object)):
+            with pytest.raises(ActionError):
+                remote.step(bad)
+        with pytest.raises(ConfigError, match="seed"):
+            remote.reset(seed=-1)
+        with pytest.raises(ConfigError, match="out of range"):
+            remote.state(3)
+        assert_same_step(local.step(actions(3, 0)), remote.step(actions(3, 0)), 0)
+    finally:
+        remote.close()
+    with pytest.raises(ConfigError, match="num_actors"):
+        RayVectorEnv("heading", 2, 3)
+    with pytest.raises(ConfigError, match="wing.beta_0"):
+        RayVectorEnv("heading", 2, 1, params={"wing": {"beta_0": "x"}})
+    with pytest.raises(ConfigError, match="unknown environment"):
+        RayVectorEnv("AIFM/Nope-v0", 2, 1)
+
+
+def test_sb3_ppo_learns_on_ray_vec_env() -> None:
+    from aifm.ray import RayVecEnv
+    from aifm.sb3 import AifmVecEnv
+    from stable_baselines3 import PPO
+
+    venv = RayVecEnv("AIFM/Heading-v0", n_envs=4, num_actors=2, seed=1, env_kwargs=SHORT)
+    ref = AifmVecEnv("AIFM/Heading-v0", n_envs=4, num_threads=1, seed=1, env_kwargs=SHORT)
+    try:
+        assert venv.reset().tobytes() == ref.reset().tobytes()
+        for t in range(30):
+            a = actions(4, t)
+            o1, r1, d1, i1 = venv.step(a)
+            o2, r2, d2, i2 = ref.step(a)
+            assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes()
+            assert np.array_equal(d1, d2)
+            for x, y in zip(i1, i2, strict=True):
+                assert x.keys() == y.keys()
+                if "terminal_observation" in x:
+                    term = "terminal_observation"
+                    assert x[term].tobytes() == y[term].tobytes()
+        model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+        model.learn(128)
+        assert model.num_timesteps >= 128
+    finally:
+        venv.close()
+
+
+# ------------------------------------------------------------------------- evaluation
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny trained PPO run (normalised observations) on AIFM/Heading-v0."""
+    out = tmp_path_factory.mktemp("runs") / "ppo"
+    train("ppo", "AIFM/Heading-v0", n_envs=2, timesteps=256, seed=0, out=out,
+          hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "env_kwargs": EVAL},
+          eval_freq=0, checkpoint_freq=0, progress_bar=False, verbose=0)  # fmt: skip
+    return out
+
+
+def test_distributed_evaluation_equals_local_bit_for_bit(run_dir: Path, tmp_path: Path) -> None:
+    common = dict(episodes=20, compare=["pid"], env_kwargs=EVAL, plots=False, video=False)
+    loc = evaluate(run_dir, out=tmp_path / "local", **common)
+    dist = evaluate(run_dir, out=tmp_path / "ray", ray_address="local", ray_actors=2, **common)
+    assert dist["execution"] == {"backend": "ray", "actors": 2, "replaced_actors": 0}
+    assert loc["per_episode"] == dist["per_episode"]  # every float of every episode
+    assert loc["summary"] == dist["summary"]
+    on_disk = json.loads((tmp_path / "ray" / "evaluation.json").read_text())
+    assert on_disk["per_episode"] == json.loads(json.dumps(loc["per_episode"]))
+
+
+def test_dead_evaluation_actor_is_replaced_with_the_same_numbers(run_dir: Path) -> None:
+    seeds = list(range(7000, 7020))
+    ctl = BaselineController("AIFM/Heading-v0", EVAL)
+    local = run_episodes(ctl, "AIFM/Heading-v0", seeds, EVAL, record=[11])
+    killed: list[int] = []
+    with DistributedEvaluator(2) as pool:
+
+        def progress(done: int, total: int) -> None:
+            if not killed:  # the first chunk came back: kill the other actor mid-chunk
+                killed.append(pool.actor_pids()[1])
+                kill(killed[0])
+
+        dist = pool.run("pid", "AIFM/Heading-v0", seeds, EVAL, chunk=3, record=[11],
+                        progress=progress)  # fmt: skip
+        assert pool.replaced >= 1
+        policy_local = pool.run(run_dir, "AIFM/Heading-v0", seeds[:6], EVAL, chunk=2)
+    assert [e.to_json() for e in dist] == [e.to_json() for e in local]
+    assert dist[11].actions is not None and local[11].actions is not None
+    assert dist[11].actions.tobytes() == local[11].actions.tobytes()
+    assert len(policy_local) == 6 and [e.seed for e in policy_local] == seeds[:6]
+
+
+def test_evaluate_cli_with_ray(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "aifm", "evaluate", "--controller", "pid", "--env",
+         "AIFM/Cruise-v0", "--episodes", "4", "--no-plots", "--no-video", "--out",
+         str(tmp_path), "--ray", "--ray-actors", "2"],
+        capture_output=True, text=True, timeout=300, check=False,
+        env=dict(os.environ, RAY_ADDRESS=""),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = json.loads((tmp_path / "evaluation.json").read_text())
+    assert rep["execution"]["backend"] == "ray" and rep["episodes"] == 4
+    loc = evaluate(controller="pid", env_id="AIFM/Cruise-v0", episodes=4, plots=False,
+                   video=False, out=tmp_path / "local")  # fmt: skip
+    assert rep["per_episode"] == json.loads(json.dumps(loc["per_episode"]))
+
+
+# ------------------------------------------------------------------------------ RLlib
+def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
+    from aifm.ray.rllib import RLModuleController, build_config, read_entry
+
+    entry = read_entry("AIFM/Heading-v0")
+    entry["env_runners"] = {"num_env_runners": 1, "num_envs_per_env_runner": 4,
+                            "rollout_fragment_length": 64}  # fmt: skip
+    entry["training"] = dict(entry["training"], train_batch_size_per_learner=256,
+                             minibatch_size=128, num_epochs=1)  # fmt: skip
+    cfg = build_config("AIFM/Heading-v0", entry, seed=0)
+    algo = cfg.build_algo()
+    try:
+        kinds = algo.env_runner_group.foreach_env_runner(
+            lambda r: type(r.env.unwrapped).__name__, local_env_runner=False
+        )
+        assert kinds == ["AifmVectorEnv"]  # RLlib steps the native Rust batch
+        t0 = time.perf_counter()
+        result = algo.train()
+        assert result["num_env_steps_sampled_lifetime"] >= 256
+        assert time.perf_counter() - t0 < 600
+        ctl = RLModuleController(algo.get_module())
+        eps = run_episodes(ctl, "AIFM/Heading-v0", [1, 2], {"max_episode_steps": 10})
+        assert [e.length for e in eps] == [10, 10]
+        path = algo.save_to_path(str(tmp_path / "ckpt"))
+        assert Path(path).is_dir()
+    finally:
+        algo.stop()
+
+
+def test_rllib_config_errors_name_the_key(tmp_path: Path) -> None:
+    from aifm.configs import config_dir
+    from aifm.ray.rllib import build_config, lint_file, read_entry
+
+    shipped = config_dir() / "rllib_ppo.yml"
+    assert "AIFM/Heading-v0" in lint_file(shipped)
+    entry = read_entry("AIFM/Heading-v0")
+    with pytest.raises(ConfigError, match="training"):
+        build_config("AIFM/Heading-v0", dict(entry, training={"no_such_knob": 1}))
+    with pytest.raises(ConfigError, match="unknown key 'trainig'"):
+        build_config("AIFM/Heading-v0", dict(entry, trainig={}))
+    with pytest.raises(ConfigError, match="gym_env_vectorize_mode"):
+        build_config("AIFM/Heading-v0", dict(entry, env_runners={"gym_env_vectorize_mode": "sync"}))
+    with pytest.raises(ConfigError, match="wing"):
+        build_config("AIFM/Heading-v0", entry, env_config={"params": {"wing": {"nope": 1}}})
+    bad = tmp_path / "rllib_bad.yml"
+    bad.write_text("AIFM/Nope-v0: {}\n")
+    with pytest.raises(ConfigError, match="AIFM/Nope-v0"):
+        lint_file(bad)

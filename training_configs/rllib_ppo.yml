@@ -1,0 +1,57 @@
+# RLlib PPO (new API stack) for the aifm environments. Run with
+#   aifm rllib --env AIFM/Heading-v0                 # this file, local Ray on all cores
+#   aifm rllib --env AIFM/Heading-v0 --ray auto      # on a running cluster
+# Keys: env ids plus `default`; per entry the sections env_runners, training, rl_module,
+# learners, resources go as keyword arguments to the AlgorithmConfig method of that name;
+# env_config holds aifm env kwargs; stop has timesteps or iterations; seed seeds RLlib.
+# aifm sets env_runners.gym_env_vectorize_mode = vector_entry_point: each env runner steps
+# its envs as one native Rust batch (aifm.vector.AifmVectorEnv).
+# No observation normalisation (RLlib's MeanStdFilter state would not travel with the
+# policy into `aifm evaluate`); see docs/training.md for what this entry reached.
+
+default: &rllib-ppo
+  algo: PPO
+  seed: 0
+  stop:
+    timesteps: 1000000
+  env_config: {}
+  env_runners:
+    num_env_runners: 1
+    num_envs_per_env_runner: 16
+    rollout_fragment_length: 256
+  training:
+    lr: 0.0003
+    gamma: 0.99
+    lambda_: 0.95
+    train_batch_size_per_learner: 4096
+    minibatch_size: 512
+    num_epochs: 10
+    clip_param: 0.2
+    vf_clip_param: 100.0
+    entropy_coeff: 0.0
+    vf_loss_coeff: 0.5
+    grad_clip: 0.5
+  rl_module:
+    model_config:
+      fcnet_hiddens: [64, 64]
+      fcnet_activation: tanh
+  learners:
+    num_learners: 0
+
+AIFM/Heading-v0:
+  <<: *rllib-ppo
+
+AIFM/Cruise-v0:
+  <<: *rllib-ppo
+  training:
+    lr: 0.0003
+    gamma: 0.995
+    lambda_: 0.95
+    train_batch_size_per_learner: 4096
+    minibatch_size: 512
+    num_epochs: 10
+    clip_param: 0.2
+    vf_clip_param: 100.0
+    entropy_coeff: 0.0
+    vf_loss_coeff: 0.5
+    grad_clip: 0.5
