@@ -543,7 +543,7 @@ impl Env {
                     Task::Heading(t) => {
                         t.reset(&mut self.rng, heading, self.cfg.start_altitude);
                         if let Some(rel) = options.target_heading {
-                            t.target_heading = task::wrap_angle(heading + rel);
+                            t.set_target(heading, rel);
                         }
                     }
                     Task::Tethered(_) => unreachable!(),

@@ -117,13 +117,20 @@ pub const METRICS: [&str; 11] = [
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeadingTask {
     cfg: HeadingConfig,
-    /// Target heading [rad].
+    /// Target heading [rad] (set by [`Self::reset`] or [`Self::set_target`]).
     pub target_heading: f64,
     /// Target altitude [m].
     pub target_altitude: f64,
     trim_airspeed: f64,
     episode_s: f64,
     initial_error: f64,
+    /// Wrapped heading error of the previous step (starts at the initial error).
+    error_prev: f64,
+    /// Whole turns added to the wrapped error to unwrap it along the path flown.
+    turns: f64,
+    /// Once the unwrapped error first reaches the target (a multiple of 2π): that multiple and
+    /// the direction (±1) the error was moving in.
+    reached: Option<(f64, f64)>,
     alt: Running,
     max_loss: f64,
     max_bank: f64,
@@ -146,6 +153,9 @@ impl HeadingTask {
             trim_airspeed,
             episode_s,
             initial_error: 0.0,
+            error_prev: 0.0,
+            turns: 0.0,
+            reached: None,
             alt: Running::default(),
             max_loss: 0.0,
             max_bank: 0.0,
@@ -164,10 +174,16 @@ impl HeadingTask {
         let u: f64 = rng.gen_range(-1.0..1.0);
         let fresh = Self::new(self.cfg.clone(), self.trim_airspeed, self.episode_s);
         *self = fresh;
-        self.target_heading =
-            wrap_angle(start_heading + u * self.cfg.target_range_deg.to_radians());
         self.target_altitude = start_altitude;
+        self.set_target(start_heading, u * self.cfg.target_range_deg.to_radians());
+    }
+
+    /// Set the target heading to `relative` [rad] from the start heading (after [`Self::reset`],
+    /// before the first step).
+    pub fn set_target(&mut self, start_heading: f64, relative: f64) {
+        self.target_heading = wrap_angle(start_heading + relative);
         self.initial_error = wrap_angle(self.target_heading - start_heading);
+        self.error_prev = self.initial_error;
     }
 
     /// Heading error ψ* − ψ wrapped to (−π, π].
@@ -203,9 +219,7 @@ impl HeadingTask {
         self.alt.push(dh);
         self.max_loss = self.max_loss.max(-dh);
         self.max_bank = self.max_bank.max(s.roll.abs());
-        // overshoot: error beyond zero on the far side of the initial error
-        let beyond = -e * self.initial_error.signum();
-        self.overshoot = self.overshoot.max(beyond);
+        self.track_overshoot(e);
         let band = self.cfg.settle_band_deg.to_radians();
         if self.rise_time.is_nan() && e.abs() < band {
             self.rise_time = s.time;
@@ -222,6 +236,35 @@ impl HeadingTask {
         let terminated = flight_envelope_exceeded(s, self.target_altitude, self.cfg.altitude_band);
         self.crashed |= terminated;
         TaskStep { terminated }
+    }
+
+    /// Overshoot: how far the heading error goes beyond zero on the far side of the initial
+    /// error, along the path actually flown. The wrapped error is unwrapped step to step (a
+    /// turn the long way round from near ±180° runs on past ±π instead of jumping to ∓π); the
+    /// target is reached where the unwrapped error first meets a multiple of 2π, and the
+    /// overshoot is the largest excursion past that multiple in the direction of the crossing.
+    fn track_overshoot(&mut self, e: f64) {
+        let tau = std::f64::consts::TAU;
+        let d = e - self.error_prev;
+        let prev = self.error_prev + self.turns * tau;
+        if d > std::f64::consts::PI {
+            self.turns -= 1.0;
+        } else if d <= -std::f64::consts::PI {
+            self.turns += 1.0;
+        }
+        self.error_prev = e;
+        let path = e + self.turns * tau;
+        if self.reached.is_none() {
+            // at most one multiple of 2π lies between two steps (|Δ| ≤ π)
+            let m = (prev.max(path) / tau).floor() * tau;
+            let dir = (path - prev).signum();
+            if (path - m) * dir >= 0.0 && (prev - m) * dir < 0.0 {
+                self.reached = Some((m, dir));
+            }
+        }
+        if let Some((m, dir)) = self.reached {
+            self.overshoot = self.overshoot.max((path - m) * dir);
+        }
     }
 
     /// Success and metrics at the episode end.
@@ -251,5 +294,57 @@ impl HeadingTask {
             && s.time >= self.episode_s - 1e-6
             && tail.to_degrees() < self.cfg.success_tolerance_deg
             && (s.position_w[2] - self.target_altitude).abs() < self.cfg.success_altitude_m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Overshoot [deg] of an episode starting at heading 0 with the target `initial_deg` away,
+    /// flying through the headings `path_deg` (unwrapped; the task sees them wrapped).
+    fn overshoot_deg(initial_deg: f64, path_deg: impl IntoIterator<Item = f64>) -> f64 {
+        let mut t = HeadingTask::new(HeadingConfig::default(), 5.0, 20.0);
+        t.reset(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1), 0.0, 10.0);
+        t.set_target(0.0, initial_deg.to_radians());
+        let mut s = Snapshot { position_w: [0.0, 0.0, 10.0], airspeed: 5.0, ..Default::default() };
+        for (i, psi) in path_deg.into_iter().enumerate() {
+            s.time = 0.02 * (i + 1) as f64;
+            s.heading = wrap_angle(psi.to_radians());
+            t.step(&s, [0.0; 2], [0.0; 2], &mut [0.0; 4]);
+        }
+        let mut m = [0.0; METRICS.len()];
+        t.finish(&s, false, &mut m);
+        m[3]
+    }
+
+    /// Headings from `from` to `to` [deg] in steps of 1°, both ends included.
+    fn sweep(from: f64, to: f64) -> Vec<f64> {
+        let n = (to - from).abs().round() as usize;
+        (0..=n).map(|k| from + (to - from) * k as f64 / n as f64).collect()
+    }
+
+    #[test]
+    fn overshoot_follows_the_path_flown() {
+        for sign in [1.0, -1.0] {
+            // ψ* = ±179°: the long way round (the error runs 179° → 360°) straight onto the
+            // target is no overshoot (the wrapped error jumping to ∓180° is not one)
+            let long_way = sweep(0.0, -sign * 181.0);
+            assert!(overshoot_deg(sign * 179.0, long_way) < 1e-9);
+            // ... 10° past the target and back is 10°
+            let mut past = sweep(0.0, -sign * 191.0);
+            past.extend(sweep(-sign * 191.0, -sign * 181.0));
+            assert!((overshoot_deg(sign * 179.0, past) - 10.0).abs() < 1e-9);
+            // the short way, across ψ = ±180°, 10° past the target
+            let mut short = sweep(0.0, sign * 189.0);
+            short.extend(sweep(sign * 189.0, sign * 179.0));
+            assert!((overshoot_deg(sign * 179.0, short) - 10.0).abs() < 1e-9);
+            // an ordinary 90° turn: 10° past, and no overshoot when stopping short
+            let mut ordinary = sweep(0.0, sign * 100.0);
+            ordinary.extend(sweep(sign * 100.0, sign * 90.0));
+            assert!((overshoot_deg(sign * 90.0, ordinary) - 10.0).abs() < 1e-9);
+            assert_eq!(overshoot_deg(sign * 90.0, sweep(0.0, sign * 85.0)), 0.0);
+        }
     }
 }
