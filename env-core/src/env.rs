@@ -453,12 +453,12 @@ impl Env {
                 [("target_frequency", f, "Hz"), ("target_yaw_moment", m, "N m")]
             }
             Task::Cruise(t) => [
-                ("target_altitude", t.target_altitude, "m"),
+                ("target_altitude", t.flight.target_altitude, "m"),
                 ("target_airspeed", self.trim_airspeed(), "m/s"),
             ],
             Task::Heading(t) => [
                 ("target_heading", t.target_heading, "rad"),
-                ("target_altitude", t.target_altitude, "m"),
+                ("target_altitude", t.flight.target_altitude, "m"),
             ],
         }
     }

@@ -16,10 +16,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{
-    closeness, flight_envelope_exceeded, flight_obs, smoothness, ObsField, Running, Snapshot,
-    TaskStep, FLIGHT_OBS,
-};
+use super::flight::{check_altitude_band, concat, FlightState, FLIGHT_METRICS};
+use super::{closeness, smoothness, ObsField, Running, Snapshot, TaskStep, FLIGHT_OBS};
 use crate::error::{check, ConfigError};
 
 /// Settings of the cruise task.
@@ -53,91 +51,66 @@ impl CruiseConfig {
         check("cruise.initial_altitude_error", self.initial_altitude_error, 0.0, 5.0)?;
         check("cruise.success_altitude_rms", self.success_altitude_rms, 0.01, 10.0)?;
         check("cruise.success_airspeed_rms", self.success_airspeed_rms, 0.01, 10.0)?;
-        check("cruise.altitude_band", self.altitude_band, 1.0, 100.0)?;
+        check_altitude_band("cruise.altitude_band", self.altitude_band)?;
         Ok(())
     }
 }
 
 /// Observation layout: the flight block and the cycle-mean airspeed error.
-pub const OBS: [ObsField; 21] = {
-    let mut o = [FLIGHT_OBS[0]; 21];
-    let mut i = 0;
-    while i < 20 {
-        o[i] = FLIGHT_OBS[i];
-        i += 1;
-    }
-    o[20] = ObsField {
+pub const OBS: [ObsField; 21] = concat(
+    FLIGHT_OBS,
+    [ObsField {
         name: "mean_airspeed_error",
         unit: "m/s",
         low: -20.0,
         high: 20.0,
         sigma: 0.1,
         description: "airspeed error averaged over ~one flap period",
-    };
-    o
-};
+    }],
+);
 
 /// Reward term names.
 pub const TERMS: [&str; 4] = ["altitude", "airspeed", "attitude", "smoothness"];
-/// Metric names.
-pub const METRICS: [&str; 8] = [
-    "rmse_altitude_m",
-    "rmse_airspeed_m_s",
-    "max_altitude_error_m",
-    "final_altitude_error_m",
-    "mean_abs_action_change",
-    "energy_used_j",
-    "crashed",
-    "episode_time_s",
-];
+/// Metric names (the task's own, then [`FLIGHT_METRICS`]).
+pub const METRICS: [&str; 8] = concat(
+    ["rmse_altitude_m", "rmse_airspeed_m_s", "max_altitude_error_m", "final_altitude_error_m"],
+    FLIGHT_METRICS,
+);
 
 /// Task state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CruiseTask {
     cfg: CruiseConfig,
-    /// Target altitude [m].
-    pub target_altitude: f64,
-    trim_airspeed: f64,
-    episode_s: f64,
-    alt: Running,
+    /// Targets and the shared free-flight statistics.
+    pub flight: FlightState,
     speed: Running,
     alt_tail: Running,
     speed_tail: Running,
-    action_change: (f64, f64),
-    crashed: bool,
 }
 
 impl CruiseTask {
     /// New task.
     pub fn new(cfg: CruiseConfig, trim_airspeed: f64, episode_s: f64) -> Self {
         Self {
+            flight: FlightState::new(trim_airspeed, episode_s, cfg.altitude_band),
             cfg,
-            target_altitude: 0.0,
-            trim_airspeed,
-            episode_s,
-            alt: Running::default(),
             speed: Running::default(),
             alt_tail: Running::default(),
             speed_tail: Running::default(),
-            action_change: (0.0, 0.0),
-            crashed: false,
         }
     }
 
     /// Draw the target altitude relative to the start altitude (1 draw).
     pub fn reset<R: Rng>(&mut self, rng: &mut R, start_altitude: f64) {
         let u: f64 = rng.gen_range(-1.0..1.0);
-        self.target_altitude = start_altitude + u * self.cfg.initial_altitude_error;
-        *self = Self {
-            target_altitude: self.target_altitude,
-            ..Self::new(self.cfg.clone(), self.trim_airspeed, self.episode_s)
-        };
+        *self = Self::new(self.cfg.clone(), self.flight.trim_airspeed, self.flight.episode_s);
+        self.flight.target_altitude = start_altitude + u * self.cfg.initial_altitude_error;
     }
 
     /// Fill the observation.
     pub fn observe(&self, s: &Snapshot, prev: [f64; 2], out: &mut [f64]) {
-        flight_obs(s, self.target_altitude, self.trim_airspeed, prev, out);
-        out[20] = s.mean.airspeed - self.trim_airspeed;
+        self.flight.observe(s, prev, out);
+        out[20] = s.mean.airspeed - self.flight.trim_airspeed;
     }
 
     /// Reward terms and termination.
@@ -148,45 +121,25 @@ impl CruiseTask {
         prev: [f64; 2],
         terms: &mut [f64],
     ) -> TaskStep {
-        let dh = s.position_w[2] - self.target_altitude;
-        let dv = s.mean.airspeed - self.trim_airspeed;
+        let (dh, step) = self.flight.step(s, action, prev);
+        let dv = s.mean.airspeed - self.flight.trim_airspeed;
         terms[0] = 0.4 * closeness(dh, 0.5);
         terms[1] = 0.3 * closeness(dv, 0.5);
         terms[2] = 0.2 * closeness(s.mean.roll, 0.15);
         terms[3] = 0.1 * smoothness(action, prev);
-        self.alt.push(dh);
         self.speed.push(dv);
-        if s.time >= 0.5 * self.episode_s {
+        if s.time >= 0.5 * self.flight.episode_s {
             self.alt_tail.push(dh);
             self.speed_tail.push(dv);
         }
-        let da = (action[0] - prev[0]).abs() + (action[1] - prev[1]).abs();
-        self.action_change = (self.action_change.0 + 0.5 * da, self.action_change.1 + 1.0);
-        let terminated = flight_envelope_exceeded(s, self.target_altitude, self.cfg.altitude_band);
-        self.crashed |= terminated;
-        TaskStep { terminated }
+        step
     }
 
     /// Success and metrics at the episode end (`diverged` counts as a crash).
     pub fn finish(&mut self, s: &Snapshot, diverged: bool, metrics: &mut [f64]) -> bool {
-        self.crashed |= diverged;
-        let v = [
-            self.alt.rms(),
-            self.speed.rms(),
-            self.alt.max_abs(),
-            s.position_w[2] - self.target_altitude,
-            if self.action_change.1 > 0.0 {
-                self.action_change.0 / self.action_change.1
-            } else {
-                0.0
-            },
-            s.energy,
-            if self.crashed { 1.0 } else { 0.0 },
-            s.time,
-        ];
-        metrics[..v.len()].copy_from_slice(&v);
-        !self.crashed
-            && s.time >= self.episode_s - 1e-6
+        let alt = self.flight.altitude();
+        let own = [alt.rms(), self.speed.rms(), alt.max_abs(), self.flight.altitude_error(s)];
+        self.flight.finish(s, diverged, own, metrics)
             && self.alt_tail.rms() < self.cfg.success_altitude_rms
             && self.speed_tail.rms() < self.cfg.success_airspeed_rms
     }

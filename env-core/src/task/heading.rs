@@ -15,10 +15,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{
-    closeness, flight_envelope_exceeded, flight_obs, smoothness, wrap_angle, ObsField, Running,
-    Snapshot, TaskStep, FLIGHT_OBS,
-};
+use super::flight::{check_altitude_band, concat, FlightState, FLIGHT_METRICS};
+use super::{closeness, smoothness, wrap_angle, ObsField, Snapshot, TaskStep, FLIGHT_OBS};
 use crate::error::{check, ConfigError};
 
 /// Settings of the heading task.
@@ -56,62 +54,57 @@ impl HeadingConfig {
         check("heading.success_tolerance_deg", self.success_tolerance_deg, 0.1, 180.0)?;
         check("heading.success_altitude_m", self.success_altitude_m, 0.01, 100.0)?;
         check("heading.settle_band_deg", self.settle_band_deg, 0.1, 90.0)?;
-        check("heading.altitude_band", self.altitude_band, 1.0, 100.0)?;
+        check_altitude_band("heading.altitude_band", self.altitude_band)?;
         Ok(())
     }
 }
 
 /// Observation layout.
-pub const OBS: [ObsField; 23] = {
-    let mut o = [FLIGHT_OBS[0]; 23];
-    let mut i = 0;
-    while i < 20 {
-        o[i] = FLIGHT_OBS[i];
-        i += 1;
-    }
-    o[20] = ObsField {
-        name: "heading_error",
-        unit: "rad",
-        low: -std::f32::consts::PI,
-        high: std::f32::consts::PI,
-        sigma: 0.01,
-        description: "target heading minus heading, wrapped to (-pi, pi]; > 0: turn left",
-    };
-    o[21] = ObsField {
-        name: "heading_error_sin",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "sin of the heading error",
-    };
-    o[22] = ObsField {
-        name: "heading_error_cos",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "cos of the heading error",
-    };
-    o
-};
+pub const OBS: [ObsField; 23] = concat(
+    FLIGHT_OBS,
+    [
+        ObsField {
+            name: "heading_error",
+            unit: "rad",
+            low: -std::f32::consts::PI,
+            high: std::f32::consts::PI,
+            sigma: 0.01,
+            description: "target heading minus heading, wrapped to (-pi, pi]; > 0: turn left",
+        },
+        ObsField {
+            name: "heading_error_sin",
+            unit: "-",
+            low: -1.0,
+            high: 1.0,
+            sigma: 0.0,
+            description: "sin of the heading error",
+        },
+        ObsField {
+            name: "heading_error_cos",
+            unit: "-",
+            low: -1.0,
+            high: 1.0,
+            sigma: 0.0,
+            description: "cos of the heading error",
+        },
+    ],
+);
 
 /// Reward term names.
 pub const TERMS: [&str; 4] = ["heading", "altitude", "attitude", "smoothness"];
-/// Metric names.
-pub const METRICS: [&str; 11] = [
-    "final_heading_error_deg",
-    "settling_time_s",
-    "rise_time_s",
-    "overshoot_deg",
-    "max_altitude_loss_m",
-    "rmse_altitude_m",
-    "max_bank_deg",
-    "mean_abs_action_change",
-    "energy_used_j",
-    "crashed",
-    "episode_time_s",
-];
+/// Metric names (the task's own, then [`FLIGHT_METRICS`]).
+pub const METRICS: [&str; 11] = concat(
+    [
+        "final_heading_error_deg",
+        "settling_time_s",
+        "rise_time_s",
+        "overshoot_deg",
+        "max_altitude_loss_m",
+        "rmse_altitude_m",
+        "max_bank_deg",
+    ],
+    FLIGHT_METRICS,
+);
 
 /// Task state.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,10 +112,8 @@ pub struct HeadingTask {
     cfg: HeadingConfig,
     /// Target heading [rad] (set by [`Self::reset`] or [`Self::set_target`]).
     pub target_heading: f64,
-    /// Target altitude [m].
-    pub target_altitude: f64,
-    trim_airspeed: f64,
-    episode_s: f64,
+    /// Target altitude and the shared free-flight statistics.
+    pub flight: FlightState,
     initial_error: f64,
     /// Wrapped heading error of the previous step (starts at the initial error).
     error_prev: f64,
@@ -131,7 +122,6 @@ pub struct HeadingTask {
     /// Once the unwrapped error first reaches the target (a multiple of 2π): that multiple and
     /// the direction (±1) the error was moving in.
     reached: Option<(f64, f64)>,
-    alt: Running,
     max_loss: f64,
     max_bank: f64,
     overshoot: f64,
@@ -139,24 +129,19 @@ pub struct HeadingTask {
     settle_time: f64,
     last_outside: f64,
     tail: (f64, f64),
-    action_change: (f64, f64),
-    crashed: bool,
 }
 
 impl HeadingTask {
     /// New task.
     pub fn new(cfg: HeadingConfig, trim_airspeed: f64, episode_s: f64) -> Self {
         Self {
+            flight: FlightState::new(trim_airspeed, episode_s, cfg.altitude_band),
             cfg,
             target_heading: 0.0,
-            target_altitude: 0.0,
-            trim_airspeed,
-            episode_s,
             initial_error: 0.0,
             error_prev: 0.0,
             turns: 0.0,
             reached: None,
-            alt: Running::default(),
             max_loss: 0.0,
             max_bank: 0.0,
             overshoot: 0.0,
@@ -164,17 +149,14 @@ impl HeadingTask {
             settle_time: 0.0,
             last_outside: 0.0,
             tail: (0.0, 0.0),
-            action_change: (0.0, 0.0),
-            crashed: false,
         }
     }
 
     /// Draw the target heading relative to the start heading (1 draw).
     pub fn reset<R: Rng>(&mut self, rng: &mut R, start_heading: f64, start_altitude: f64) {
         let u: f64 = rng.gen_range(-1.0..1.0);
-        let fresh = Self::new(self.cfg.clone(), self.trim_airspeed, self.episode_s);
-        *self = fresh;
-        self.target_altitude = start_altitude;
+        *self = Self::new(self.cfg.clone(), self.flight.trim_airspeed, self.flight.episode_s);
+        self.flight.target_altitude = start_altitude;
         self.set_target(start_heading, u * self.cfg.target_range_deg.to_radians());
     }
 
@@ -193,7 +175,7 @@ impl HeadingTask {
 
     /// Fill the observation.
     pub fn observe(&self, s: &Snapshot, prev: [f64; 2], out: &mut [f64]) {
-        flight_obs(s, self.target_altitude, self.trim_airspeed, prev, out);
+        self.flight.observe(s, prev, out);
         let e = self.heading_error(s);
         let (se, ce) = crate::fastmath::sin_cos(e);
         out[20] = e;
@@ -210,13 +192,12 @@ impl HeadingTask {
         terms: &mut [f64],
     ) -> TaskStep {
         let e = self.heading_error(s);
-        let dh = s.position_w[2] - self.target_altitude;
+        let (dh, step) = self.flight.step(s, action, prev);
         let excess_bank = (s.mean.roll.abs() - 35f64.to_radians()).max(0.0);
         terms[0] = 0.5 * closeness(e, 0.15);
         terms[1] = 0.25 * closeness(dh, 0.5);
         terms[2] = 0.15 * closeness(excess_bank, 0.3);
         terms[3] = 0.1 * smoothness(action, prev);
-        self.alt.push(dh);
         self.max_loss = self.max_loss.max(-dh);
         self.max_bank = self.max_bank.max(s.roll.abs());
         self.track_overshoot(e);
@@ -228,14 +209,10 @@ impl HeadingTask {
             self.last_outside = s.time;
         }
         self.settle_time = self.last_outside;
-        if s.time > self.episode_s - 1.0 - 1e-9 {
+        if s.time > self.flight.episode_s - 1.0 - 1e-9 {
             self.tail = (self.tail.0 + e.abs(), self.tail.1 + 1.0);
         }
-        let da = (action[0] - prev[0]).abs() + (action[1] - prev[1]).abs();
-        self.action_change = (self.action_change.0 + 0.5 * da, self.action_change.1 + 1.0);
-        let terminated = flight_envelope_exceeded(s, self.target_altitude, self.cfg.altitude_band);
-        self.crashed |= terminated;
-        TaskStep { terminated }
+        step
     }
 
     /// Overshoot: how far the heading error goes beyond zero on the far side of the initial
@@ -269,31 +246,20 @@ impl HeadingTask {
 
     /// Success and metrics at the episode end.
     pub fn finish(&mut self, s: &Snapshot, diverged: bool, metrics: &mut [f64]) -> bool {
-        self.crashed |= diverged;
         let e = self.heading_error(s);
         let tail = if self.tail.1 > 0.0 { self.tail.0 / self.tail.1 } else { e.abs() };
-        let v = [
+        let own = [
             e.to_degrees(),
             self.settle_time,
             if self.rise_time.is_nan() { s.time } else { self.rise_time },
             self.overshoot.to_degrees(),
             self.max_loss,
-            self.alt.rms(),
+            self.flight.altitude().rms(),
             self.max_bank.to_degrees(),
-            if self.action_change.1 > 0.0 {
-                self.action_change.0 / self.action_change.1
-            } else {
-                0.0
-            },
-            s.energy,
-            if self.crashed { 1.0 } else { 0.0 },
-            s.time,
         ];
-        metrics[..v.len()].copy_from_slice(&v);
-        !self.crashed
-            && s.time >= self.episode_s - 1e-6
+        self.flight.finish(s, diverged, own, metrics)
             && tail.to_degrees() < self.cfg.success_tolerance_deg
-            && (s.position_w[2] - self.target_altitude).abs() < self.cfg.success_altitude_m
+            && self.flight.altitude_error(s).abs() < self.cfg.success_altitude_m
     }
 }
 

@@ -11,6 +11,7 @@
 //! hold altitude).
 
 pub mod cruise;
+pub mod flight;
 pub mod heading;
 pub mod tethered;
 
