@@ -282,9 +282,13 @@ impl BodyDerivative {
 ///
 /// `force_b` is the total non-gravitational force on the body in body axes (N), `moment_b` the
 /// total moment about the CG in body axes (N m), `gravity_w` the gravitational acceleration in
-/// the world frame (m/s², normally `(0, 0, −9.80665)`). The force is rotated with the
-/// normalised attitude; the quaternion rate uses the raw stage quaternion so that the stage
-/// arithmetic stays linear.
+/// the world frame (m/s², normally `(0, 0, −9.80665)`). The force is rotated with `state.att`
+/// renormalised; the quaternion rate `½ q ⊗ (0, ω)` uses `state.att` exactly as given. From
+/// [`rk4_step`] that is the raw stage quaternion, which keeps the stage arithmetic linear;
+/// the vehicle passes it already normalised ([`crate::vehicle::Vehicle::evaluate`]), so there
+/// the rate is of the normalised quaternion and the renormalisation here is a second one that
+/// only moves last bits (kept: dropping it, or passing the raw quaternion, changes the
+/// trajectories bit for bit).
 pub fn derivative(
     state: &BodyState,
     force_b: Vector3<f64>,

@@ -224,6 +224,11 @@ impl Vehicle {
     }
 
     /// Evaluate the drive and all loads at state `x` with wind `wind_w` [m/s] (world frame).
+    ///
+    /// The stage quaternion `x[6..10]` is normalised once here: the loads use that attitude, and
+    /// the returned [`BodyState`] carries it, so [`Self::derivative`] hands
+    /// [`body::derivative`] the normalised quaternion (not the raw stage one): the quaternion
+    /// rate is `½ q̂ ⊗ (0, ω)` with `q̂ = q · (1/|q|)`. The step renormalises after each RK4 step.
     pub fn evaluate(
         &self,
         x: &[f64; NX],
@@ -354,6 +359,7 @@ impl Vehicle {
             + diag.tail.horizontal.moment
             + diag.tail.vertical.moment
             + diag.tail.body.moment;
+        // `bs.att` is the normalised stage quaternion (see `evaluate`)
         let d =
             body::derivative(&bs, force, moment, &self.mass, Vector3::new(0.0, 0.0, -self.gravity));
         let mut dx = [0.0; NX];
