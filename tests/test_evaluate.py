@@ -95,6 +95,39 @@ def test_results_do_not_depend_on_batching() -> None:
     assert one == two
 
 
+@pytest.mark.parametrize("algo", ["PPO", "SAC"])
+def test_policy_actions_do_not_depend_on_the_batch(algo: str) -> None:
+    import stable_baselines3 as sb3
+    from aifm.evaluate import PolicyController
+
+    env = aifm.AifmEnv("heading")
+    model = getattr(sb3, algo)("MlpPolicy", env, seed=0, device="cpu")
+    ctl = PolicyController(model)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(100, 23)).astype(np.float32)
+    full = ctl.act(obs)
+    perm = rng.permutation(100)
+    assert ctl.act(obs[perm]).tobytes() == full[perm].tobytes()
+    for size in (1, 7, 33, 64):
+        for s in range(0, 100, size):
+            assert ctl.act(obs[s : s + size]).tobytes() == full[s : s + size].tobytes(), size
+    # the plain batched predict does depend on the batch (what the blocks are for)
+    plain = model.predict(obs, deterministic=True)[0]
+    parts = np.concatenate([model.predict(obs[s : s + 7], deterministic=True)[0]
+                            for s in range(0, 100, 7)])  # fmt: skip
+    assert np.allclose(plain, parts, atol=1e-5)
+
+
+def test_policy_episodes_do_not_depend_on_batching(run_dir: Path) -> None:
+    from aifm.evaluate import make_controller
+
+    ctl, eid, kw, _ = make_controller(run_dir)
+    seeds = list(range(300, 307))
+    one = run_episodes(ctl, eid, seeds, kw, batch=7)
+    three = run_episodes(ctl, eid, seeds, kw, batch=3)
+    assert [e.to_json() for e in one] == [e.to_json() for e in three]
+
+
 def test_evaluate_run_against_pid_cli(run_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     r = _cli("evaluate", str(run_dir), "--compare", "pid", "--episodes", "3", "--seed", "7",

@@ -145,6 +145,8 @@ def test_bad_input_raises_and_changes_nothing() -> None:
         remote.close()
     with pytest.raises(ConfigError, match="num_actors"):
         RayVectorEnv("heading", 2, 3)
+    with pytest.raises(ConfigError, match="do not fit the cluster's 2 CPUs"):
+        RayVectorEnv("heading", 3, 3)  # Ray would wait for a third CPU forever
     with pytest.raises(ConfigError, match="wing.beta_0"):
         RayVectorEnv("heading", 2, 1, params={"wing": {"beta_0": "x"}})
     with pytest.raises(ConfigError, match="unknown environment"):
@@ -236,6 +238,12 @@ def test_evaluate_cli_with_ray(tmp_path: Path) -> None:
     loc = evaluate(controller="pid", env_id="AIFM/Cruise-v0", episodes=4, plots=False,
                    video=False, out=tmp_path / "local")  # fmt: skip
     assert rep["per_episode"] == json.loads(json.dumps(loc["per_episode"]))
+
+
+def test_ray_transport_trains_the_same_model_as_inproc(tmp_path: Path) -> None:
+    from test_train import same_model, tiny_run
+
+    assert same_model(tiny_run(tmp_path / "inproc", "inproc"), tiny_run(tmp_path / "ray", "ray"))
 
 
 # ------------------------------------------------------------------------------ RLlib

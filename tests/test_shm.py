@@ -608,10 +608,11 @@ def test_third_party_client_on_pypi_iceoryx2_matches(closing) -> None:
 # ---------------------------------------------------------------------------- CLI, fallback
 
 
-def test_serve_cli_hosts_a_run_that_clients_attach_to(procs) -> None:
+@pytest.mark.parametrize("command", [["aifm", "serve"], ["aifm.shm", "serve"]])
+def test_serve_cli_hosts_a_run_that_clients_attach_to(command: list[str], procs) -> None:
     run = run_id()
     p = subprocess.Popen(
-        [PY, "-m", "aifm.shm", "serve", "--env", "AIFM/Cruise-v0", "--num-envs", "6",
+        [PY, "-m", *command, "--env", "AIFM/Cruise-v0", "--num-envs", "6",
          "--workers", "2", "--run-id", run],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip

@@ -131,12 +131,33 @@ def test_train_cli_sac_and_reproducibility_files(tmp_path: Path) -> None:
     assert "--timesteps 400" in (out / "command.txt").read_text()
 
 
-def test_shm_transport_is_a_clear_error(tmp_path: Path) -> None:
-    r = _cli("train", "--transport", "shm", "--timesteps", "64", "--out", str(tmp_path / "x"))
-    assert r.returncode == 2
-    assert "shm" in r.stderr and "not available yet" in r.stderr and "inproc" in r.stderr
-    with pytest.raises(ConfigError, match="not available yet"):
-        train(transport="shm", out=tmp_path / "y")
+def same_model(a: Path, b: Path) -> bool:
+    """Whether two runs saved the same policy parameters, bit for bit."""
+    from stable_baselines3 import PPO
+
+    pa = PPO.load(a / "model.zip", device="cpu").policy.state_dict()
+    pb = PPO.load(b / "model.zip", device="cpu").policy.state_dict()
+    return pa.keys() == pb.keys() and all(pa[k].numpy().tobytes() == pb[k].numpy().tobytes()
+                                          for k in pa)  # fmt: skip
+
+
+def tiny_run(out: Path, transport: str, seed: int = 0) -> Path:
+    train("ppo", "AIFM/Heading-v0", n_envs=4, transport=transport, timesteps=256, seed=seed,
+          out=out, hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 1,
+                                "env_kwargs": {"max_episode_steps": 40}},
+          eval_freq=0, checkpoint_freq=0, progress_bar=False, verbose=0, num_threads=2)  # fmt: skip
+    return out
+
+
+def test_shm_transport_trains_the_same_model_as_inproc(tmp_path: Path) -> None:
+    a = tiny_run(tmp_path / "inproc", "inproc")
+    b = tiny_run(tmp_path / "shm", "shm")
+    c = tiny_run(tmp_path / "other_seed", "inproc", seed=1)
+    assert same_model(a, b)
+    assert not same_model(a, c)  # the comparison can fail
+    assert yaml.safe_load((b / "args.yml").read_text())["transport"] == "shm"
+    with pytest.raises(ConfigError, match="transport"):
+        train(transport="carrier-pigeon", out=tmp_path / "y")
 
 
 def test_bad_config_and_occupied_out_are_clear_errors(tmp_path: Path) -> None:

@@ -6,12 +6,13 @@
 # env_config holds aifm env kwargs; stop has timesteps or iterations; seed seeds RLlib.
 # aifm sets env_runners.gym_env_vectorize_mode = vector_entry_point: each env runner steps
 # its envs as one native Rust batch (aifm.vector.AifmVectorEnv).
-# No observation normalisation (RLlib's MeanStdFilter state would not travel with the
-# policy into `aifm evaluate`); see docs/training.md for what this entry reached.
+# normalize: RLlib's MeanStdFilter on the observations (its statistics are saved with the run
+# and used by the final evaluation). See docs/training.md for what the entries reached.
 
 default: &rllib-ppo
   algo: PPO
   seed: 0
+  normalize: true
   stop:
     timesteps: 1000000
   env_config: {}
@@ -20,7 +21,7 @@ default: &rllib-ppo
     num_envs_per_env_runner: 16
     rollout_fragment_length: 256
   training:
-    lr: 0.0003
+    lr: [[0, 0.0003], [1000000, 0.00001]]
     gamma: 0.99
     lambda_: 0.95
     train_batch_size_per_learner: 4096
@@ -44,7 +45,7 @@ AIFM/Heading-v0:
 AIFM/Cruise-v0:
   <<: *rllib-ppo
   training:
-    lr: 0.0003
+    lr: [[0, 0.0003], [1000000, 0.00001]]
     gamma: 0.995
     lambda_: 0.95
     train_batch_size_per_learner: 4096

@@ -3,11 +3,12 @@
 ::
 
     aifm train    --algo ppo --env AIFM/Heading-v0 [--config FILE] [--n-envs N]
-                  [--transport inproc|shm] [--timesteps N] [--seed S] [--out DIR] ...
+                  [--transport inproc|shm|ray] [--timesteps N] [--seed S] [--out DIR] ...
     aifm evaluate RUN_DIR [--compare pid] [--episodes 100] [--seed S] [--out DIR] ...
     aifm evaluate --controller pid --env ID [--episodes 100] [--seed S] ...
     aifm evaluate ... --ray [ADDRESS] [--ray-actors N]
     aifm rllib    [--env AIFM/Heading-v0] [--config training_configs/rllib_ppo.yml] ...
+    aifm serve    --num-envs N [--env ID] [--workers W] [--run-id ID] ...
     aifm sim tethered [--offsets=5,0,-5] [--speed 5] [--frequency 4 | --throttle U] ...
     aifm lint-configs [FILE ...]
 
@@ -81,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--transport",
         default="inproc",
         choices=TRANSPORTS,
-        help="inproc: native batch in this process (shm: not available yet)",
+        help="where envs step: inproc (native batch in this process), shm (aifm-server "
+        "processes over shared memory) or ray (Ray actors; pip install 'aifm[ray]')",
     )
     t.add_argument("--timesteps", type=_pos_int, default=None, help="override n_timesteps")
     t.add_argument("--seed", type=_nonneg_int, default=None, help="seed (default: entry or 0)")
@@ -116,7 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="env steps between checkpoints (0: none; default 250000)",
     )
     t.add_argument(
-        "--num-threads", type=_nonneg_int, default=0, help="env worker threads (0: all cores)"
+        "--num-threads",
+        type=_nonneg_int,
+        default=0,
+        help="env workers: threads (inproc), server processes (shm) or actors (ray); 0: one "
+        "per core",
     )
     t.add_argument(
         "--torch-threads",
@@ -229,6 +235,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="Ray cluster to join (default RAY_ADDRESS or a new local instance)",
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    from .shm import add_serve_arguments
+
+    sv = sub.add_parser(
+        "serve",
+        help="host envs in aifm-server processes for shared-memory clients",
+        description="Start and supervise the shared-memory servers of a run until Ctrl-C; "
+        "clients attach with aifm.shm.ShmVectorEnv(run_id=...) (docs/shm_protocol.md).",
+    )
+    add_serve_arguments(sv)
 
     s = sub.add_parser("sim", help="the core's test beds")
     ss = s.add_subparsers(dest="bed", required=True, metavar="BED")
@@ -389,6 +405,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_train(a, args)
         if a.command == "evaluate":
             return _cmd_evaluate(a)
+        if a.command == "serve":
+            from .shm import serve_from_args
+
+            return serve_from_args(a)
         if a.command == "rllib":
             return _cmd_rllib(a)
         if a.command == "sim":

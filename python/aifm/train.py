@@ -68,7 +68,7 @@ from .evaluate import (
 
 __all__ = ["TRANSPORTS", "TrainResult", "train", "run_folder_name", "versions", "core_sha256"]
 
-TRANSPORTS = ("inproc", "shm")
+TRANSPORTS = ("inproc", "shm", "ray")
 
 
 @dataclass
@@ -425,6 +425,31 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def _make_vec_env(
+    transport: str,
+    env_id: str,
+    n: int,
+    workers: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+) -> Any:
+    """The SB3 ``VecEnv`` of a transport (all give the same observations for a seed)."""
+    if transport == "inproc":
+        from .sb3 import AifmVecEnv
+
+        return AifmVecEnv(env_id, n_envs=n, num_threads=workers, seed=seed, env_kwargs=env_kwargs)
+    count = workers or min(n, os.cpu_count() or 1)
+    if transport == "shm":
+        from .shm import ShmVecEnv
+
+        return ShmVecEnv(env_id, n_envs=n, workers=min(count, n), seed=seed, env_kwargs=env_kwargs)
+    try:
+        from .ray import RayVecEnv
+    except ImportError as e:
+        raise ConfigError(f"--transport ray: {e}") from e
+    return RayVecEnv(env_id, n_envs=n, num_actors=min(count, n), seed=seed, env_kwargs=env_kwargs)
+
+
 def train(
     algo: str = "ppo",
     env_id: str = "AIFM/Heading-v0",
@@ -450,8 +475,10 @@ def train(
 
     Args:
         n_envs, timesteps: override the entry's ``n_envs`` / ``n_timesteps``.
-        transport: ``"inproc"`` (the native batch in this process); ``"shm"`` is not
-            implemented yet and raises :class:`aifm.ConfigError`.
+        transport: where the envs are stepped — ``"inproc"`` (the native batch in this
+            process), ``"shm"`` (``aifm-server`` processes over shared memory,
+            :class:`aifm.shm.ShmVecEnv`) or ``"ray"`` (Ray actors, :class:`aifm.ray.RayVecEnv`;
+            ``pip install 'aifm[ray]'``). The same seed trains the same model on each.
         seed: model and env seed (default: the entry's ``seed``, else 0).
         out: the run folder (default ``runs/<algo>/<env>_<n>``); must be empty unless
             ``force`` (which deletes an earlier run folder there).
@@ -459,7 +486,8 @@ def train(
         eval_freq: environment steps between evaluations (0: none);
         eval_episodes: episodes per evaluation (validation seeds ``VALIDATION_SEED + k``).
         checkpoint_freq: environment steps between checkpoints (0: none).
-        num_threads: env worker threads (0: all cores); torch_threads: torch's CPU threads.
+        num_threads: env workers — threads (inproc), server processes (shm) or actors (ray);
+            0: one per core (at most one per env). torch_threads: torch's CPU threads.
         progress_bar: show SB3's progress bar (tqdm + rich).
         verbose: 0 silent, 1 evaluations and summary, 2 also SB3's log tables.
         command: the command line to record (default: the equivalent ``aifm train``).
@@ -468,11 +496,6 @@ def train(
     ``status="interrupted"``."""
     if transport not in TRANSPORTS:
         raise ConfigError(f"--transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
-    if transport == "shm":
-        raise ConfigError(
-            "--transport shm is not available yet: the shared-memory transport is being built "
-            "in a separate issue; use --transport inproc (the native in-process batch)"
-        )
     algo = str(algo).lower()
     cls = algo_class(algo)
     over: dict[str, Any] = dict(hyperparams or {})
@@ -539,14 +562,10 @@ def train(
     from stable_baselines3.common.logger import Logger, make_output_format
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from .sb3 import AifmVecEnv
-
     if torch_threads > 0:
         torch.set_num_threads(int(torch_threads))
     n = hp.n_envs
-    base = AifmVecEnv(
-        env_id, n_envs=n, num_threads=num_threads, seed=seed, env_kwargs=hp.env_kwargs
-    )
+    base = _make_vec_env(transport, env_id, n, num_threads, seed, hp.env_kwargs)
     metric_names = list(base._metrics)
     inner = _Timed.make(base)
     venv: Any = VecMonitor(inner, filename=str(rd / "monitor.csv"), info_keywords=("is_success",))
@@ -606,7 +625,7 @@ def train(
     except KeyboardInterrupt:
         status = "interrupted"
         say(f"\ninterrupted at {model.num_timesteps:,d} steps: saving the model")
-    wall = time.perf_counter() - t_start
+    wall = time.perf_counter() - t_start  # of the learning (steps/s, env fraction)
     with _sigterm_as_interrupt(), contextlib.suppress(KeyboardInterrupt):
         model.save(rd / "model.zip")
         vn = model.get_vec_normalize_env()
@@ -618,6 +637,7 @@ def train(
             evaluator.evaluate()
             model.logger.dump(model.num_timesteps)
         final_rate = evaluator.rows[-1]["success_rate"]
+    total_s = time.perf_counter() - t_start  # also the final evaluation
     env_s = inner.seconds
     result = TrainResult(
         run_dir=str(rd),
@@ -645,7 +665,7 @@ def train(
     say(
         f"{status}: {result.timesteps:,d} steps in {wall:.1f} s ({result.steps_per_s:,.0f} "
         f"steps/s); env stepping {100 * result.env_fraction:.1f} % of the wall time, "
-        f"evaluations {100 * result.eval_s / max(wall, 1e-9):.1f} %"
+        f"evaluations {100 * result.eval_s / max(total_s, 1e-9):.1f} % of {total_s:.1f} s"
     )
     if result.best_success_rate is not None:
         say(

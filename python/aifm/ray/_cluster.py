@@ -10,7 +10,16 @@ from ray.exceptions import RayActorError, RayTaskError
 
 from .._errors import AifmError, ConfigError
 
-__all__ = ["ActorLost", "init", "shutdown", "actor_options", "default_num_actors", "get"]
+__all__ = [
+    "ActorLost",
+    "actor_options",
+    "check_fits",
+    "default_num_actors",
+    "get",
+    "init",
+    "shutdown",
+    "wait_started",
+]
 
 
 class ActorLost(AifmError):
@@ -49,6 +58,29 @@ def default_num_actors(cpus_per_actor: float = 1.0) -> int:
     """One actor per ``cpus_per_actor`` CPUs of the cluster (at least one)."""
     cpus = float(ray.cluster_resources().get("CPU", 1.0))
     return max(1, int(cpus // max(cpus_per_actor, 1e-9)))
+
+
+def check_fits(num_actors: int, num_cpus: float) -> None:
+    """Refuse a pool the cluster can never place (Ray would wait for it forever)."""
+    total = float(ray.cluster_resources().get("CPU", 0.0))
+    if num_actors * num_cpus > total + 1e-9:
+        raise ConfigError(
+            f"{num_actors} actors x {num_cpus:g} CPUs do not fit the cluster's {total:g} CPUs: "
+            "lower num_actors, or num_cpus (e.g. 0.5: a reservation, not a thread limit)"
+        )
+
+
+def wait_started(refs: list[Any], timeout: float) -> list[Any]:
+    """The answers of freshly created actors, or a clear error if they cannot be placed in
+    ``timeout`` seconds (CPUs held by other actors) or die while starting."""
+    try:
+        return [get(r, timeout=timeout) for r in refs]
+    except ray.exceptions.GetTimeoutError as e:
+        free = ray.available_resources().get("CPU", 0.0)
+        raise ActorLost(
+            f"actors did not start within {timeout:g} s: the cluster has {free:g} CPUs free "
+            "(other actors hold the rest); close other envs/pools or lower num_cpus"
+        ) from e
 
 
 def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, Any]:

@@ -27,7 +27,15 @@ import ray
 
 from .._errors import ConfigError
 from ..evaluate import _BASELINE_NAMES, Episode
-from ._cluster import ActorLost, default_num_actors, get, init, is_actor_death
+from ._cluster import (
+    ActorLost,
+    check_fits,
+    default_num_actors,
+    get,
+    init,
+    is_actor_death,
+    wait_started,
+)
 from ._cluster import actor_options as _actor_options
 from .actors import EvalWorker
 
@@ -106,6 +114,7 @@ class DistributedEvaluator:
         max_replacements: dead actors replaced over the pool's life before
             :class:`ActorLost` is raised.
         address: Ray address if not connected (None: ``RAY_ADDRESS`` or a local instance).
+        start_timeout: longest wait for the actors to be placed and started [s].
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -118,6 +127,7 @@ class DistributedEvaluator:
         actor_options: dict[str, Any] | None = None,
         max_replacements: int = 8,
         address: str | None = None,
+        start_timeout: float = 120.0,
     ) -> None:
         if num_actors is not None and (not isinstance(num_actors, int) or num_actors < 1):
             raise ConfigError(f"num_actors = {num_actors!r} must be a positive integer")
@@ -129,7 +139,13 @@ class DistributedEvaluator:
         self.max_replacements = int(max_replacements)
         self.replaced = 0
         n = num_actors or default_num_actors(num_cpus)
+        check_fits(n, num_cpus)
         self.actors = [self._remote.remote(num_threads) for _ in range(n)]
+        try:
+            wait_started([a.info.remote() for a in self.actors], start_timeout)
+        except BaseException:
+            self.close()
+            raise
 
     @property
     def num_actors(self) -> int:

@@ -9,7 +9,9 @@ Config files (``training_configs/rllib_ppo.yml``) hold one entry per env id plus
 an entry has the sections of ``AlgorithmConfig`` — ``env_runners``, ``training``,
 ``rl_module``, ``learners``, ``resources`` — each passed as keyword arguments to the method
 of that name, and ``env_config`` (aifm env kwargs), ``stop`` (``timesteps`` or
-``iterations``) and ``seed``. Unknown sections or keywords are errors naming them.
+``iterations``), ``seed`` and ``normalize`` (RLlib's ``MeanStdFilter`` on the observations;
+its final statistics are saved as ``obs_stats.npz`` and used by the evaluation). Unknown
+sections or keywords are errors naming them.
 
 :func:`train` writes a run folder: ``config.yml`` (the resolved entry), ``progress.csv`` (one
 row per iteration), ``checkpoint/`` (``Algorithm.save_to_path``) and the evaluation of the
@@ -47,7 +49,7 @@ DEFAULT_CONFIG = "rllib_ppo.yml"
 
 SECTIONS = ("env_runners", "training", "rl_module", "learners", "resources")
 """Entry sections passed to the ``AlgorithmConfig`` method of the same name."""
-_PLAIN = ("algo", "env_config", "stop", "seed")
+_PLAIN = ("algo", "env_config", "stop", "seed", "normalize")
 _FORCED_RUNNER = {"gym_env_vectorize_mode": "vector_entry_point"}
 
 
@@ -130,6 +132,8 @@ def build_config(
             cfg = getattr(cfg, section)(**kwargs)
         except TypeError as e:
             raise ConfigError(f"{env_id}: section {section}: {e}") from e
+    if entry.get("normalize", False):
+        cfg = cfg.env_runners(env_to_module_connector=mean_std_filter)
     s = entry.get("seed", 0) if seed is None else seed
     cfg = cfg.debugging(seed=int(s))
     try:
@@ -157,25 +161,74 @@ def lint_file(path: str | Path) -> list[str]:
     return list(data)
 
 
+def mean_std_filter(env: Any, spaces: Any = None, device: Any = None) -> Any:
+    """The env-to-module connector of ``normalize: true``: RLlib's ``MeanStdFilter``
+    (running mean and std of the observations, clipped at 10)."""
+    from ray.rllib.connectors.env_to_module import MeanStdFilter
+
+    return MeanStdFilter()
+
+
+def _runner_obs_stats(runner: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(mean, std, clip) of an env runner's ``MeanStdFilter`` (None without one)."""
+    from ray.rllib.connectors.env_to_module import MeanStdFilter
+
+    for piece in getattr(runner._env_to_module, "connectors", []):
+        if isinstance(piece, MeanStdFilter) and piece._filters:
+            f = next(iter(piece._filters.values()))
+            rs = f.running_stats
+            return np.array(rs.mean, dtype=np.float64), np.array(rs.std), float(f.clip or 0.0)
+    return None
+
+
+def obs_stats(algo: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The observation statistics the policy was trained with (those of the first env
+    runner, which RLlib synchronises after every iteration), or None."""
+    group = algo.env_runner_group
+    remote = group.num_remote_env_runners() > 0
+    stats = group.foreach_env_runner(_runner_obs_stats, local_env_runner=not remote)
+    return stats[0] if stats else None
+
+
 class RLModuleController:
     """An RLlib ``RLModule`` as an evaluation controller (see :mod:`aifm.evaluate`):
-    deterministic actions (the action distribution's deterministic sample, clipped to
-    [-1, 1]), in fixed blocks of rows on the calling thread like
-    :class:`aifm.evaluate.PolicyController`, so episodes do not depend on batching."""
+    observations normalised like RLlib's ``MeanStdFilter`` with frozen ``obs_stats``
+    ``(mean, std, clip)`` if given, deterministic actions (the action distribution's
+    deterministic sample, clipped to [-1, 1] as RLlib's env runner does), in fixed blocks of
+    rows on the calling thread like :class:`aifm.evaluate.PolicyController`, so episodes do
+    not depend on batching."""
 
-    def __init__(self, module: Any, name: str = "rllib_ppo") -> None:
+    def __init__(
+        self,
+        module: Any,
+        obs_stats: tuple[np.ndarray, np.ndarray, float] | None = None,
+        name: str = "rllib_ppo",
+    ) -> None:
         self.module = module
+        self.obs_stats = obs_stats
         self.name = name
 
     def start(self, n: int) -> None:
         return None
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        if self.obs_stats is None:
+            return x
+        from ray.rllib.utils.numpy import SMALL_NUMBER
+
+        mean, std, clip = self.obs_stats
+        z = (x - mean) / (std + SMALL_NUMBER)
+        if clip:
+            z = np.clip(z, -clip, clip)
+        return z.astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         import torch
 
         from ..evaluate import POLICY_BLOCK
 
-        x = np.asarray(obs, dtype=np.float32)
+        x = self.normalize(obs)
         n, b = len(x), POLICY_BLOCK
         pad = (-n) % b
         if pad:
@@ -283,6 +336,9 @@ def train(
         ckpt = outp / "checkpoint"
         algo.save_to_path(str(ckpt.resolve()))
         module = algo.get_module()
+        stats = obs_stats(algo)
+        if stats is not None:
+            np.savez(outp / "obs_stats.npz", mean=stats[0], std=stats[1], clip=stats[2])
     finally:
         if bar is not None:
             bar.close()
@@ -299,7 +355,7 @@ def train(
     if eval_episodes:
         seeds = list(range(TEST_SEED, TEST_SEED + eval_episodes))
         kw = dict(entry.get("env_config", {}), **(env_config or {}))
-        ctls = (RLModuleController(module), BaselineController(env_id, kw))
+        ctls = (RLModuleController(module, stats), BaselineController(env_id, kw))
         sums = {c.name: summarize(run_episodes(c, env_id, seeds, kw)) for c in ctls}
         summary["evaluation"] = sums
         md = markdown_table(sums, f"{env_id}: {eval_episodes} episodes, seeds {seeds[0]}..")

@@ -35,7 +35,16 @@ from ..env import build_overrides, to_json
 from ..sb3 import _task_of
 from ..shm import _spaces_from
 from ..vector import _MODES, AifmVectorEnv
-from ._cluster import ActorLost, actor_options, default_num_actors, get, init, is_actor_death
+from ._cluster import (
+    ActorLost,
+    actor_options,
+    check_fits,
+    default_num_actors,
+    get,
+    init,
+    is_actor_death,
+    wait_started,
+)
 from .actors import BatchWorker
 
 __all__ = ["RayVectorEnv", "plan"]
@@ -102,12 +111,14 @@ class _RayBatch:
         replay_limit: int,
         max_replacements: int,
         address: str | None,
+        start_timeout: float = 120.0,
     ) -> None:
         init(address)
         if num_actors is None:
             num_actors = min(num_envs, default_num_actors(num_cpus))
         if not isinstance(num_actors, int) or not 1 <= num_actors <= num_envs:
             raise ConfigError(f"num_actors = {num_actors!r} must be an integer in 1..num_envs")
+        check_fits(num_actors, num_cpus)
         self._args = (task, config_json, per_env, num_threads, mode)
         self._remote = ray.remote(BatchWorker).options(**actor_options(num_cpus, options))
         self.replay_limit = int(replay_limit)
@@ -118,7 +129,11 @@ class _RayBatch:
         for n in plan(num_envs, num_actors):
             self.shards.append(_Shard(self._spawn(offset, n, None), n, offset))
             offset += n
-        self.infos = self._call(lambda k, a: a.info.remote())
+        try:
+            self.infos = wait_started([sh.actor.info.remote() for sh in self.shards], start_timeout)
+        except BaseException:
+            self.close()
+            raise
         self.num_envs = num_envs
         self.obs_dim = int(self.infos[0]["obs_dim"])
 
@@ -252,6 +267,7 @@ def _open(
     replay_limit: int,
     max_replacements: int,
     address: str | None,
+    start_timeout: float = 120.0,
 ) -> tuple[_RayBatch, dict[str, Any]]:
     from .. import _core
 
@@ -281,7 +297,7 @@ def _open(
     }
     batch = _RayBatch(
         task, num_envs, num_actors, over, per_env, num_threads, mode, num_cpus, options,
-        replay_limit, max_replacements, address,
+        replay_limit, max_replacements, address, start_timeout,
     )  # fmt: skip
     return batch, info
 
@@ -306,6 +322,7 @@ class RayVectorEnv(AifmVectorEnv):
             :class:`ActorLost` is raised.
         address: Ray address to connect to if not connected (None: ``RAY_ADDRESS`` or a new
             local instance).
+        start_timeout: longest wait for the actors to be placed and started [s].
         **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
 
     Same observations, rewards, flags and infos as :class:`aifm.vector.AifmVectorEnv`;
@@ -327,6 +344,7 @@ class RayVectorEnv(AifmVectorEnv):
         replay_limit: int = 10_000_000,
         max_replacements: int = 8,
         address: str | None = None,
+        start_timeout: float = 120.0,
         **kwargs: Any,
     ) -> None:
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
@@ -340,7 +358,7 @@ class RayVectorEnv(AifmVectorEnv):
             raise ConfigError(f"render_mode={render_mode!r}: expected None or 'rgb_array'")
         self._batch, info = _open(
             env, num_envs, num_actors, num_threads, _MODES[autoreset_mode], kwargs, configs,
-            num_cpus, actor_options, replay_limit, max_replacements, address,
+            num_cpus, actor_options, replay_limit, max_replacements, address, start_timeout,
         )  # fmt: skip
         self._kwargs = dict(kwargs)
         self.obs_fields = info["obs_fields"]
@@ -406,7 +424,7 @@ def _ray_vec_env() -> type:
             env: env id or task name.
             n_envs: number of envs.
             num_actors, num_threads, num_cpus, actor_options, replay_limit,
-                max_replacements, address: as for :class:`RayVectorEnv`.
+                max_replacements, address, start_timeout: as for :class:`RayVectorEnv`.
             seed: env ``i`` is seeded with ``seed + i`` at the first reset.
             env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
             render_mode: None or ``"rgb_array"``.
@@ -427,12 +445,13 @@ def _ray_vec_env() -> type:
             replay_limit: int = 10_000_000,
             max_replacements: int = 8,
             address: str | None = None,
+            start_timeout: float = 120.0,
         ) -> None:
             kwargs = dict(env_kwargs or {})
             self._proto = AifmEnv(_task_of(env), render_mode=render_mode, **kwargs)
             self._batch, info = _open(
                 env, n_envs, num_actors, num_threads, "same_step", kwargs, None, num_cpus,
-                actor_options, replay_limit, max_replacements, address,
+                actor_options, replay_limit, max_replacements, address, start_timeout,
             )  # fmt: skip
             self.task = info["task"]
             self.render_mode = render_mode
