@@ -42,9 +42,11 @@ test: lint ## lint, every Rust test (release) and every Python test
 fmt: ## format the code
 	$(CARGO) fmt --all
 
-bench: develop ## core criterion benchmarks, then every env-stepping path in one run (README tables)
+bench: develop ## core criterion benchmarks, every env-stepping path, shared memory, Ray (README tables)
 	$(CARGO) bench -p aifm-core --bench core -- --noplot
 	$(VPY) bench/bench_envs.py --task heading
+	$(VPY) bench/bench_shm.py --task heading
+	$(VPY) bench/bench_ray.py --task heading
 
 TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v0
 

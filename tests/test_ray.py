@@ -19,6 +19,7 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
+import aifm  # noqa: E402
 from aifm import ActionError, ConfigError  # noqa: E402
 from aifm.evaluate import BaselineController, evaluate, run_episodes  # noqa: E402
 from aifm.ray import ActorLost, DistributedEvaluator, RayVectorEnv  # noqa: E402
@@ -92,6 +93,34 @@ def test_bit_identical_to_the_local_vector_env(mode: AutoresetMode, num_actors: 
             ends += int(np.sum(r1[2] | r1[3]))
         assert ends >= n  # autoresets happened
         assert remote.state(5)["position_m"] == local.state(5)["position_m"]
+    finally:
+        remote.close()
+
+
+def test_disabled_autoreset_errors_keep_the_shards_consistent() -> None:
+    mode = AutoresetMode.DISABLED
+    kw = {"max_episode_steps": 3}
+    local = AifmVectorEnv("cruise", num_envs=4, num_threads=1, autoreset_mode=mode, **kw)
+    remote = RayVectorEnv("cruise", 4, 2, autoreset_mode=mode, **kw)
+    try:
+        for e in (local, remote):
+            with pytest.raises(aifm.ResetNeeded, match="reset"):
+                e.step(actions(4, 0))
+        assert local.reset(seed=1)[0].tobytes() == remote.reset(seed=1)[0].tobytes()
+        for t in range(3):
+            assert_same_step(local.step(actions(4, t)), remote.step(actions(4, t)), t)
+        for e in (local, remote):
+            with pytest.raises(aifm.ResetNeeded, match="needs a reset"):
+                e.step(actions(4, 4))
+        mask = np.array([True, True, True, True])
+        a = local.reset(seed=[7, None, 8, None], options={"reset_mask": mask})[0]
+        b = remote.reset(seed=[7, None, 8, None], options={"reset_mask": mask})[0]
+        assert a.tobytes() == b.tobytes()
+        kill(remote.actor_pids()[1])  # the replacement replays the errors' aftermath too
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            for t in range(2):
+                assert_same_step(local.step(actions(4, t)), remote.step(actions(4, t)), t)
     finally:
         remote.close()
 

@@ -171,21 +171,28 @@ class _RayBatch:
         record: Callable[[int], None] | None = None,
     ) -> list[Any]:
         """``submit(k, actor)`` to every actor at once, collect in order; a dead actor is
-        replaced and its call submitted again. ``record(k)`` follows each success."""
+        replaced and its call submitted again. ``record(k)`` follows each success, also when
+        another shard raised (whose error is re-raised once every shard has answered, so the
+        histories stay true)."""
         refs = [submit(k, sh.actor) for k, sh in enumerate(self.shards)]
         out: list[Any] = []
+        failure: BaseException | None = None
         for k, ref in enumerate(refs):
             while True:
                 try:
                     out.append(get(ref))
+                    if record is not None:
+                        record(k)
                     break
                 except Exception as e:
                     if not is_actor_death(e):
-                        raise
+                        failure = failure or e
+                        out.append(None)
+                        break
                     self._replace(k, e)
                     ref = submit(k, self.shards[k].actor)
-            if record is not None:
-                record(k)
+        if failure is not None:
+            raise failure
         return out
 
     # ------------------------------------------------------------- BatchEnv interface
