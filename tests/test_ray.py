@@ -304,6 +304,33 @@ def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
         algo.stop()
 
 
+def test_aifm_rllib_run_folder_is_evaluated_locally_and_on_ray_alike(tmp_path: Path) -> None:
+    import yaml
+    from aifm.ray.rllib import read_entry
+    from aifm.ray.rllib import train as rllib_train
+
+    entry = read_entry("AIFM/Heading-v0")
+    entry["env_runners"] = {"num_env_runners": 1, "num_envs_per_env_runner": 2,
+                            "rollout_fragment_length": 64}  # fmt: skip
+    entry["training"] = dict(entry["training"], train_batch_size_per_learner=128,
+                             minibatch_size=64, num_epochs=1)  # fmt: skip
+    entry["env_config"] = EVAL
+    cfg = tmp_path / "rllib_tiny.yml"
+    cfg.write_text(yaml.safe_dump({"AIFM/Heading-v0": entry}))
+    run = tmp_path / "run"
+    res = rllib_train("AIFM/Heading-v0", cfg, run, iterations=1, eval_episodes=2, progress=False)
+    assert res["iterations"] == 1 and res["timesteps"] >= 128
+    for f in ("config.yml", "progress.csv", "obs_stats.npz", "evaluation.json", "summary.json"):
+        assert (run / f).is_file(), f
+    assert set(res["evaluation"]) == {"rllib_ppo", "pid"}
+    common = dict(episodes=3, compare=["pid"], plots=False, video=False)
+    loc = evaluate(run, out=tmp_path / "local", **common)
+    dist = evaluate(run, out=tmp_path / "ray", ray_address="local", ray_actors=2, **common)
+    assert loc["env_kwargs"] == EVAL  # the run's env_config
+    assert list(loc["summary"]) == ["rllib_ppo", "pid"]
+    assert loc["per_episode"] == dist["per_episode"]
+
+
 def test_rllib_config_errors_name_the_key(tmp_path: Path) -> None:
     from aifm.configs import config_dir
     from aifm.ray.rllib import build_config, lint_file, read_entry

@@ -463,16 +463,33 @@ def make_controller(
             raise ConfigError("--controller pid needs --env (e.g. --env AIFM/Heading-v0)")
         ctl = BaselineController(env_id, env_kwargs)
         return ctl, env_id, dict(env_kwargs or {}), {"controller": "pid"}
-    cfg, mdl, vecnorm = load_run(s, model)
+    if is_rllib_run(s):
+        try:
+            from .ray.rllib import load_controller
+        except ImportError as e:
+            raise ConfigError(f"{s} is an RLlib run: {e}") from e
+        ctl, cfg = load_controller(s)
+        kw = dict(cfg.get("env_config") or {})
+        desc = {"controller": ctl.name, "run": s, "model": "rllib checkpoint"}
+    else:
+        cfg, mdl, vecnorm = load_run(s, model)
+        kw = dict(cfg.get("hyperparams", {}).get("env_kwargs") or {})
+        ctl = PolicyController.from_vecnormalize(mdl, vecnorm, name=cfg["algo"])
+        desc = {"controller": cfg["algo"], "run": s, "model": cfg["_model_path"]}
     run_env = cfg["env_id"]
     if env_id is not None and env_id != run_env:
         raise ConfigError(f"run {s} was trained on {run_env}, not {env_id}")
-    kw = dict(cfg.get("hyperparams", {}).get("env_kwargs") or {})
     if env_kwargs:
         kw.update(env_kwargs)
-    name = cfg["algo"]
-    ctl = PolicyController.from_vecnormalize(mdl, vecnorm, name=name)
-    return ctl, run_env, kw, {"controller": name, "run": s, "model": cfg["_model_path"]}
+    return ctl, run_env, kw, desc
+
+
+def is_rllib_run(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` was written by ``aifm rllib`` (its config says framework rllib)."""
+    from .configs import read_yaml
+
+    cfg = Path(run_dir) / "config.yml"
+    return cfg.is_file() and read_yaml(cfg).get("framework") == "rllib"
 
 
 # ----------------------------------------------------------------------------- report

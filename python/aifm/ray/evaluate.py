@@ -66,8 +66,9 @@ class ControllerRecipe:
             return BaselineController(self.env_id, self.env_kwargs)
         folder = Path(tempfile.mkdtemp(prefix="aifm-run-"))
         for name, data in self.files.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
             (folder / name).write_bytes(data)
-        ctl, *_ = make_controller(folder, self.env_id, None, model=self.model)
+        ctl, *_ = make_controller(folder, self.env_id, None, model=self.model or "best")
         return ctl
 
 
@@ -81,7 +82,8 @@ def pack_controller(
     :func:`aifm.evaluate.load_run`)."""
     if isinstance(spec, ControllerRecipe):
         return spec
-    from ..evaluate import run_files
+    from ..configs import read_yaml
+    from ..evaluate import is_rllib_run, run_files
 
     s = str(spec)
     kw = dict(env_kwargs or {})
@@ -90,16 +92,24 @@ def pack_controller(
             raise ConfigError("the pid controller needs an env id (e.g. AIFM/Heading-v0)")
         key = hashlib.sha256(repr(("pid", env_id, sorted(kw.items()))).encode()).hexdigest()
         return ControllerRecipe("pid", "pid", env_id, kw, key=key)
-    cfg, model_path, norm_path = run_files(s, model)
-    files = {"config.yml": (Path(s) / "config.yml").read_bytes()}
-    files[model_path.name] = model_path.read_bytes()
-    if norm_path is not None:
-        files[norm_path.name] = norm_path.read_bytes()
+    if is_rllib_run(s):
+        from .rllib import run_file_list
+
+        files = {str(f): (Path(s) / f).read_bytes() for f in run_file_list(s)}
+        cfg = read_yaml(Path(s) / "config.yml")
+        cfg["algo"], model_name = "rllib_ppo", ""
+    else:
+        cfg, model_path, norm_path = run_files(s, model)
+        files = {"config.yml": (Path(s) / "config.yml").read_bytes()}
+        files[model_path.name] = model_path.read_bytes()
+        if norm_path is not None:
+            files[norm_path.name] = norm_path.read_bytes()
+        model_name = model_path.name
     h = hashlib.sha256()
     for name in sorted(files):
         h.update(name.encode() + b"\0" + files[name])
     return ControllerRecipe(
-        "run", str(cfg["algo"]), str(cfg["env_id"]), kw, files, model_path.name, h.hexdigest()
+        "run", str(cfg["algo"]), str(cfg["env_id"]), kw, files, model_name, h.hexdigest()
     )
 
 

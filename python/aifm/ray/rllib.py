@@ -37,10 +37,13 @@ from ..env import ENV_IDS
 
 __all__ = [
     "DEFAULT_CONFIG",
+    "MODULE_DIR",
     "RLModuleController",
     "build_config",
     "lint_file",
+    "load_controller",
     "read_entry",
+    "run_file_list",
     "train",
 ]
 
@@ -241,6 +244,41 @@ class RLModuleController:
                 dist = dist_cls.from_logits(out["action_dist_inputs"]).to_deterministic()
                 parts.append(dist.sample().numpy())
         return np.clip(np.concatenate(parts)[:n], -1.0, 1.0).astype(np.float32)
+
+
+MODULE_DIR = Path("checkpoint", "learner_group", "learner", "rl_module", "default_policy")
+"""Where the policy's ``RLModule`` is inside a run folder of :func:`train`."""
+
+
+def run_file_list(run_dir: str | Path) -> list[Path]:
+    """The files (relative to ``run_dir``) an RLlib run's controller is made of."""
+    rd = Path(run_dir)
+    mdir = rd / MODULE_DIR
+    if not mdir.is_dir():
+        raise ConfigError(f"{rd} has no policy checkpoint ({MODULE_DIR}): did aifm rllib finish?")
+    files = [Path("config.yml")]
+    if (rd / "obs_stats.npz").is_file():
+        files.append(Path("obs_stats.npz"))
+    files += sorted(f.relative_to(rd) for f in mdir.rglob("*") if f.is_file())
+    return files
+
+
+def load_controller(run_dir: str | Path) -> tuple[RLModuleController, dict[str, Any]]:
+    """The controller of an ``aifm rllib`` run folder (its final policy and observation
+    statistics) and the run's configuration."""
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    from ..configs import read_yaml
+
+    rd = Path(run_dir)
+    run_file_list(rd)
+    cfg = read_yaml(rd / "config.yml")
+    module = RLModule.from_checkpoint(str((rd / MODULE_DIR).resolve()))
+    stats = None
+    if (rd / "obs_stats.npz").is_file():
+        z = np.load(rd / "obs_stats.npz")
+        stats = (np.array(z["mean"]), np.array(z["std"]), float(z["clip"]))
+    return RLModuleController(module, stats), cfg
 
 
 def _metric(result: dict[str, Any], *path: str) -> float:
