@@ -42,14 +42,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
-from gymnasium.vector.utils import batch_space
 
 from . import _core
 from ._errors import AifmError, ConfigError
 from .env import ENV_IDS, TASKS, build_overrides, to_json
-from .vector import _MODES, AifmVectorEnv
+from .vector import _MODES, AifmVectorEnv, resolve_modes
 
 __all__ = [  # noqa: F822 - ShmVecEnv is provided by __getattr__ (needs stable-baselines3)
     "ShmVectorEnv",
@@ -458,20 +456,6 @@ def _open(
     return batch, run_id
 
 
-def _spaces_from(info: dict[str, Any], num_envs: int) -> tuple[Any, Any, Any, Any]:
-    fields = info["obs_fields"]
-    low = np.array([f["low"] for f in fields], dtype=np.float32)
-    high = np.array([f["high"] for f in fields], dtype=np.float32)
-    single_obs = spaces.Box(low, high, dtype=np.float32)
-    single_act = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-    return (
-        single_obs,
-        single_act,
-        batch_space(single_obs, num_envs),
-        batch_space(single_act, num_envs),
-    )
-
-
 class ShmVectorEnv(AifmVectorEnv):
     """A Gymnasium ``VectorEnv`` whose envs are stepped by ``aifm-server`` processes.
 
@@ -525,14 +509,7 @@ class ShmVectorEnv(AifmVectorEnv):
         **kwargs: Any,
     ) -> None:
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
-        if isinstance(autoreset_mode, str):
-            by_name = {v: k for k, v in _MODES.items()}
-            try:
-                autoreset_mode = by_name.get(autoreset_mode) or AutoresetMode(autoreset_mode)
-            except ValueError as e:
-                raise ConfigError(f"autoreset_mode {autoreset_mode!r} is not valid") from e
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode={render_mode!r}: expected None or 'rgb_array'")
+        autoreset_mode = resolve_modes(autoreset_mode, render_mode)
         over = build_overrides(**kwargs)
         per_env = None
         if configs is not None:
@@ -544,26 +521,7 @@ class ShmVectorEnv(AifmVectorEnv):
             over, per_env, run_id, shards, copy, wait, spin_us, timeout, step_timeout,
             connect_timeout, server_wait, server_spin_us,
         )  # fmt: skip
-        info = self._batch.info
-        self._kwargs = dict(kwargs)
-        self.obs_fields = info["obs_fields"]
-        self.task = info["task"]
-        self.num_envs = self._batch.num_envs
-        self.render_mode = render_mode
-        self.metadata = dict(self.metadata, autoreset_mode=autoreset_mode)
-        self.reward_terms = list(info["term_names"])
-        self.metric_names = list(info["metric_names"])
-        self.config = info["config"]
-        self.trim = info["trim"]
-        (
-            self.single_observation_space,
-            self.single_action_space,
-            self.observation_space,
-            self.action_space,
-        ) = _spaces_from(info, self.num_envs)
-        self._mode = autoreset_mode
-        self._renderer = None
-        self.closed = False
+        self._adopt(self._batch.info, self._batch.num_envs, autoreset_mode, render_mode, kwargs)
 
     @property
     def run_id(self) -> str:

@@ -70,6 +70,20 @@ def check_actions(actions: Any, n: int) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
+def resolve_modes(autoreset_mode: AutoresetMode | str, render_mode: str | None) -> AutoresetMode:
+    """Check ``render_mode`` and return ``autoreset_mode`` as an ``AutoresetMode`` (strings:
+    Gymnasium's values or the core's names ``next_step``/``same_step``/``disabled``)."""
+    if isinstance(autoreset_mode, str):
+        by_name = {v: k for k, v in _MODES.items()}
+        try:
+            autoreset_mode = by_name.get(autoreset_mode) or AutoresetMode(autoreset_mode)
+        except ValueError as e:
+            raise ConfigError(f"autoreset_mode {autoreset_mode!r} is not valid") from e
+    if render_mode not in (None, "rgb_array"):
+        raise ConfigError(f"render_mode={render_mode!r}: expected None or 'rgb_array'")
+    return autoreset_mode
+
+
 class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """A batch of :class:`aifm.AifmEnv` of one task, in Rust.
 
@@ -100,13 +114,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     ) -> None:
         if task not in TASKS:
             raise ConfigError(f"unknown task {task!r}: expected one of {', '.join(TASKS)}")
-        if isinstance(autoreset_mode, str):
-            try:
-                autoreset_mode = AutoresetMode(autoreset_mode)
-            except ValueError as e:
-                raise ConfigError(f"autoreset_mode {autoreset_mode!r} is not valid") from e
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode={render_mode!r}: expected None or 'rgb_array'")
+        autoreset_mode = resolve_modes(autoreset_mode, render_mode)
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ConfigError(f"num_envs = {num_envs!r} must be a positive integer")
         over = build_overrides(**kwargs)
@@ -139,6 +147,38 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._mode = autoreset_mode
         self._renderer: Any = None
+        self.closed = False
+
+    def _adopt(
+        self,
+        info: dict[str, Any],
+        num_envs: int,
+        autoreset_mode: AutoresetMode,
+        render_mode: str | None,
+        kwargs: dict[str, Any],
+    ) -> None:
+        """Set the attributes from a remote batch's description (``task``, ``obs_fields``,
+        ``term_names``, ``metric_names``, ``config``, ``trim``): for the envs whose batch
+        lives elsewhere (:mod:`aifm.shm`, :mod:`aifm.ray`)."""
+        fields = info["obs_fields"]
+        self._kwargs = dict(kwargs)
+        self.obs_fields = fields
+        self.task = info["task"]
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, autoreset_mode=autoreset_mode)
+        self.reward_terms = list(info["term_names"])
+        self.metric_names = list(info["metric_names"])
+        self.config = info["config"]
+        self.trim = info["trim"]
+        low = np.array([f["low"] for f in fields], dtype=np.float32)
+        high = np.array([f["high"] for f in fields], dtype=np.float32)
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._mode = autoreset_mode
+        self._renderer = None
         self.closed = False
 
     @property

@@ -33,8 +33,7 @@ from gymnasium.vector import AutoresetMode
 from .._errors import ConfigError
 from ..env import build_overrides, to_json
 from ..sb3 import _task_of
-from ..shm import _spaces_from
-from ..vector import _MODES, AifmVectorEnv
+from ..vector import _MODES, AifmVectorEnv, resolve_modes
 from ._cluster import (
     ActorLost,
     actor_options,
@@ -355,37 +354,12 @@ class RayVectorEnv(AifmVectorEnv):
         **kwargs: Any,
     ) -> None:
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
-        if isinstance(autoreset_mode, str):
-            by_name = {v: k for k, v in _MODES.items()}
-            try:
-                autoreset_mode = by_name.get(autoreset_mode) or AutoresetMode(autoreset_mode)
-            except ValueError as e:
-                raise ConfigError(f"autoreset_mode {autoreset_mode!r} is not valid") from e
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode={render_mode!r}: expected None or 'rgb_array'")
+        autoreset_mode = resolve_modes(autoreset_mode, render_mode)
         self._batch, info = _open(
             env, num_envs, num_actors, num_threads, _MODES[autoreset_mode], kwargs, configs,
             num_cpus, actor_options, replay_limit, max_replacements, address, start_timeout,
         )  # fmt: skip
-        self._kwargs = dict(kwargs)
-        self.obs_fields = info["obs_fields"]
-        self.task = info["task"]
-        self.num_envs = num_envs
-        self.render_mode = render_mode
-        self.metadata = dict(self.metadata, autoreset_mode=autoreset_mode)
-        self.reward_terms = list(info["term_names"])
-        self.metric_names = list(info["metric_names"])
-        self.config = info["config"]
-        self.trim = info["trim"]
-        (
-            self.single_observation_space,
-            self.single_action_space,
-            self.observation_space,
-            self.action_space,
-        ) = _spaces_from(info, num_envs)
-        self._mode = autoreset_mode
-        self._renderer = None
-        self.closed = False
+        self._adopt(info, num_envs, autoreset_mode, render_mode, kwargs)
 
     @property
     def num_actors(self) -> int:
