@@ -1,17 +1,18 @@
 """Throughput of aifm on Ray (``aifm.ray``) against the local native vector env, in one run.
 
-* Vector env stepping at N envs (default 256): ``RayVectorEnv`` with 1 and 2 actors (one
-  thread each) against ``AifmVectorEnv`` with 1 and 2 threads in this process. Cases run in
-  interleaved rounds (``--repeat``) and report the median, as the load of a shared machine
-  drifts.
-* Round trip of one step at N = 1 (median, µs): the per-call cost of Ray.
+* Vector env stepping at N envs (default 256 and 4096): ``RayVectorEnv`` with 1 and 2
+  actors (one thread each) against ``AifmVectorEnv`` with 1 and 2 threads in this process.
+  Cases run in interleaved rounds (``--repeat``) and report the median, as the load of a
+  shared machine drifts.
+* Round trip of one step at N = 1 (median, µs), and of an empty Ray actor method for
+  reference: the per-call cost of Ray.
 * Distributed evaluation: wall time of ``--episodes`` PID episodes locally and on 1 and 2
   actors (same episodes bit for bit; checked here too).
 
 Starts a local Ray instance with ``--cpus`` CPUs (default: all). Prints a Markdown table and
 writes ``runs/bench/ray.json``.
 
-    python bench/bench_ray.py [--task heading] [--n 256] [--seconds 2] [--quick]
+    python bench/bench_ray.py [--task heading] [--n 256,4096] [--seconds 2] [--quick]
 """
 
 from __future__ import annotations
@@ -30,6 +31,11 @@ import ray
 from aifm.evaluate import BaselineController, run_episodes
 from aifm.ray import DistributedEvaluator, RayVectorEnv
 from aifm.vector import AifmVectorEnv
+
+
+class _Ping:
+    def ping(self) -> None:
+        return None
 
 
 def rate(venv, n: int, seconds: float) -> float:
@@ -58,7 +64,12 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--task", default="heading", choices=aifm.TASKS)
-    p.add_argument("--n", type=int, default=256, help="envs of the throughput cases")
+    p.add_argument(
+        "--n",
+        type=lambda x: [int(v) for v in x.split(",")],
+        default=[256, 4096],
+        help="env counts of the throughput cases (comma-separated)",
+    )
     p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     p.add_argument("--repeat", type=int, default=3, help="interleaved rounds (median)")
     p.add_argument("--episodes", type=int, default=100, help="episodes of the evaluation case")
@@ -69,29 +80,43 @@ def main() -> None:
     if a.quick:
         a.repeat, a.seconds, a.episodes = 1, 1.0, 20
     ray.init(num_cpus=a.cpus, include_dashboard=False, log_to_driver=False)
-    t, n = a.task, a.n
-    envs = {
-        "local AifmVectorEnv, 1 thread": AifmVectorEnv(t, num_envs=n, num_threads=1),
-        "local AifmVectorEnv, 2 threads": AifmVectorEnv(t, num_envs=n, num_threads=2),
-        # half-CPU reservations so both pools fit at once (they step in turn, never together)
-        "RayVectorEnv, 1 actor": RayVectorEnv(t, n, 1, num_cpus=0.5),
-        "RayVectorEnv, 2 actors": RayVectorEnv(t, n, 2, num_cpus=0.5),
-    }
-    for v in envs.values():
-        v.reset(seed=0)
-    samples: dict[str, list[float]] = {k: [] for k in envs}
-    for _ in range(a.repeat):
-        for name, v in envs.items():
-            samples[name].append(rate(v, n, a.seconds))
-    rows = {name: statistics.median(s) for name, s in samples.items()}
-    for v in envs.values():
-        v.close()
+    t = a.task
+    rows: dict[str, float] = {}
+    samples: dict[str, list[float]] = {}
+    for n in a.n:
+        envs = {
+            f"local AifmVectorEnv, N = {n}, 1 thread": AifmVectorEnv(t, num_envs=n, num_threads=1),
+            f"local AifmVectorEnv, N = {n}, 2 threads": AifmVectorEnv(t, num_envs=n, num_threads=2),
+            # half-CPU reservations so both pools fit at once (they step in turn, never together)
+            f"RayVectorEnv, N = {n}, 1 actor": RayVectorEnv(t, n, 1, num_cpus=0.5),
+            f"RayVectorEnv, N = {n}, 2 actors": RayVectorEnv(t, n, 2, num_cpus=0.5),
+        }
+        for v in envs.values():
+            v.reset(seed=0)
+        for name in envs:
+            samples[name] = []
+        for _ in range(a.repeat):
+            for name, v in envs.items():
+                samples[name].append(rate(v, n, a.seconds))
+        for name in envs:
+            rows[name] = statistics.median(samples[name])
+        for v in envs.values():
+            v.close()
     one_local = AifmVectorEnv(t, num_envs=1, num_threads=1)
     one_ray = RayVectorEnv(t, 1, 1)
     one_local.reset(seed=0)
     one_ray.reset(seed=0)
     lat = {"local N=1 step": latency_us(one_local), "Ray N=1 step": latency_us(one_ray)}
     one_ray.close()
+    ping = ray.remote(_Ping).options(num_cpus=0.5).remote()
+    ray.get(ping.ping.remote())
+    ts = []
+    for _ in range(300):
+        t0 = time.perf_counter()
+        ray.get(ping.ping.remote())
+        ts.append(time.perf_counter() - t0)
+    lat["empty Ray actor call"] = 1e6 * statistics.median(ts)
+    ray.kill(ping)
 
     env_id = aifm.ENV_IDS[t]
     seeds = list(range(1_000_000, 1_000_000 + a.episodes))
@@ -107,7 +132,7 @@ def main() -> None:
         assert [e.to_json() for e in eps] == [e.to_json() for e in ref], "not bit-identical"
     ray.shutdown()
 
-    print(f"\n### Ray vs local, {t}, N = {n}, median of {a.repeat} round(s)\n")
+    print(f"\n### Ray vs local, {t}, median of {a.repeat} round(s)\n")
     print("| case | env-steps/s |\n|---|---|")
     for name, r in rows.items():
         print(f"| {name} | {r:,.0f} |")
@@ -117,15 +142,20 @@ def main() -> None:
     print(f"\n| evaluation, {a.episodes} PID episodes | wall s |\n|---|---|")
     for name, v in ev.items():
         print(f"| {name} | {v:.2f} |")
-    ratios = {
-        "Ray 1 actor / local 1 thread": rows["RayVectorEnv, 1 actor"]
-        / rows["local AifmVectorEnv, 1 thread"],
-        "Ray 2 actors / local 2 threads": rows["RayVectorEnv, 2 actors"]
-        / rows["local AifmVectorEnv, 2 threads"],
-        "Ray 2 actors / Ray 1 actor": rows["RayVectorEnv, 2 actors"]
-        / rows["RayVectorEnv, 1 actor"],
-        "evaluation speed-up, 2 actors / local": ev["local, 1 thread"] / ev["Ray, 2 actor(s)"],
-    }
+    ratios: dict[str, float] = {}
+    for n in a.n:
+        r = {k.split(", ", 1)[0] + ", " + k.split(", ", 2)[2]: v for k, v in rows.items()
+             if f"N = {n}," in k}  # fmt: skip
+        ratios[f"N = {n}: Ray 1 actor / local 1 thread"] = (
+            r["RayVectorEnv, 1 actor"] / r["local AifmVectorEnv, 1 thread"]
+        )
+        ratios[f"N = {n}: Ray 2 actors / local 2 threads"] = (
+            r["RayVectorEnv, 2 actors"] / r["local AifmVectorEnv, 2 threads"]
+        )
+        ratios[f"N = {n}: Ray 2 actors / Ray 1 actor"] = (
+            r["RayVectorEnv, 2 actors"] / r["RayVectorEnv, 1 actor"]
+        )
+    ratios["evaluation speed-up, 2 actors / local"] = ev["local, 1 thread"] / ev["Ray, 2 actor(s)"]
     print("\n| ratio | value |\n|---|---|")
     for k, v in ratios.items():
         print(f"| {k} | {v:.2f} |")
@@ -135,7 +165,7 @@ def main() -> None:
         json.dumps(
             {
                 "task": t,
-                "n": n,
+                "n": a.n,
                 "machine": platform.processor() or platform.machine(),
                 "cpus": a.cpus,
                 "load_average": os.getloadavg(),
