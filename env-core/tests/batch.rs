@@ -1,59 +1,15 @@
 //! The batch equals single environments bit for bit, whatever N, the thread count or the
 //! autoreset mode, across autoresets; bad input changes nothing.
 
-use aifm_core::batch::{AutoresetMode, BatchEnv, BatchOut};
+mod common;
+
+use aifm_core::batch::{AutoresetMode, BatchEnv};
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
-use aifm_core::task::{TaskKind, MAX_METRICS, MAX_TERMS};
-
-struct Buffers {
-    obs: Vec<f32>,
-    final_obs: Vec<f32>,
-    rewards: Vec<f64>,
-    flags: [Vec<bool>; 7],
-    terms: Vec<f64>,
-    metrics: Vec<f64>,
-}
-
-impl Buffers {
-    fn new(n: usize, d: usize) -> Self {
-        Self {
-            obs: vec![0.0; n * d],
-            final_obs: vec![0.0; n * d],
-            rewards: vec![0.0; n],
-            flags: std::array::from_fn(|_| vec![false; n]),
-            terms: vec![0.0; n * MAX_TERMS],
-            metrics: vec![0.0; n * MAX_METRICS],
-        }
-    }
-    fn out(&mut self) -> BatchOut<'_> {
-        let [te, tr, dv, dn, su, wr, _] = &mut self.flags;
-        BatchOut {
-            obs: &mut self.obs,
-            rewards: &mut self.rewards,
-            terminated: te,
-            truncated: tr,
-            diverged: dv,
-            done: dn,
-            is_success: su,
-            final_obs: &mut self.final_obs,
-            terms: &mut self.terms,
-            metrics: &mut self.metrics,
-            was_reset: wr,
-        }
-    }
-}
+use aifm_core::task::{TaskKind, MAX_METRICS};
+use common::{hashed_action as action, Buffers};
 
 /// Per-step observation rows and rewards.
 type Rows = Vec<(Vec<f32>, Vec<f64>)>;
-
-fn action(i: usize, t: usize) -> [f32; 2] {
-    // deterministic pseudo-random actions per (env, step)
-    let h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (t as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-    let a = ((h >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
-    let b = ((h.rotate_left(17) >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
-    [a as f32, b as f32]
-}
 
 /// Run single envs by hand with the same autoreset logic; return per-step (obs, reward) rows.
 fn singles(cfg: &EnvConfig, n: usize, seed: u64, steps: usize, mode: AutoresetMode) -> Rows {

@@ -21,32 +21,6 @@ const STEPS: usize = 500;
 const SWITCH_AT: usize = 250;
 const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/tethered.digest");
 
-/// FNV-1a, 64 bit.
-struct Fnv1a(u64);
-
-impl Fnv1a {
-    fn new() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-    fn f64(&mut self, x: f64) {
-        for b in x.to_bits().to_le_bytes() {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    fn sample(&mut self, s: &TetheredSample) {
-        for x in [s.t, s.q1, s.q1_rate, s.offset, s.q4, s.q7, s.q4_rate, s.q7_rate] {
-            self.f64(x);
-        }
-        for x in s.lift.iter().chain(&s.thrust).chain(&s.moment) {
-            self.f64(*x);
-        }
-        for x in [s.crank_torque, s.current, s.battery_power, s.aero_power, s.separated_fraction] {
-            self.f64(x);
-        }
-    }
-}
-
 fn new_bed(first_command: f64) -> TetheredBed {
     let mut b = bed(&Params::paper(), 5.0, TetheredDrive::Throttle(THROTTLE), 0.0);
     b.set_offset_command(first_command);
@@ -104,29 +78,14 @@ fn reruns_are_bit_identical_and_match_the_golden_digest() {
     assert_eq!(hb.0, d1, "a cloned bed must continue bit-identically");
 
     let text = format!(
-        "{d1:016x}\nproduced by env-core/tests/golden.rs: TetheredBed, Params::paper() defaults \
+        "produced by env-core/tests/golden.rs: TetheredBed, Params::paper() defaults \
          (dt = {} s, {} strips), U = 5 m/s, theta_a = 4 deg, throttle {THROTTLE}, offset 0 with \
          command 3 mm, -2 mm from step {SWITCH_AT} of {STEPS}; FNV-1a 64 over f64::to_bits \
-         (little-endian) of every step's TetheredBed::sample(). Regenerate with `make golden`.\n",
+         (little-endian) of every step's TetheredBed::sample(). Regenerate with `make golden`.",
         Params::paper().numerics.dt,
         Params::paper().wing.strips
     );
-    if std::env::var("AIFM_BLESS").as_deref() == Ok("1") {
-        std::fs::create_dir_all(std::path::Path::new(GOLDEN).parent().unwrap()).unwrap();
-        std::fs::write(GOLDEN, text).unwrap();
-        println!("blessed {GOLDEN}");
-        return;
-    }
-    let stored = std::fs::read_to_string(GOLDEN)
-        .unwrap_or_else(|e| panic!("{GOLDEN}: {e} (create it with `make golden`)"));
-    let hex = stored.lines().next().unwrap_or("").trim();
-    let golden = u64::from_str_radix(hex, 16)
-        .unwrap_or_else(|e| panic!("{GOLDEN}: first line {hex:?} is not a hex digest: {e}"));
-    assert_eq!(
-        d1, golden,
-        "digest {d1:016x} differs from the golden {golden:016x}: the physics or numerics changed. \
-         If that is intended, run `make golden` and commit the new digest with the reason."
-    );
+    check_golden(GOLDEN, d1, &text);
 }
 
 #[test]

@@ -1,7 +1,9 @@
 //! Shared helpers of the integration tests (each test binary uses a subset).
 #![allow(dead_code)]
 
+use aifm_core::batch::BatchOut;
 use aifm_core::params::Params;
+use aifm_core::task::{MAX_METRICS, MAX_TERMS};
 use aifm_core::tethered::{CycleMeans, TetheredBed, TetheredConfig, TetheredDrive, TetheredSample};
 
 /// Throttle that gives ≈ 4 Hz at c = 0, U = 5 m/s (physics.md §3.4, dyn_out.txt).
@@ -126,5 +128,115 @@ pub fn uniform_inflow(
         thrust_dir: nalgebra::Vector3::x(),
         lift_dir: normal,
         pitch_rate: 0.0,
+    }
+}
+
+/// FNV-1a, 64 bit, over little-endian bytes (the golden digests).
+pub struct Fnv1a(pub u64);
+
+impl Fnv1a {
+    pub fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    pub fn bytes(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    pub fn u64(&mut self, x: u64) {
+        self.bytes(&x.to_le_bytes());
+    }
+    pub fn f64(&mut self, x: f64) {
+        self.u64(x.to_bits());
+    }
+    pub fn f32(&mut self, x: f32) {
+        self.bytes(&x.to_bits().to_le_bytes());
+    }
+    pub fn flag(&mut self, x: bool) {
+        self.bytes(&[u8::from(x)]);
+    }
+    pub fn sample(&mut self, s: &TetheredSample) {
+        for x in [s.t, s.q1, s.q1_rate, s.offset, s.q4, s.q7, s.q4_rate, s.q7_rate] {
+            self.f64(x);
+        }
+        for x in s.lift.iter().chain(&s.thrust).chain(&s.moment) {
+            self.f64(*x);
+        }
+        for x in [s.crank_torque, s.current, s.battery_power, s.aero_power, s.separated_fraction] {
+            self.f64(x);
+        }
+    }
+}
+
+/// With `AIFM_BLESS=1` (`make golden`): write `digest` (first line, 16 hex digits) and
+/// `description` to the golden file `path`. Otherwise: assert that `digest` equals the file's.
+#[track_caller]
+pub fn check_golden(path: &str, digest: u64, description: &str) {
+    if std::env::var("AIFM_BLESS").as_deref() == Ok("1") {
+        std::fs::create_dir_all(std::path::Path::new(path).parent().unwrap()).unwrap();
+        std::fs::write(path, format!("{digest:016x}\n{description}\n")).unwrap();
+        println!("blessed {path}");
+        return;
+    }
+    let stored = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (create it with `make golden`)"));
+    let hex = stored.lines().next().unwrap_or("").trim();
+    let golden = u64::from_str_radix(hex, 16)
+        .unwrap_or_else(|e| panic!("{path}: first line {hex:?} is not a hex digest: {e}"));
+    assert_eq!(
+        digest, golden,
+        "digest {digest:016x} differs from the golden {golden:016x} of {path}: the physics or \
+         numerics changed. If that is intended, run `make golden` and commit the new digest with \
+         the reason."
+    );
+}
+
+/// Deterministic pseudo-random actions in [−1, 1]² per (env, step).
+pub fn hashed_action(i: usize, t: usize) -> [f32; 2] {
+    let h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (t as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    let a = ((h >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
+    let b = ((h.rotate_left(17) >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
+    [a as f32, b as f32]
+}
+
+/// Output buffers of a `BatchEnv` of `n` envs; `flags` are terminated, truncated, diverged,
+/// done, is_success, was_reset (and one spare).
+pub struct Buffers {
+    pub obs: Vec<f32>,
+    pub final_obs: Vec<f32>,
+    pub rewards: Vec<f64>,
+    pub flags: [Vec<bool>; 7],
+    pub terms: Vec<f64>,
+    pub metrics: Vec<f64>,
+}
+
+impl Buffers {
+    pub fn new(n: usize, d: usize) -> Self {
+        Self {
+            obs: vec![0.0; n * d],
+            final_obs: vec![0.0; n * d],
+            rewards: vec![0.0; n],
+            flags: std::array::from_fn(|_| vec![false; n]),
+            terms: vec![0.0; n * MAX_TERMS],
+            metrics: vec![0.0; n * MAX_METRICS],
+        }
+    }
+    pub fn out(&mut self) -> BatchOut<'_> {
+        let [te, tr, dv, dn, su, wr, _] = &mut self.flags;
+        BatchOut {
+            obs: &mut self.obs,
+            rewards: &mut self.rewards,
+            terminated: te,
+            truncated: tr,
+            diverged: dv,
+            done: dn,
+            is_success: su,
+            final_obs: &mut self.final_obs,
+            terms: &mut self.terms,
+            metrics: &mut self.metrics,
+            was_reset: wr,
+        }
     }
 }
