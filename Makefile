@@ -66,7 +66,7 @@ demo: ## the seed paper's tethered study, written under runs/tethered/
 	@echo "CSV and JSON written under $(RUNS)/tethered/"
 
 golden: ## regenerate the golden digests (commit them with a reason)
-	AIFM_BLESS=1 $(CARGO) test --release -p aifm-core --test golden
+	AIFM_BLESS=1 $(CARGO) test --release -p aifm-core --test golden --test golden_flight
 
 clean:
 	$(CARGO) clean

@@ -89,6 +89,11 @@ impl Randomization {
         for i in 0..3 {
             p.body.inertia[i] *= 1.0 + self.inertia * u[1 + i];
         }
+        // independent factors can break the triangle inequality of principal moments (the
+        // nominal 3.5, 3.5, 6.5e-5 does at ≈ ±7 %): a moment beyond the sum of the other two
+        // is clamped to that sum (a flat plate), without another draw. At most one can exceed.
+        let [ixx, iyy, izz] = p.body.inertia;
+        p.body.inertia = [ixx.min(iyy + izz), iyy.min(ixx + izz), izz.min(ixx + iyy)];
         // moving the CG by (dx, dz) moves every airframe point by (−dx, −dz) relative to it
         let (dx, dz) = (self.cg_offset * u[4], self.cg_offset * u[5]);
         p.body.hinge_x -= dx;
@@ -121,5 +126,27 @@ impl SensorConfig {
             });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drawn_inertias_stay_physical_at_the_range_limits() {
+        let nominal = Params::free_flight();
+        let r = Randomization { enabled: true, inertia: 0.3, ..Randomization::default() };
+        // the worst corner: roll and pitch moments low, yaw moment high
+        let mut u = [0.0; RANDOMIZATION_DRAWS];
+        (u[1], u[2], u[3]) = (-1.0, -1.0, 1.0);
+        let p = r.apply(&nominal, &u);
+        p.validate().expect("randomised parameters must validate");
+        let [ixx, iyy, izz] = p.body.inertia;
+        assert_eq!(izz, ixx + iyy);
+        // inside the triangle nothing is clamped
+        (u[1], u[2], u[3]) = (0.0, 0.0, 0.05);
+        let q = r.apply(&nominal, &u);
+        assert_eq!(q.body.inertia[2], nominal.body.inertia[2] * (1.0 + 0.3 * 0.05));
     }
 }
