@@ -19,7 +19,8 @@ from aifm.configs import (
     read_yaml,
 )
 
-SHIPPED = sorted(config_dir().glob("*.yml"))
+ALL_SHIPPED = sorted(config_dir().glob("*.yml"))
+SHIPPED = [p for p in ALL_SHIPPED if not p.stem.startswith("rllib_")]  # SB3 (RLlib: test_ray)
 
 
 def test_shipped_configs_exist() -> None:
@@ -36,7 +37,7 @@ def test_shipped_config_lints(path: Path) -> None:
         assert hp.n_envs >= 1 and hp.n_timesteps > 0
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", ALL_SHIPPED, ids=lambda p: p.name)
 def test_every_env_entry_has_a_provenance_comment(path: Path) -> None:
     """Each env entry is preceded by a comment saying what it reached and how (or that it is
     untuned)."""

@@ -39,9 +39,9 @@ default: &rllib-ppo
   learners:
     num_learners: 0
 
-# Measured 2026-12-13 (Ray 2.61, seed 0, 2 shared cores, load 2-5): 91 % success on the 100
-# held-out seeds (PID 100 %, 9 % crashes) after 1.0 M steps in 911 s (1.1 k steps/s); the
-# same entry without `normalize` reached 0 % (return 730 vs 870 at 1 M steps).
+# Untuned (the SB3 PPO entry's values). Measured 2026-12-13 (Ray 2.61, seed 0, 2 shared cores,
+# load 2-5): 91 % success on the 100 held-out seeds (PID 100 %, 9 % crashes) after 1.0 M steps
+# in 911 s (1.1 k steps/s); without `normalize` 0 % (return 730 vs 870 at 1 M steps).
 AIFM/Heading-v0:
   <<: *rllib-ppo
 
