@@ -111,7 +111,8 @@ def test_policy_actions_do_not_depend_on_the_batch(algo: str) -> None:
     for size in (1, 7, 33, 64):
         for s in range(0, 100, size):
             assert ctl.act(obs[s : s + size]).tobytes() == full[s : s + size].tobytes(), size
-    # the plain batched predict does depend on the batch (what the blocks are for)
+    # the plain batched predict agrees to float32 rounding, but its last bits can depend on
+    # the batch (BLAS picks kernels by shape): what the blocks are for
     plain = model.predict(obs, deterministic=True)[0]
     parts = np.concatenate([model.predict(obs[s : s + 7], deterministic=True)[0]
                             for s in range(0, 100, 7)])  # fmt: skip

@@ -125,6 +125,52 @@ def test_disabled_autoreset_errors_keep_the_shards_consistent() -> None:
         remote.close()
 
 
+def test_disabled_autoreset_refuses_before_any_shard_moves() -> None:
+    mode = AutoresetMode.DISABLED
+    configs = [{"max_episode_steps": 2}, {"max_episode_steps": 2},
+               {"max_episode_steps": 5}, {"max_episode_steps": 5}]  # fmt: skip
+    local = AifmVectorEnv("cruise", 4, 1, autoreset_mode=mode, configs=configs)
+    remote = RayVectorEnv("cruise", 4, 2, autoreset_mode=mode, configs=configs)
+    try:
+        local.reset(seed=2)
+        remote.reset(seed=2)
+        for t in range(2):  # envs 0 and 1 (shard 0) end, envs 2 and 3 (shard 1) go on
+            assert_same_step(local.step(actions(4, t)), remote.step(actions(4, t)), t)
+        for e in (local, remote):
+            with pytest.raises(aifm.ResetNeeded, match="env 0 needs a reset"):
+                e.step(actions(4, 2))  # must not move shard 1 either
+        mask = np.array([True, True, False, False])
+        assert local.reset(options={"reset_mask": mask})[0].tobytes() == (
+            remote.reset(options={"reset_mask": mask})[0].tobytes()
+        )
+        assert_same_step(local.step(actions(4, 3)), remote.step(actions(4, 3)), 3)
+    finally:
+        remote.close()
+
+
+def test_replacement_after_a_seeded_reset_of_a_whole_shard() -> None:
+    # with one env per shard, a masked reset with explicit seeds resets whole shards: the
+    # history restarts there and must replay into a fresh batch (whose first reset is full)
+    local = AifmVectorEnv("heading", 2, 1, **SHORT)
+    remote = RayVectorEnv("heading", 2, 2, **SHORT)
+    try:
+        local.reset(seed=0)
+        remote.reset(seed=0)
+        mask = np.array([True, False])
+        for e in (local, remote):
+            e.step(actions(2, 0))
+            e.reset(seed=[11, None], options={"reset_mask": mask})
+            e.step(actions(2, 1))
+        kill(remote.actor_pids()[0])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            for t in range(2, 6):
+                assert_same_step(local.step(actions(2, t)), remote.step(actions(2, t)), t)
+        assert remote.replaced == 1
+    finally:
+        remote.close()
+
+
 def test_a_killed_actor_is_replaced_and_replays_bit_identically() -> None:
     n = 5
     local = AifmVectorEnv("cruise", num_envs=n, num_threads=1, **SHORT)
@@ -147,8 +193,9 @@ def test_history_beyond_replay_limit_makes_a_death_fatal() -> None:
     remote = RayVectorEnv("heading", 2, 2, replay_limit=10, **SHORT)
     try:
         remote.reset(seed=0)
-        for t in range(12):  # 12 env steps per shard > 10: the history is dropped
-            remote.step(actions(2, t))
+        with pytest.warns(RuntimeWarning, match="replay_limit"):
+            for t in range(12):  # 12 env steps per shard > 10: the history is dropped
+                remote.step(actions(2, t))
         kill(remote.actor_pids()[0])
         with pytest.raises(ActorLost, match="replay_limit"):
             remote.step(actions(2, 99))
@@ -180,6 +227,14 @@ def test_bad_input_raises_and_changes_nothing() -> None:
         RayVectorEnv("heading", 2, 1, params={"wing": {"beta_0": "x"}})
     with pytest.raises(ConfigError, match="unknown environment"):
         RayVectorEnv("AIFM/Nope-v0", 2, 1)
+    with pytest.raises(ConfigError, match="beta_0"):  # per-env configs: checked here too
+        RayVectorEnv("heading", 2, 1, configs=[{}, {"params": {"wing": {"beta_0": "x"}}}])
+    with pytest.raises(ConfigError, match="max_restarts"):
+        RayVectorEnv("heading", 2, 1, actor_options={"max_restarts": 3})
+    closed = RayVectorEnv("heading", 2, 1)
+    closed.close()
+    with pytest.raises(ConfigError, match="closed"):
+        closed._batch.step(np.zeros((2, 2), dtype=np.float32))
 
 
 def test_sb3_ppo_learns_on_ray_vec_env() -> None:
@@ -237,11 +292,12 @@ def test_dead_evaluation_actor_is_replaced_with_the_same_numbers(run_dir: Path) 
     local = run_episodes(ctl, "AIFM/Heading-v0", seeds, EVAL, record=[11])
     killed: list[int] = []
     with DistributedEvaluator(2) as pool:
+        pids = pool.actor_pids()  # asked before the run: the actors are busy during it
 
         def progress(done: int, total: int) -> None:
             if not killed:  # the first chunk came back: kill the other actor mid-chunk
-                killed.append(pool.actor_pids()[1])
-                kill(killed[0])
+                killed.append(pids[1])
+                kill(pids[1])
 
         dist = pool.run("pid", "AIFM/Heading-v0", seeds, EVAL, chunk=3, record=[11],
                         progress=progress)  # fmt: skip

@@ -191,7 +191,7 @@ def run_episodes(
     env_id: str,
     seeds: Sequence[int],
     env_kwargs: dict[str, Any] | None = None,
-    batch: int = 100,
+    batch: int = 128,
     record: Sequence[int] = (),
     num_threads: int = 0,
 ) -> list[Episode]:
@@ -590,7 +590,7 @@ def evaluate(
     video: bool = True,
     trace_episode: int = 0,
     frame_stride: int = 4,
-    batch: int = 100,
+    batch: int = 128,
     num_threads: int = 0,
     torch_threads: int = 1,
     quiet: bool = True,
@@ -612,12 +612,13 @@ def evaluate(
     ``ray_address`` runs the episodes on Ray actors (:mod:`aifm.ray`, ``pip install
     'aifm[ray]'``): ``"local"`` joins the cluster of ``RAY_ADDRESS`` or starts a local one,
     anything else is an address (``"auto"``, ``"ray://host:10001"``); ``ray_actors`` actors
-    (default one per CPU). The episodes are the local ones bit for bit."""
+    (default one per CPU), in chunks of a multiple of :data:`POLICY_BLOCK` seeds (``batch``
+    is for local runs). The episodes are the local ones bit for bit."""
     with _torch_threads(torch_threads):
         return _evaluate(
             run_dir, controller, env_id, episodes, seed, compare, out, model, env_kwargs,
             plots, video, trace_episode, frame_stride, batch, num_threads, quiet,
-            ray_address, ray_actors,
+            ray_address, ray_actors, torch_threads,
         )  # fmt: skip
 
 
@@ -655,6 +656,7 @@ def _evaluate(
     quiet: bool,
     ray_address: str | None = None,
     ray_actors: int | None = None,
+    torch_threads: int = 1,
 ) -> dict[str, Any]:
     if run_dir is None and controller is None:
         raise ConfigError("give a run folder or --controller pid")
@@ -675,7 +677,10 @@ def _evaluate(
         if oeid != eid:
             raise ConfigError(f"cannot compare {c} (trained on {oeid}) on {eid}")
         controllers.append((other, odesc))
-    with _episode_runner(ray_address, ray_actors, num_threads, quiet) as (runner, where):
+    with _episode_runner(ray_address, ray_actors, num_threads, torch_threads, quiet) as (
+        runner,
+        where,
+    ):
         return _evaluate_controllers(
             controllers, specs, runner, where, eid, kw, episodes, seed, out, run_dir, model,
             plots, video, trace_episode, frame_stride, batch, quiet,
@@ -684,7 +689,11 @@ def _evaluate(
 
 @contextlib.contextmanager
 def _episode_runner(
-    ray_address: str | None, ray_actors: int | None, num_threads: int, quiet: bool
+    ray_address: str | None,
+    ray_actors: int | None,
+    num_threads: int,
+    torch_threads: int,
+    quiet: bool,
 ) -> Iterator[tuple[Callable[..., list[Episode]], dict[str, Any]]]:
     """``runner(controller, spec, env_id, seeds, env_kwargs, batch, record, model)`` for
     local or Ray execution, and a description of where episodes run (for the report)."""
@@ -702,7 +711,9 @@ def _episode_runner(
     except ImportError as e:
         raise ConfigError(str(e)) from e
     address = None if ray_address in ("", "local") else ray_address
-    with DistributedEvaluator(ray_actors, address=address) as pool:
+    with DistributedEvaluator(
+        ray_actors, torch_threads=torch_threads, address=address, chunk_multiple=POLICY_BLOCK
+    ) as pool:
         where: dict[str, Any] = {"backend": "ray", "actors": pool.num_actors}
 
         def remote(ctl: Controller, spec: str, eid: str, seeds: list[int], kw: dict[str, Any],

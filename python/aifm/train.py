@@ -438,8 +438,8 @@ def _make_vec_env(
         from .sb3 import AifmVecEnv
 
         return AifmVecEnv(env_id, n_envs=n, num_threads=workers, seed=seed, env_kwargs=env_kwargs)
-    count = workers or min(n, os.cpu_count() or 1)
     if transport == "shm":
+        count = workers or min(n, os.cpu_count() or 1)
         from .shm import ShmVecEnv
 
         return ShmVecEnv(env_id, n_envs=n, workers=min(count, n), seed=seed, env_kwargs=env_kwargs)
@@ -447,7 +447,9 @@ def _make_vec_env(
         from .ray import RayVecEnv
     except ImportError as e:
         raise ConfigError(f"--transport ray: {e}") from e
-    return RayVecEnv(env_id, n_envs=n, num_actors=min(count, n), seed=seed, env_kwargs=env_kwargs)
+    # 0: one actor per CPU of the cluster (not of this machine), at most one per env
+    actors = min(workers, n) if workers else None
+    return RayVecEnv(env_id, n_envs=n, num_actors=actors, seed=seed, env_kwargs=env_kwargs)
 
 
 def train(
@@ -566,102 +568,107 @@ def train(
         torch.set_num_threads(int(torch_threads))
     n = hp.n_envs
     base = _make_vec_env(transport, env_id, n, num_threads, seed, hp.env_kwargs)
-    metric_names = list(base._metrics)
-    inner = _Timed.make(base)
-    venv: Any = VecMonitor(inner, filename=str(rd / "monitor.csv"), info_keywords=("is_success",))
-    norm_kw = hp.normalize_kwargs()
-    if norm_kw is not None:
-        venv = VecNormalize(venv, **norm_kw)
-    outer = _Timed.make(venv)
-    kwargs = build_model_kwargs(hp)
     try:
-        model = cls(hp.policy, outer, seed=seed, device="cpu", verbose=0, **kwargs)
-    except (TypeError, ValueError, AssertionError) as e:
-        raise ConfigError(f"{hp.source}:{hp.key}: {cls.__name__} rejected the entry: {e}") from e
-    formats = [make_output_format("csv", str(rd))]
-    try:
-        formats.append(make_output_format("tensorboard", str(rd / "tb")))
-    except (ImportError, AssertionError):
-        say("tensorboard is not installed: TensorBoard logs skipped (pip install tensorboard)")
-    if verbose >= 2:
-        formats.append(make_output_format("stdout", str(rd)))
-    model.set_logger(Logger(str(rd), formats))
+        metric_names = list(base._metrics)
+        inner = _Timed.make(base)
+        venv: Any = VecMonitor(
+            inner, filename=str(rd / "monitor.csv"), info_keywords=("is_success",)
+        )
+        norm_kw = hp.normalize_kwargs()
+        if norm_kw is not None:
+            venv = VecNormalize(venv, **norm_kw)
+        outer = _Timed.make(venv)
+        kwargs = build_model_kwargs(hp)
+        try:
+            model = cls(hp.policy, outer, seed=seed, device="cpu", verbose=0, **kwargs)
+        except (TypeError, ValueError, AssertionError) as e:
+            raise ConfigError(
+                f"{hp.source}:{hp.key}: {cls.__name__} rejected the entry: {e}"
+            ) from e
+        formats = [make_output_format("csv", str(rd))]
+        try:
+            formats.append(make_output_format("tensorboard", str(rd / "tb")))
+        except (ImportError, AssertionError):
+            say("tensorboard is not installed: TensorBoard logs skipped (pip install tensorboard)")
+        if verbose >= 2:
+            formats.append(make_output_format("stdout", str(rd)))
+        model.set_logger(Logger(str(rd), formats))
 
-    seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + eval_episodes))
-    PeriodicEval, EpisodeMetrics = _callbacks()
-    baseline_rate = None
-    if eval_episodes > 0:
-        bs = summarize(
-            run_episodes(BaselineController(env_id, hp.env_kwargs), env_id, seeds, hp.env_kwargs)
-        )
-        (rd / "baseline_eval.json").write_text(json.dumps(bs, indent=1))
-        baseline_rate = bs["success_rate"]
-        say(
-            f"PID baseline on the {eval_episodes} validation seeds: success "
-            f"{100 * bs['success_rate']:.1f} %, return {bs['return']['mean']:.1f}"
-        )
-    evaluator = PeriodicEval(
-        env_id, hp.env_kwargs, seeds, eval_freq if eval_episodes else 0, rd, algo, say
-    )
-    t_start = time.perf_counter()
-    cbs: list[Any] = [evaluator, EpisodeMetrics(metric_names, inner, t_start)]
-    if checkpoint_freq > 0:
-        cbs.append(
-            CheckpointCallback(
-                save_freq=max(checkpoint_freq // n, 1),
-                save_path=str(rd / "checkpoints"),
-                name_prefix="model",
-                save_vecnormalize=True,
+        seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + eval_episodes))
+        PeriodicEval, EpisodeMetrics = _callbacks()
+        baseline_rate = None
+        if eval_episodes > 0:
+            pid = BaselineController(env_id, hp.env_kwargs)
+            bs = summarize(run_episodes(pid, env_id, seeds, hp.env_kwargs))
+            (rd / "baseline_eval.json").write_text(json.dumps(bs, indent=1))
+            baseline_rate = bs["success_rate"]
+            say(
+                f"PID baseline on the {eval_episodes} validation seeds: success "
+                f"{100 * bs['success_rate']:.1f} %, return {bs['return']['mean']:.1f}"
             )
+        evaluator = PeriodicEval(
+            env_id, hp.env_kwargs, seeds, eval_freq if eval_episodes else 0, rd, algo, say
         )
-    total = hp.n_timesteps
-    say(f"training {algo.upper()} on {env_id}: {total:,d} steps, {n} envs, seed {seed} → {rd}")
-    status = "completed"
-    try:
-        with _sigterm_as_interrupt():
-            model.learn(
-                total_timesteps=total, callback=CallbackList(cbs), progress_bar=progress_bar
+        t_start = time.perf_counter()
+        cbs: list[Any] = [evaluator, EpisodeMetrics(metric_names, inner, t_start)]
+        if checkpoint_freq > 0:
+            cbs.append(
+                CheckpointCallback(
+                    save_freq=max(checkpoint_freq // n, 1),
+                    save_path=str(rd / "checkpoints"),
+                    name_prefix="model",
+                    save_vecnormalize=True,
+                )
             )
-    except KeyboardInterrupt:
-        status = "interrupted"
-        say(f"\ninterrupted at {model.num_timesteps:,d} steps: saving the model")
-    wall = time.perf_counter() - t_start  # of the learning (steps/s, env fraction)
-    with _sigterm_as_interrupt(), contextlib.suppress(KeyboardInterrupt):
-        model.save(rd / "model.zip")
-        vn = model.get_vec_normalize_env()
-        if vn is not None:
-            vn.save(str(rd / "vecnormalize.pkl"))
-    final_rate = None
-    if status == "completed" and eval_episodes > 0:
-        if not evaluator.rows or evaluator.rows[-1]["timesteps"] != model.num_timesteps:
-            evaluator.evaluate()
-            model.logger.dump(model.num_timesteps)
-        final_rate = evaluator.rows[-1]["success_rate"]
-    total_s = time.perf_counter() - t_start  # also the final evaluation
-    env_s = inner.seconds
-    result = TrainResult(
-        run_dir=str(rd),
-        status=status,
-        algo=algo,
-        env_id=env_id,
-        seed=seed,
-        n_envs=n,
-        timesteps=int(model.num_timesteps),
-        requested_timesteps=total,
-        wall_s=wall,
-        env_step_s=env_s,
-        wrapper_step_s=outer.seconds,
-        eval_s=evaluator.seconds,
-        env_fraction=env_s / wall if wall > 0 else 0.0,
-        steps_per_s=model.num_timesteps / wall if wall > 0 else 0.0,
-        best_success_rate=evaluator.best[0] if evaluator.best else None,
-        best_timesteps=evaluator.best_ts,
-        final_success_rate=final_rate,
-        baseline_success_rate=baseline_rate,
-        evaluations=evaluator.rows,
-    )
-    _yaml_dump(asdict(result), rd / "result.yml")
-    base.close()
+        total = hp.n_timesteps
+        say(f"training {algo.upper()} on {env_id}: {total:,d} steps, {n} envs, seed {seed} → {rd}")
+        status = "completed"
+        try:
+            with _sigterm_as_interrupt():
+                model.learn(
+                    total_timesteps=total, callback=CallbackList(cbs), progress_bar=progress_bar
+                )
+        except KeyboardInterrupt:
+            status = "interrupted"
+            say(f"\ninterrupted at {model.num_timesteps:,d} steps: saving the model")
+        wall = time.perf_counter() - t_start  # of the learning (steps/s, env fraction)
+        with _sigterm_as_interrupt(), contextlib.suppress(KeyboardInterrupt):
+            model.save(rd / "model.zip")
+            vn = model.get_vec_normalize_env()
+            if vn is not None:
+                vn.save(str(rd / "vecnormalize.pkl"))
+        final_rate = None
+        if status == "completed" and eval_episodes > 0:
+            if not evaluator.rows or evaluator.rows[-1]["timesteps"] != model.num_timesteps:
+                evaluator.evaluate()
+                model.logger.dump(model.num_timesteps)
+            final_rate = evaluator.rows[-1]["success_rate"]
+        total_s = time.perf_counter() - t_start  # also the final evaluation
+        env_s = inner.seconds
+        result = TrainResult(
+            run_dir=str(rd),
+            status=status,
+            algo=algo,
+            env_id=env_id,
+            seed=seed,
+            n_envs=n,
+            timesteps=int(model.num_timesteps),
+            requested_timesteps=total,
+            wall_s=wall,
+            env_step_s=env_s,
+            wrapper_step_s=outer.seconds,
+            eval_s=evaluator.seconds,
+            env_fraction=env_s / wall if wall > 0 else 0.0,
+            steps_per_s=model.num_timesteps / wall if wall > 0 else 0.0,
+            best_success_rate=evaluator.best[0] if evaluator.best else None,
+            best_timesteps=evaluator.best_ts,
+            final_success_rate=final_rate,
+            baseline_success_rate=baseline_rate,
+            evaluations=evaluator.rows,
+        )
+        _yaml_dump(asdict(result), rd / "result.yml")
+    finally:
+        base.close()  # also on errors: no actors or servers left holding CPUs
     say(
         f"{status}: {result.timesteps:,d} steps in {wall:.1f} s ({result.steps_per_s:,.0f} "
         f"steps/s); env stepping {100 * result.env_fraction:.1f} % of the wall time, "

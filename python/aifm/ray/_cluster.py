@@ -6,7 +6,7 @@ import os
 from typing import Any
 
 import ray
-from ray.exceptions import RayActorError, RayTaskError
+from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
 from .._errors import AifmError, ConfigError
 
@@ -31,15 +31,15 @@ def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:
     """Make sure this process is connected to Ray and return its cluster resources.
 
     Already connected: nothing changes. Otherwise ``address`` (``"auto"``, ``"ray://..."``,
-    ``"host:port"``; None honours ``RAY_ADDRESS`` and else starts a local instance) and
-    ``kwargs`` go to ``ray.init``; a local instance starts without the dashboard and with
-    workers that see this process's ``sys.path``, so an in-tree aifm is importable."""
+    ``"host:port"``; None or ``"local"``: Ray's default — the cluster of ``RAY_ADDRESS``, else
+    one started with ``ray start`` on this machine, else a new local instance, without the
+    dashboard) and ``kwargs`` go to ``ray.init``."""
     if not ray.is_initialized():
-        opts: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
-        if address in (None, "", "local") and not os.environ.get("RAY_ADDRESS"):
-            address = None
-        else:
-            opts.pop("include_dashboard")
+        opts: dict[str, Any] = {"log_to_driver": True}
+        if address in (None, "", "local"):
+            address = None  # Ray's default: RAY_ADDRESS, a `ray start` cluster here, or new
+            if not os.environ.get("RAY_ADDRESS"):
+                opts["include_dashboard"] = False
         opts.update(kwargs)
         try:
             ray.init(address=address, **opts)
@@ -87,6 +87,15 @@ def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, An
     """Options of our actors: ``num_cpus``, no automatic restarts (the driver replaces dead
     actors itself, deterministically), plus the user's ``extra`` (resources, scheduling
     strategy, runtime_env...)."""
+    reserved = sorted(set(extra or {}) & {"num_cpus", "max_restarts", "max_task_retries"})
+    if reserved:
+        raise ConfigError(
+            f"actor_options may not set {reserved}: num_cpus has its own argument, and Ray's "
+            "own restarts would bring an actor back without its state (aifm replaces dead "
+            "actors itself)"
+        )
+    if not num_cpus > 0:
+        raise ConfigError(f"num_cpus = {num_cpus!r} must be positive")
     opts: dict[str, Any] = {"num_cpus": num_cpus, "max_restarts": 0, "max_task_retries": 0}
     opts.update(extra or {})
     return opts
@@ -104,5 +113,6 @@ def get(ref: Any, timeout: float | None = None) -> Any:
 
 
 def is_actor_death(e: BaseException) -> bool:
-    """Whether ``e`` means the actor is gone (its process died or was killed)."""
-    return isinstance(e, RayActorError)
+    """Whether ``e`` means the actor is gone: its process died or was killed, or its result
+    was lost with its node (``ObjectLostError``, incl. ``OwnerDiedError``)."""
+    return isinstance(e, (RayActorError, ObjectLostError))

@@ -64,12 +64,15 @@ class ControllerRecipe:
 
         if self.kind == "pid":
             return BaselineController(self.env_id, self.env_kwargs)
-        folder = Path(tempfile.mkdtemp(prefix="aifm-run-"))
-        for name, data in self.files.items():
-            (folder / name).parent.mkdir(parents=True, exist_ok=True)
-            (folder / name).write_bytes(data)
-        ctl, *_ = make_controller(folder, self.env_id, None, model=self.model or "best")
-        return ctl
+        with tempfile.TemporaryDirectory(prefix="aifm-run-") as tmp:
+            folder = Path(tmp)
+            for name, data in self.files.items():
+                (folder / name).parent.mkdir(parents=True, exist_ok=True)
+                (folder / name).write_bytes(data)
+            # an absolute model path: a bare name would be looked up in the worker's cwd first
+            model = str(folder / self.model) if self.model else "best"
+            ctl, *_ = make_controller(folder, self.env_id, None, model=model)
+        return ctl  # everything is loaded: the files may go
 
 
 def pack_controller(
@@ -125,6 +128,10 @@ class DistributedEvaluator:
             :class:`ActorLost` is raised.
         address: Ray address if not connected (None: ``RAY_ADDRESS`` or a local instance).
         start_timeout: longest wait for the actors to be placed and started [s].
+        torch_threads: threads of the policies' forward passes in the actors.
+        chunk_multiple: default chunks are a multiple of this (``aifm evaluate`` passes
+            :data:`aifm.evaluate.POLICY_BLOCK`, so a seed sits at the same row of its policy
+            block as in a local evaluation with a batch that is a multiple of it).
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -138,6 +145,8 @@ class DistributedEvaluator:
         max_replacements: int = 8,
         address: str | None = None,
         start_timeout: float = 120.0,
+        torch_threads: int = 1,
+        chunk_multiple: int = 1,
     ) -> None:
         if num_actors is not None and (not isinstance(num_actors, int) or num_actors < 1):
             raise ConfigError(f"num_actors = {num_actors!r} must be a positive integer")
@@ -146,16 +155,22 @@ class DistributedEvaluator:
         init(address)
         self._remote = ray.remote(EvalWorker).options(**_actor_options(num_cpus, actor_options))
         self._threads = num_threads
+        self._torch_threads = int(torch_threads)
+        self.chunk_multiple = max(1, int(chunk_multiple))
+        self.start_timeout = float(start_timeout)
         self.max_replacements = int(max_replacements)
         self.replaced = 0
         n = num_actors or default_num_actors(num_cpus)
         check_fits(n, num_cpus)
-        self.actors = [self._remote.remote(num_threads) for _ in range(n)]
+        self.actors = [self._spawn() for _ in range(n)]
         try:
             wait_started([a.info.remote() for a in self.actors], start_timeout)
         except BaseException:
             self.close()
             raise
+
+    def _spawn(self) -> Any:
+        return self._remote.remote(self._threads, self._torch_threads)
 
     @property
     def num_actors(self) -> int:
@@ -173,8 +188,9 @@ class DistributedEvaluator:
             ) from error
         with contextlib.suppress(Exception):  # already dead
             ray.kill(self.actors[k], no_restart=True)
-        self.actors[k] = self._remote.remote(self._threads)
+        self.actors[k] = self._spawn()
         self.replaced += 1
+        wait_started([self.actors[k].info.remote()], self.start_timeout)
 
     def run(
         self,
@@ -190,14 +206,17 @@ class DistributedEvaluator:
         """One episode per seed (in seed order), as :func:`aifm.evaluate.run_episodes`.
 
         ``chunk`` seeds go to an actor at a time (default: about two chunks per actor, at
-        most 100); ``progress`` shows a bar (True) or is called with (episodes done, total)."""
+        most 128, rounded up to ``chunk_multiple``); ``progress`` shows a bar (True) or is
+        called with (episodes done, total)."""
         seeds = [int(s) for s in seeds]
         if not seeds:
             raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
         if any(s < 0 for s in seeds):
             raise ConfigError("evaluation seeds must be non-negative")
         if chunk is None:
-            chunk = max(1, min(100, math.ceil(len(seeds) / (2 * self.num_actors))))
+            m = self.chunk_multiple
+            chunk = max(1, min(128, math.ceil(len(seeds) / (2 * self.num_actors))))
+            chunk = m * math.ceil(chunk / m)
         if not isinstance(chunk, int) or chunk < 1:
             raise ConfigError(f"chunk = {chunk!r} must be a positive integer")
         recipe = pack_controller(controller, env_id, env_kwargs, model)

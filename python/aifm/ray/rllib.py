@@ -17,7 +17,8 @@ sections or keywords are errors naming them.
 row per iteration), ``checkpoint/`` (``Algorithm.save_to_path``) and the evaluation of the
 final policy against the PID baseline on the held-out seeds (``evaluation.json``/``.md``, as
 ``aifm evaluate``), with :class:`RLModuleController` acting deterministically (the mean of
-the Gaussian, clipped to the action bounds as RLlib's env runner does).
+the Gaussian, clipped to [-1, 1]: RLlib's env runner maps actions to the bounds the same way
+for these [-1, 1] bounds, up to rounding).
 """
 
 from __future__ import annotations
@@ -197,7 +198,8 @@ class RLModuleController:
     """An RLlib ``RLModule`` as an evaluation controller (see :mod:`aifm.evaluate`):
     observations normalised like RLlib's ``MeanStdFilter`` with frozen ``obs_stats``
     ``(mean, std, clip)`` if given, deterministic actions (the action distribution's
-    deterministic sample, clipped to [-1, 1] as RLlib's env runner does), in fixed blocks of
+    deterministic sample, clipped to [-1, 1]; RLlib's env runner unsquashes to the bounds,
+    the same map for these bounds up to rounding), in fixed blocks of
     rows on the calling thread like :class:`aifm.evaluate.PolicyController`, so episodes do
     not depend on batching."""
 
@@ -313,7 +315,6 @@ def train(
     ``summary.json`` of the run folder)."""
     import yaml
 
-    from ..evaluate import TEST_SEED, BaselineController, markdown_table, run_episodes, summarize
     from ._cluster import init
 
     entry = read_entry(env_id, config_file)
@@ -340,6 +341,37 @@ def train(
     (outp / "config.yml").write_text(yaml.safe_dump({"framework": "rllib", **resolved}))
     init(address)
     algo = cfg.build_algo()
+    try:
+        summary = _train_and_evaluate(algo, env_id, entry, env_config, stop, outp, eval_episodes,
+                                      progress)  # fmt: skip
+    finally:
+        algo.stop()  # also on errors and Ctrl-C: the env runners release their CPUs
+    if not math.isfinite(summary["env_steps_per_s"]):
+        summary["env_steps_per_s"] = None
+    with open(outp / "summary.json", "w") as f:
+        json.dump(summary, f, indent=1, allow_nan=False)
+    return summary
+
+
+def _train_and_evaluate(
+    algo: Any,
+    env_id: str,
+    entry: dict[str, Any],
+    env_config: dict[str, Any] | None,
+    stop: dict[str, Any],
+    outp: Path,
+    eval_episodes: int,
+    progress: bool,
+) -> dict[str, Any]:
+    from ..evaluate import (
+        TEST_SEED,
+        BaselineController,
+        _torch_threads,
+        markdown_table,
+        run_episodes,
+        summarize,
+    )
+
     bar = None
     if progress:
         try:
@@ -394,18 +426,14 @@ def train(
         seeds = list(range(TEST_SEED, TEST_SEED + eval_episodes))
         kw = dict(entry.get("env_config", {}), **(env_config or {}))
         ctls = (RLModuleController(module, stats), BaselineController(env_id, kw))
-        sums = {c.name: summarize(run_episodes(c, env_id, seeds, kw)) for c in ctls}
+        with _torch_threads(1):  # as aifm evaluate: the same numbers
+            sums = {c.name: summarize(run_episodes(c, env_id, seeds, kw)) for c in ctls}
         summary["evaluation"] = sums
         md = markdown_table(sums, f"{env_id}: {eval_episodes} episodes, seeds {seeds[0]}..")
         (outp / "evaluation.md").write_text(md)
         with open(outp / "evaluation.json", "w") as f:
             json.dump({"env_id": env_id, "seeds": [seeds[0], seeds[-1]], "summary": sums}, f,
                       indent=1, allow_nan=False)  # fmt: skip
-    algo.stop()
-    if not math.isfinite(summary["env_steps_per_s"]):
-        summary["env_steps_per_s"] = None
-    with open(outp / "summary.json", "w") as f:
-        json.dump(summary, f, indent=1, allow_nan=False)
     return summary
 
 

@@ -59,38 +59,60 @@ def plan(num_envs: int, num_actors: int) -> list[int]:
 
 
 class _Shard:
-    """Driver-side record of one actor: its handle, size, offset and replay history."""
+    """Driver-side record of one actor: its handle, size, offset and replay history.
+
+    The history is the log since the last full reset with explicit seeds: resets as entries,
+    actions in one growing float32 array (8 bytes per env step)."""
 
     def __init__(self, actor: Any, n: int, offset: int) -> None:
         self.actor = actor
         self.n = n
         self.offset = offset
         self.log: list[tuple[Any, ...]] = []
-        self.steps: list[np.ndarray] = []  # actions since the last log entry
-        self.logged = 0  # env steps in log + steps
+        self.buf = np.empty((16, n, 2), dtype=np.float32)  # actions since the last entry
+        self.t = 0
+        self.logged = 0  # env steps in the history
         self.overflow = False  # history dropped: this shard cannot be replaced
 
+    def _flush(self) -> None:
+        if self.t:
+            self.log.append(("steps", self.buf[: self.t].copy()))
+            self.t = 0
+
     def history(self) -> list[tuple[Any, ...]]:
-        if self.steps:
-            return [*self.log, ("steps", np.stack(self.steps))]
+        self._flush()
         return list(self.log)
 
     def record_reset(self, seeds: list[int | None], mask: np.ndarray | None) -> None:
         full = mask is None or bool(np.all(mask))
         if full and all(s is not None for s in seeds):
-            self.log, self.steps, self.logged, self.overflow = [], [], 0, False
-        elif self.steps:
-            self.log.append(("steps", np.stack(self.steps)))
-            self.steps = []
+            # the past no longer matters; stored unmasked (a batch's first reset must be)
+            self.log, self.t, self.logged, self.overflow = [], 0, 0, False
+            self.log.append(("reset", list(seeds), None))
+            return
+        self._flush()
         self.log.append(("reset", list(seeds), None if mask is None else mask.copy()))
 
     def record_step(self, actions: np.ndarray, limit: int) -> None:
         if self.overflow:
             return
-        self.steps.append(actions.copy())
+        if self.t == len(self.buf):
+            grown = np.empty((2 * len(self.buf), self.n, 2), dtype=np.float32)
+            grown[: self.t] = self.buf
+            self.buf = grown
+        self.buf[self.t] = actions
+        self.t += 1
         self.logged += self.n
         if self.logged > limit:
-            self.log, self.steps, self.overflow = [], [], True
+            self.log, self.t, self.overflow = [], 0, True
+            self.buf = np.empty((16, self.n, 2), dtype=np.float32)
+            warnings.warn(
+                f"aifm.ray: the history of envs {self.offset}..{self.offset + self.n - 1} "
+                f"passed replay_limit = {limit} env steps and was dropped: until the next "
+                "reset with explicit seeds, a death of their actor raises ActorLost",
+                RuntimeWarning,
+                stacklevel=5,
+            )
 
 
 class _RayBatch:
@@ -122,6 +144,9 @@ class _RayBatch:
         self._remote = ray.remote(BatchWorker).options(**actor_options(num_cpus, options))
         self.replay_limit = int(replay_limit)
         self.max_replacements = int(max_replacements)
+        self.start_timeout = float(start_timeout)
+        self.disabled = mode == "disabled"
+        self.needs_reset = np.ones(num_envs, dtype=bool)  # driver-side view (DISABLED mode)
         self.replaced = 0
         self.shards: list[_Shard] = []
         offset = 0
@@ -157,6 +182,14 @@ class _RayBatch:
             ray.kill(sh.actor, no_restart=True)
         sh.actor = self._spawn(sh.offset, sh.n, sh.history())
         self.replaced += 1
+        try:  # placed, and the replay went through
+            wait_started([sh.actor.info.remote()], self.start_timeout)
+        except Exception as e:
+            if not is_actor_death(e):
+                raise
+            raise ActorLost(
+                f"the replacement actor of shard {k} failed while replaying its history: {e}"
+            ) from e
         warnings.warn(
             f"aifm.ray: actor of shard {k} died ({type(error).__name__}); replaced by a new "
             f"actor that replayed {sh.logged} env steps",
@@ -204,20 +237,38 @@ class _RayBatch:
             m = None if mask is None else np.ascontiguousarray(mask[sh.offset : sh.offset + sh.n])
             return list(seeds[sh.offset : sh.offset + sh.n]), m
 
+        self._check_open()
         parts = [part(sh) for sh in self.shards]
         res = self._call(
             lambda k, a: a.reset.remote(*parts[k]),
             lambda k: self.shards[k].record_reset(*parts[k]),
         )
+        self.needs_reset[slice(None) if mask is None else mask] = False
         return np.concatenate(res)
 
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
+        self._check_open()
+        if self.disabled and self.needs_reset.any():
+            # checked here, before any actor moves, as the local batch checks every env first
+            from .._errors import ResetNeeded
+
+            i = int(np.flatnonzero(self.needs_reset)[0])
+            raise ResetNeeded(
+                f"env {i} needs a reset (autoreset is disabled or reset() was never called)"
+            )
         rows = [actions[sh.offset : sh.offset + sh.n] for sh in self.shards]
         res = self._call(
             lambda k, a: a.step.remote(rows[k]),
             lambda k: self.shards[k].record_step(rows[k], self.replay_limit),
         )
-        return _merge(res, [sh.n for sh in self.shards], self.obs_dim)
+        out = _merge(res, [sh.n for sh in self.shards], self.obs_dim)
+        if self.disabled:
+            self.needs_reset |= out["done"]
+        return out
+
+    def _check_open(self) -> None:
+        if not self.shards:
+            raise ConfigError("this Ray vector env is closed (its actors are gone)")
 
     def state(self, i: int) -> dict[str, Any]:
         if not 0 <= int(i) < self.num_envs:
@@ -290,6 +341,8 @@ def _open(
         if len(configs) != num_envs:
             raise ConfigError(f"configs has {len(configs)} entries, expected {num_envs}")
         per_env = [to_json(build_overrides(**{**kwargs, **c})) for c in configs]
+        for j in sorted(set(per_env)):
+            _core.Env(task, j)  # aifm's errors here, not an actor's death
     # the spaces and names come from a local probe (also validates the configuration here,
     # with the usual errors, before any actor starts)
     probe = _core.Env(task, over)
