@@ -63,6 +63,18 @@ def kill(pid: int) -> None:
     os.kill(pid, signal.SIGKILL)
 
 
+def test_actors_of_another_aifm_build_are_refused_or_flagged() -> None:
+    from aifm.ray._cluster import check_builds
+    from aifm.train import core_sha256
+
+    mine = {"host": "n1", "core_version": aifm._core.core_version(), "core_sha256": core_sha256()}
+    check_builds([mine, dict(mine)])  # same build: silent
+    with pytest.raises(ConfigError, match="runs aifm 0.0.0-other"):
+        check_builds([mine, dict(mine, core_version="0.0.0-other")])
+    with pytest.warns(RuntimeWarning, match="another build"):
+        check_builds([dict(mine, core_sha256="f" * 64)])
+
+
 def test_plan_splits_contiguously() -> None:
     assert plan(7, 2) == [4, 3] and plan(4, 4) == [1, 1, 1, 1] and sum(plan(257, 3)) == 257
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any
 
 import ray
@@ -13,6 +14,7 @@ from .._errors import AifmError, ConfigError
 __all__ = [
     "ActorLost",
     "actor_options",
+    "check_builds",
     "check_fits",
     "default_num_actors",
     "get",
@@ -81,6 +83,30 @@ def wait_started(refs: list[Any], timeout: float) -> list[Any]:
             f"actors did not start within {timeout:g} s: the cluster has {free:g} CPUs free "
             "(other actors hold the rest); close other envs/pools or lower num_cpus"
         ) from e
+
+
+def check_builds(infos: list[dict[str, Any]]) -> None:
+    """Refuse actors running another aifm version than the driver; warn if they loaded
+    another build of the same version (bits may then differ from this machine's)."""
+    from .. import _core
+    from ..train import core_sha256
+
+    mine, sha = _core.core_version(), core_sha256()
+    for info in infos:
+        if info.get("core_version") != mine:
+            raise ConfigError(
+                f"an actor on {info.get('host')} runs aifm {info.get('core_version')}, this "
+                f"driver {mine}: install the same version on every node"
+            )
+        if info.get("core_sha256") != sha:
+            warnings.warn(
+                f"aifm.ray: the actor on {info.get('host')} loaded another build of aifm {mine} "
+                f"(core sha256 {str(info.get('core_sha256'))[:12]} vs {str(sha)[:12]}): its "
+                "results may differ from this machine's in the last bits",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return
 
 
 def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, Any]:

@@ -19,7 +19,16 @@ __all__ = ["BatchWorker", "EvalWorker", "replay_log"]
 
 
 def _where() -> dict[str, Any]:
-    return {"pid": os.getpid(), "host": socket.gethostname()}
+    """Where an actor runs and which core it loaded (the driver compares the builds)."""
+    from aifm import _core
+    from aifm.train import core_sha256
+
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "core_version": _core.core_version(),
+        "core_sha256": core_sha256(),
+    }
 
 
 def replay_log(batch: Any, log: list[tuple[Any, ...]]) -> None:

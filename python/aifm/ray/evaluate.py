@@ -29,6 +29,7 @@ from .._errors import ConfigError
 from ..evaluate import _BASELINE_NAMES, Episode
 from ._cluster import (
     ActorLost,
+    check_builds,
     check_fits,
     default_num_actors,
     get,
@@ -164,7 +165,7 @@ class DistributedEvaluator:
         check_fits(n, num_cpus)
         self.actors = [self._spawn() for _ in range(n)]
         try:
-            wait_started([a.info.remote() for a in self.actors], start_timeout)
+            check_builds(wait_started([a.info.remote() for a in self.actors], start_timeout))
         except BaseException:
             self.close()
             raise

@@ -37,6 +37,7 @@ from ..vector import _MODES, AifmVectorEnv, resolve_modes
 from ._cluster import (
     ActorLost,
     actor_options,
+    check_builds,
     check_fits,
     default_num_actors,
     get,
@@ -155,6 +156,7 @@ class _RayBatch:
             offset += n
         try:
             self.infos = wait_started([sh.actor.info.remote() for sh in self.shards], start_timeout)
+            check_builds(self.infos)
         except BaseException:
             self.close()
             raise
