@@ -91,8 +91,11 @@ def test_results_do_not_depend_on_batching() -> None:
     seeds = list(range(50, 55))
     ctl = BaselineController("AIFM/Heading-v0", SHORT)
     one = summarize(run_episodes(ctl, "AIFM/Heading-v0", seeds, SHORT, batch=5))
-    two = summarize(run_episodes(ctl, "AIFM/Heading-v0", seeds, SHORT, batch=2))
-    assert one == two
+    calls: list[tuple[int, int]] = []
+    two = run_episodes(ctl, "AIFM/Heading-v0", seeds, SHORT, batch=2,
+                       progress=lambda done, total: calls.append((done, total)))  # fmt: skip
+    assert one == summarize(two)
+    assert calls[-1] == (5, 5) and [d for d, _ in calls] == sorted(d for d, _ in calls)
 
 
 @pytest.mark.parametrize("algo", ["PPO", "SAC"])

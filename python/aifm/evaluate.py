@@ -52,6 +52,7 @@ __all__ = [
     "make_controller",
     "evaluate",
     "markdown_table",
+    "progress_reporter",
 ]
 
 TEST_SEED = 1_000_000
@@ -186,6 +187,31 @@ def _finite_or_none(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+def progress_reporter(
+    progress: bool | Callable[[int, int], None], total: int, desc: str = "evaluating"
+) -> tuple[Any, Callable[[int], None]]:
+    """``(bar, report)``: ``report(done)`` updates a tqdm bar (``progress=True``; plain lines
+    without tqdm), calls ``progress(done, total)`` (a callable) or does nothing; close
+    ``bar`` (None unless a tqdm bar) when done."""
+    if callable(progress):
+        cb = progress
+        return None, lambda done: cb(done, total)
+    if progress:
+        try:
+            from tqdm import tqdm
+        except ImportError:  # the bar is a nicety: plain lines without tqdm
+            return None, lambda done: print(f"  {done}/{total} episodes", flush=True)
+        bar = tqdm(total=total, unit="episode", desc=desc, leave=False)
+        state = {"n": 0}
+
+        def report(done: int) -> None:
+            bar.update(done - state["n"])
+            state["n"] = done
+
+        return bar, report
+    return None, lambda done: None
+
+
 def run_episodes(
     controller: Controller,
     env_id: str,
@@ -194,12 +220,14 @@ def run_episodes(
     batch: int = 128,
     record: Sequence[int] = (),
     num_threads: int = 0,
+    progress: bool | Callable[[int, int], None] = False,
 ) -> list[Episode]:
     """Roll out one episode per seed with ``controller`` (batches of ``batch`` episodes).
 
     ``record`` lists indices (into ``seeds``) whose action sequences are kept in
     :attr:`Episode.actions` (for :func:`replay`). Env stepping uses ``num_threads`` threads
-    (0 = all cores); results do not depend on it."""
+    (0 = all cores); results do not depend on it. ``progress``: a bar (True) or a callable
+    ``(episodes done, total)``."""
     from gymnasium.vector import AutoresetMode
 
     from .sb3 import _task_of
@@ -216,6 +244,7 @@ def run_episodes(
     episodes: list[Episode] = []
     record_set = set(record)
     venv: AifmVectorEnv | None = None
+    bar, report = progress_reporter(progress, len(seeds))
     try:
         for start in range(0, len(seeds), batch):
             chunk = seeds[start : start + batch]
@@ -261,8 +290,12 @@ def run_episodes(
                         actions=np.array(rec[i], dtype=np.float32) if i in rec else None,
                     )
                 active &= ~done
+                if done.any():
+                    report(len(episodes) + n - int(active.sum()))
             episodes.extend(e for e in result if e is not None)
     finally:
+        if bar is not None:
+            bar.close()
         if venv is not None:
             venv.close()
     return episodes
@@ -702,7 +735,7 @@ def _episode_runner(
         def local(ctl: Controller, spec: str, eid: str, seeds: list[int], kw: dict[str, Any],
                   batch: int, record: list[int], model: str) -> list[Episode]:  # fmt: skip
             return run_episodes(ctl, eid, seeds, kw, batch=batch, record=record,
-                                num_threads=num_threads)  # fmt: skip
+                                num_threads=num_threads, progress=not quiet)  # fmt: skip
 
         yield local, {"backend": "local"}
         return

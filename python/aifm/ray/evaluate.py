@@ -26,7 +26,7 @@ from typing import Any
 import ray
 
 from .._errors import ConfigError
-from ..evaluate import _BASELINE_NAMES, Episode
+from ..evaluate import _BASELINE_NAMES, Episode, progress_reporter
 from ._cluster import (
     ActorLost,
     check_builds,
@@ -236,7 +236,7 @@ class DistributedEvaluator:
             ref = self.actors[k].run.remote(rref, env_id, part, kw, local)
             inflight[ref] = (c, k)
 
-        bar, report = _progress(progress, len(seeds))
+        bar, report = progress_reporter(progress, len(seeds), "evaluating on Ray")
         done = 0
         try:
             for k in range(min(self.num_actors, len(starts))):
@@ -277,28 +277,6 @@ class DistributedEvaluator:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _progress(
-    progress: bool | Callable[[int, int], None], total: int
-) -> tuple[Any, Callable[[int], None]]:
-    if callable(progress):
-        cb = progress
-        return None, lambda done: cb(done, total)
-    if progress:
-        try:
-            from tqdm import tqdm
-        except ImportError:  # the bar is a nicety: plain lines without tqdm
-            return None, lambda done: print(f"  {done}/{total} episodes", flush=True)
-        bar = tqdm(total=total, unit="episode", desc="evaluating on Ray", leave=False)
-        state = {"n": 0}
-
-        def report(done: int) -> None:
-            bar.update(done - state["n"])
-            state["n"] = done
-
-        return bar, report
-    return None, lambda done: None
 
 
 def run_episodes(
