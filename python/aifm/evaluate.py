@@ -645,8 +645,8 @@ def evaluate(
     ``ray_address`` runs the episodes on Ray actors (:mod:`aifm.ray`, ``pip install
     'aifm[ray]'``): ``"local"`` joins the cluster of ``RAY_ADDRESS`` or starts a local one,
     anything else is an address (``"auto"``, ``"ray://host:10001"``); ``ray_actors`` actors
-    (default one per CPU), in chunks of a multiple of :data:`POLICY_BLOCK` seeds (``batch``
-    is for local runs). The episodes are the local ones bit for bit."""
+    (default one per CPU), in chunks of about ``episodes / (2 actors)`` seeds (``batch`` is for
+    local runs). The episodes are the local ones bit for bit."""
     with _torch_threads(torch_threads):
         return _evaluate(
             run_dir, controller, env_id, episodes, seed, compare, out, model, env_kwargs,
@@ -744,9 +744,7 @@ def _episode_runner(
     except ImportError as e:
         raise ConfigError(str(e)) from e
     address = None if ray_address in ("", "local") else ray_address
-    with DistributedEvaluator(
-        ray_actors, torch_threads=torch_threads, address=address, chunk_multiple=POLICY_BLOCK
-    ) as pool:
+    with DistributedEvaluator(ray_actors, torch_threads=torch_threads, address=address) as pool:
         where: dict[str, Any] = {"backend": "ray", "actors": pool.num_actors}
 
         def remote(ctl: Controller, spec: str, eid: str, seeds: list[int], kw: dict[str, Any],

@@ -130,9 +130,6 @@ class DistributedEvaluator:
         address: Ray address if not connected (None: ``RAY_ADDRESS`` or a local instance).
         start_timeout: longest wait for the actors to be placed and started [s].
         torch_threads: threads of the policies' forward passes in the actors.
-        chunk_multiple: default chunks are a multiple of this (``aifm evaluate`` passes
-            :data:`aifm.evaluate.POLICY_BLOCK`, so a seed sits at the same row of its policy
-            block as in a local evaluation with a batch that is a multiple of it).
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -147,7 +144,6 @@ class DistributedEvaluator:
         address: str | None = None,
         start_timeout: float = 120.0,
         torch_threads: int = 1,
-        chunk_multiple: int = 1,
     ) -> None:
         if num_actors is not None and (not isinstance(num_actors, int) or num_actors < 1):
             raise ConfigError(f"num_actors = {num_actors!r} must be a positive integer")
@@ -157,7 +153,6 @@ class DistributedEvaluator:
         self._remote = ray.remote(EvalWorker).options(**_actor_options(num_cpus, actor_options))
         self._threads = num_threads
         self._torch_threads = int(torch_threads)
-        self.chunk_multiple = max(1, int(chunk_multiple))
         self.start_timeout = float(start_timeout)
         self.max_replacements = int(max_replacements)
         self.replaced = 0
@@ -207,17 +202,15 @@ class DistributedEvaluator:
         """One episode per seed (in seed order), as :func:`aifm.evaluate.run_episodes`.
 
         ``chunk`` seeds go to an actor at a time (default: about two chunks per actor, at
-        most 128, rounded up to ``chunk_multiple``); ``progress`` shows a bar (True) or is
-        called with (episodes done, total)."""
+        most 128); ``progress`` shows a bar (True) or is called with (episodes done,
+        total)."""
         seeds = [int(s) for s in seeds]
         if not seeds:
             raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
         if any(s < 0 for s in seeds):
             raise ConfigError("evaluation seeds must be non-negative")
         if chunk is None:
-            m = self.chunk_multiple
             chunk = max(1, min(128, math.ceil(len(seeds) / (2 * self.num_actors))))
-            chunk = m * math.ceil(chunk / m)
         if not isinstance(chunk, int) or chunk < 1:
             raise ConfigError(f"chunk = {chunk!r} must be a positive integer")
         recipe = pack_controller(controller, env_id, env_kwargs, model)
