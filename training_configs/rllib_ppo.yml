@@ -45,7 +45,9 @@ default: &rllib-ppo
 AIFM/Heading-v0:
   <<: *rllib-ppo
 
-# Untuned: gamma 0.995 as in the SB3 cruise entry; not yet measured.
+# Untuned: gamma 0.995 as in the SB3 cruise entry. Measured 2026-12-13 (seed 0, load 2-5):
+# 18 % success on the 100 held-out seeds (PID 94 %, no crashes; RMS altitude error 0.90 m
+# vs 0.39 m) after 1.0 M steps in 1317 s: needs tuning (SB3 PPO reached 93 %).
 AIFM/Cruise-v0:
   <<: *rllib-ppo
   training:
