@@ -408,6 +408,8 @@ def test_rllib_config_errors_name_the_key(tmp_path: Path) -> None:
     entry = read_entry("AIFM/Heading-v0")
     with pytest.raises(ConfigError, match="training"):
         build_config("AIFM/Heading-v0", dict(entry, training={"no_such_knob": 1}))
+    with pytest.raises(ConfigError, match="normalize must be true or false"):
+        build_config("AIFM/Heading-v0", dict(entry, normalize="yes"))
     with pytest.raises(ConfigError, match="unknown key 'trainig'"):
         build_config("AIFM/Heading-v0", dict(entry, trainig={}))
     with pytest.raises(ConfigError, match="gym_env_vectorize_mode"):

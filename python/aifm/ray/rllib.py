@@ -93,6 +93,8 @@ def _check_entry(entry: dict[str, Any], where: str) -> None:
             )
         if key in (*SECTIONS, "env_config", "stop") and not isinstance(val, dict):
             raise ConfigError(f"{where}: {key} must be a mapping, got {type(val).__name__}")
+    if not isinstance(entry.get("normalize", False), bool):
+        raise ConfigError(f"{where}: normalize must be true or false")
     algo = str(entry.get("algo", "PPO"))
     if algo.upper() != "PPO":
         raise ConfigError(f"{where}: algo {algo!r} is not supported (PPO)")
