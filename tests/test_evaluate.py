@@ -60,7 +60,7 @@ def test_pid_report_for_every_task(tmp_path: Path, env_id: str) -> None:
     s = rep["summary"]["pid"]
     assert s["episodes"] == 3 and 0.0 <= s["success_rate"] <= 1.0
     assert 0.0 <= s["crash_rate"] <= 1.0
-    names = aifm.AifmEnv(aifm.sb3._task_of(env_id)).metric_names
+    names = aifm.AifmEnv(aifm.env.task_of(env_id)).metric_names
     assert set(names) <= set(s["metrics"])
     assert len(rep["per_episode"]["pid"]) == 3
     for f in ("evaluation.json", "evaluation.md", "actions.png", "forces.png"):

@@ -263,24 +263,11 @@ def _activation(name: Any, where: str) -> Any:
     return table[key]
 
 
-def _env_task(env_id: str) -> str:
-    from .env import ENV_IDS, TASKS
-
-    if env_id in TASKS:
-        return env_id
-    for task, eid in ENV_IDS.items():
-        if env_id in (eid, f"aifm:{eid}"):
-            return task
-    raise ConfigError(
-        f"unknown environment {env_id!r}: expected one of {', '.join(ENV_IDS.values())}"
-    )
-
-
 def check_env_kwargs(env_id: str, env_kwargs: Any, where: str = "env_kwargs") -> dict[str, Any]:
     """Validate ``env_kwargs`` for ``env_id`` with the core (unknown keys, ranges); returns the
     fully resolved environment configuration."""
     from . import _core
-    from .env import build_overrides, to_json
+    from .env import build_overrides, task_of, to_json
 
     if env_kwargs is None:
         env_kwargs = {}
@@ -288,7 +275,7 @@ def check_env_kwargs(env_id: str, env_kwargs: Any, where: str = "env_kwargs") ->
         raise ConfigError(f"{where} must be a mapping, got {type(env_kwargs).__name__}")
     if "render_mode" in env_kwargs:
         raise ConfigError(f"{where}.render_mode is set by the trainer/evaluator, remove it")
-    task = _env_task(env_id)
+    task = task_of(env_id)
     try:
         over = build_overrides(**env_kwargs)
     except TypeError as e:
@@ -473,9 +460,11 @@ def load_hyperparams(
 ) -> Hyperparams:
     """Read the entry of ``env_id`` (or ``default``) from ``config_file`` (default
     ``training_configs/<algo>.yml``), apply ``overrides`` and lint the result."""
+    from .env import task_of
+
     algo = str(algo).lower()
     algo_class(algo)
-    _env_task(env_id)
+    task_of(env_id)
     path = Path(config_file) if config_file is not None else default_config_file(algo)
     if not path.exists():
         raise ConfigError(f"training config {path} does not exist")

@@ -20,6 +20,18 @@ __all__ = ["AifmEnv", "TASKS", "ENV_IDS"]
 TASKS = ("tethered", "cruise", "heading")
 ENV_IDS = {"tethered": "AIFM/Tethered-v0", "cruise": "AIFM/Cruise-v0", "heading": "AIFM/Heading-v0"}
 
+
+def task_of(env: str) -> str:
+    """The task of an env id (``"AIFM/Heading-v0"``, ``"aifm:AIFM/Heading-v0"``) or task name."""
+    e = env.removeprefix("aifm:")
+    if e in TASKS:
+        return e
+    for task, env_id in ENV_IDS.items():
+        if e == env_id:
+            return task
+    raise ConfigError(f"unknown environment {env!r}: expected one of {list(ENV_IDS.values())}")
+
+
 _RESET_OPTIONS = {"target_heading", "initial_heading"}
 
 

@@ -85,10 +85,10 @@ class BaselineController:
 
     def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None = None) -> None:
         from . import AifmEnv, Baseline
-        from .sb3 import _task_of
+        from .env import task_of
 
         self.name = "pid"
-        self._proto = AifmEnv(_task_of(env_id), **dict(env_kwargs or {}))
+        self._proto = AifmEnv(task_of(env_id), **dict(env_kwargs or {}))
         self._make = lambda: Baseline(self._proto)
         self._ctl: list[Any] = []
 
@@ -230,10 +230,10 @@ def run_episodes(
     ``(episodes done, total)``."""
     from gymnasium.vector import AutoresetMode
 
-    from .sb3 import _task_of
+    from .env import task_of
     from .vector import AifmVectorEnv
 
-    task = _task_of(env_id)
+    task = task_of(env_id)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
@@ -371,10 +371,10 @@ def replay(
     also every ``frame_stride``-th ``rgb_array`` frame. The replay is bit-identical to the
     evaluated episode (the batch equals single environments)."""
     from . import AifmEnv
-    from .sb3 import _task_of
+    from .env import task_of
 
     env = AifmEnv(
-        _task_of(env_id),
+        task_of(env_id),
         render_mode="rgb_array" if render else None,
         **dict(env_kwargs or {}),
     )
@@ -825,9 +825,9 @@ def _evaluate_controllers(
             traces[label] = tr
             if want_frames:
                 frames = fr
-    from .sb3 import _task_of
+    from .env import task_of
 
-    task = _task_of(eid)
+    task = task_of(eid)
     report: dict[str, Any] = {
         "env_id": eid,
         "task": task,

@@ -24,19 +24,10 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _core
 from ._errors import ConfigError
-from .env import ENV_IDS, TASKS, AifmEnv, build_overrides, to_json
+from .env import AifmEnv, build_overrides, task_of, to_json
 from .vector import check_actions
 
 __all__ = ["AifmVecEnv"]
-
-
-def _task_of(env: str) -> str:
-    if env in TASKS:
-        return env
-    for task, env_id in ENV_IDS.items():
-        if env in (env_id, f"aifm:{env_id}"):
-            return task
-    raise ConfigError(f"unknown environment {env!r}: expected one of {list(ENV_IDS.values())}")
 
 
 class AifmVecEnv(VecEnv):
@@ -60,24 +51,25 @@ class AifmVecEnv(VecEnv):
         env_kwargs: dict[str, Any] | None = None,
         render_mode: str | None = None,
     ) -> None:
-        task = _task_of(env)
+        task = task_of(env)
         kwargs = dict(env_kwargs or {})
         self._proto = AifmEnv(task, render_mode=render_mode, **kwargs)
         over = to_json(build_overrides(**kwargs))
         self._batch = _core.BatchEnv(task, n_envs, over, None, num_threads, "same_step")
+        self._adopt(task, n_envs, render_mode, seed)
+
+    def _adopt(self, task: str, n_envs: int, render_mode: str | None, seed: int | None) -> None:
+        """The attributes of the VecEnv, from the prototype env ``_proto`` (also for the
+        subclasses whose batch lives elsewhere: :mod:`aifm.shm`, :mod:`aifm.ray`)."""
         self.task = task
         self.render_mode = render_mode
         self._actions: np.ndarray | None = None
-        self._seeds: list[int | None] = (
-            [None] * n_envs if seed is None else [seed + i for i in range(n_envs)]
-        )
         self._terms = self._proto.reward_terms
         self._metrics = self._proto.metric_names
         self._renderer: Any = None
-        super().__init__(n_envs, self._proto.observation_space, self._proto.action_space)
+        VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
         self.metadata = dict(self._proto.metadata)
-        # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
-        self._seeds = [None] * n_envs if seed is None else [seed + i for i in range(n_envs)]
+        self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface
     def reset(self) -> VecEnvObs:

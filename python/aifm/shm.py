@@ -46,7 +46,7 @@ from gymnasium.vector import AutoresetMode
 
 from . import _core
 from ._errors import AifmError, ConfigError
-from .env import ENV_IDS, TASKS, build_overrides, to_json
+from .env import build_overrides, task_of, to_json
 from .vector import _MODES, AifmVectorEnv, resolve_modes
 
 __all__ = [  # noqa: F822 - ShmVecEnv is provided by __getattr__ (needs stable-baselines3)
@@ -91,16 +91,6 @@ class ShardBusy(ShmError):
 def new_run_id() -> str:
     """A fresh random run id."""
     return "r" + secrets.token_hex(6)
-
-
-def _task_of(env: str) -> str:
-    e = env.removeprefix("aifm:")
-    if e in TASKS:
-        return e
-    for task, env_id in ENV_IDS.items():
-        if e == env_id:
-            return task
-    raise ConfigError(f"unknown environment {env!r}: expected one of {list(ENV_IDS.values())}")
 
 
 def plan_shards(
@@ -408,7 +398,7 @@ def _open(
     server_spin_us: int,
 ) -> tuple[_ShmBatch, str]:
     launcher = None
-    task = _task_of(env) if env is not None else None
+    task = task_of(env) if env is not None else None
     if run_id is None:
         if num_envs is None:
             raise ConfigError("num_envs is required when the servers are started here")
@@ -574,7 +564,6 @@ class ShmVectorEnv(AifmVectorEnv):
 
 
 def _make_shm_vec_env() -> type:
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
     from .env import AifmEnv
     from .sb3 import AifmVecEnv
@@ -609,7 +598,7 @@ def _make_shm_vec_env() -> type:
             shards: list[int] | None = None,
             **shm_kwargs: Any,
         ) -> None:
-            task = _task_of(env)
+            task = task_of(env)
             kwargs = dict(env_kwargs or {})
             opts = dict(
                 wait="hybrid", spin_us=200.0, timeout=1.0, step_timeout=60.0,
@@ -627,15 +616,7 @@ def _make_shm_vec_env() -> type:
                 opts["step_timeout"], opts["connect_timeout"], opts["server_wait"],
                 opts["server_spin_us"],
             )  # fmt: skip
-            self.task = task
-            self.render_mode = render_mode
-            self._actions = None
-            self._terms = self._proto.reward_terms
-            self._metrics = self._proto.metric_names
-            self._renderer = None
-            VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
-            self.metadata = dict(self._proto.metadata)
-            self.seed(seed)
+            self._adopt(task, n_envs, render_mode, seed)
 
         def seed(self, seed: int | None = None) -> Sequence[None | int]:
             """Env ``i`` gets ``seed + i`` (``i`` its global index in the run) at the next
@@ -717,7 +698,7 @@ def serve(
     """Start the servers of a run and supervise them until SIGINT/SIGTERM (blocking).
     Prints the run id and how to attach. Returns the exit status."""
     out = out or sys.stdout
-    task = _task_of(env)
+    task = task_of(env)
     run_id = run_id or new_run_id()
     plan = plan_shards(num_envs, workers, shards_per_worker)
     launcher = Launcher(

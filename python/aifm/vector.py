@@ -27,7 +27,7 @@ from . import _core
 from ._errors import ActionError, ConfigError
 from .env import TASKS, build_overrides, to_json
 
-__all__ = ["AifmVectorEnv"]
+__all__ = ["AifmVectorEnv", "check_actions", "describe", "resolve_modes"]
 
 _MODES = {
     AutoresetMode.NEXT_STEP: "next_step",
@@ -84,6 +84,22 @@ def resolve_modes(autoreset_mode: AutoresetMode | str, render_mode: str | None) 
     return autoreset_mode
 
 
+def describe(task: str, config_json: str) -> dict[str, Any]:
+    """What a vector env needs to know of its envs, from one probe env of the configuration
+    (also validates it, with aifm's errors): task, observation fields, reward-term and metric
+    names, resolved configuration and trim (None for the tethered task)."""
+    probe = _core.Env(task, config_json)
+    trim = probe.trim_json()
+    return {
+        "task": task,
+        "obs_fields": probe.obs_fields(),
+        "term_names": probe.term_names(),
+        "metric_names": probe.metric_names(),
+        "config": json.loads(probe.config_json()),
+        "trim": json.loads(trim) if trim else None,
+    }
+
+
 class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """A batch of :class:`aifm.AifmEnv` of one task, in Rust.
 
@@ -126,28 +142,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._batch = _core.BatchEnv(
             task, num_envs, to_json(over), per_env, num_threads, _MODES[autoreset_mode]
         )
-        self._kwargs = dict(kwargs)
-        probe = _core.Env(task, to_json(over))
-        fields = probe.obs_fields()
-        self.obs_fields = fields
-        self.task = task
-        self.num_envs = num_envs
-        self.render_mode = render_mode
-        self.metadata = dict(self.metadata, autoreset_mode=autoreset_mode)
-        self.reward_terms: list[str] = probe.term_names()
-        self.metric_names: list[str] = probe.metric_names()
-        self.config: dict[str, Any] = json.loads(probe.config_json())
-        trim = probe.trim_json()
-        self.trim: dict[str, Any] | None = json.loads(trim) if trim else None
-        low = np.array([f["low"] for f in fields], dtype=np.float32)
-        high = np.array([f["high"] for f in fields], dtype=np.float32)
-        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self.action_space = batch_space(self.single_action_space, num_envs)
-        self._mode = autoreset_mode
-        self._renderer: Any = None
-        self.closed = False
+        self._adopt(describe(task, to_json(over)), num_envs, autoreset_mode, render_mode, kwargs)
 
     def _adopt(
         self,
@@ -157,9 +152,9 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         render_mode: str | None,
         kwargs: dict[str, Any],
     ) -> None:
-        """Set the attributes from a remote batch's description (``task``, ``obs_fields``,
-        ``term_names``, ``metric_names``, ``config``, ``trim``): for the envs whose batch
-        lives elsewhere (:mod:`aifm.shm`, :mod:`aifm.ray`)."""
+        """Set the attributes from a batch's description (:func:`describe`; the shm servers
+        send the same keys): ``task``, ``obs_fields``, ``term_names``, ``metric_names``,
+        ``config``, ``trim``."""
         fields = info["obs_fields"]
         self._kwargs = dict(kwargs)
         self.obs_fields = fields

@@ -118,13 +118,12 @@ def build_config(
     from ray.rllib.algorithms.ppo import PPOConfig
 
     from .. import _core
-    from ..env import build_overrides, to_json
-    from ..sb3 import _task_of
+    from ..env import build_overrides, task_of, to_json
 
     _check_entry(entry, env_id)
     env_kw = {**entry.get("env_config", {}), **(env_config or {})}
     # aifm's own errors, naming the key, here rather than in an env runner
-    _core.Env(_task_of(env_id), to_json(build_overrides(**env_kw)))
+    _core.Env(task_of(env_id), to_json(build_overrides(**env_kw)))
     cfg = PPOConfig().api_stack(
         enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True
     )

@@ -21,7 +21,6 @@ death raises :class:`ActorLost`.
 from __future__ import annotations
 
 import contextlib
-import json
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -31,9 +30,8 @@ import ray
 from gymnasium.vector import AutoresetMode
 
 from .._errors import ConfigError
-from ..env import build_overrides, to_json
-from ..sb3 import _task_of
-from ..vector import _MODES, AifmVectorEnv, resolve_modes
+from ..env import build_overrides, task_of, to_json
+from ..vector import _MODES, AifmVectorEnv, describe, resolve_modes
 from ._cluster import (
     ActorLost,
     actor_options,
@@ -330,7 +328,7 @@ def _open(
 ) -> tuple[_RayBatch, dict[str, Any]]:
     from .. import _core
 
-    task = _task_of(env)
+    task = task_of(env)
     if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
         raise ConfigError(f"num_envs = {num_envs!r} must be a positive integer")
     if not isinstance(num_threads, int) or num_threads < 1:
@@ -345,17 +343,9 @@ def _open(
         per_env = [to_json(build_overrides(**{**kwargs, **c})) for c in configs]
         for j in sorted(set(per_env)):
             _core.Env(task, j)  # aifm's errors here, not an actor's death
-    # the spaces and names come from a local probe (also validates the configuration here,
-    # with the usual errors, before any actor starts)
-    probe = _core.Env(task, over)
-    info = {
-        "task": task,
-        "obs_fields": probe.obs_fields(),
-        "term_names": probe.term_names(),
-        "metric_names": probe.metric_names(),
-        "config": json.loads(probe.config_json()),
-        "trim": json.loads(probe.trim_json()) if probe.trim_json() else None,
-    }
+    # the spaces and names come from a local probe (which also validates the configuration
+    # here, with the usual errors, before any actor starts)
+    info = describe(task, over)
     batch = _RayBatch(
         task, num_envs, num_actors, over, per_env, num_threads, mode, num_cpus, options,
         replay_limit, max_replacements, address, start_timeout,
@@ -448,7 +438,6 @@ _LAZY: dict[str, type] = {}
 def _ray_vec_env() -> type:
     if "RayVecEnv" in _LAZY:
         return _LAZY["RayVecEnv"]
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
     from ..env import AifmEnv
     from ..sb3 import AifmVecEnv
@@ -484,20 +473,12 @@ def _ray_vec_env() -> type:
             start_timeout: float = 120.0,
         ) -> None:
             kwargs = dict(env_kwargs or {})
-            self._proto = AifmEnv(_task_of(env), render_mode=render_mode, **kwargs)
+            self._proto = AifmEnv(task_of(env), render_mode=render_mode, **kwargs)
             self._batch, info = _open(
                 env, n_envs, num_actors, num_threads, "same_step", kwargs, None, num_cpus,
                 actor_options, replay_limit, max_replacements, address, start_timeout,
             )  # fmt: skip
-            self.task = info["task"]
-            self.render_mode = render_mode
-            self._actions = None
-            self._terms = self._proto.reward_terms
-            self._metrics = self._proto.metric_names
-            self._renderer = None
-            VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
-            self.metadata = dict(self._proto.metadata)
-            self.seed(seed)
+            self._adopt(info["task"], n_envs, render_mode, seed)
 
         @property
         def replaced(self) -> int:
