@@ -12,14 +12,13 @@ ratios the issues ask for and writes ``runs/bench/envs.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
-from pathlib import Path
 
 import aifm
 import gymnasium as gym
 import numpy as np
+from _report import finish
 from aifm.vector import AifmVectorEnv
 
 
@@ -122,21 +121,10 @@ def main() -> None:
         "pure Rust N=256: 2 threads / 1 thread": rust[2] / rust[1],
         "native N=256 (2 threads) / single AifmEnv": native[(256, 2)] / single,
     }
-    print("\n| ratio | value |\n|---|---|")
-    for k, v in ratios.items():
-        print(f"| {k} | {v:.2f} |")
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(
-        json.dumps(
-            {
-                "task": t,
-                "machine": platform.processor() or platform.machine(),
-                "rows": rows,
-                "ratios": ratios,
-            },
-            indent=2,
-        )
+    finish(
+        ratios,
+        a.out,
+        {"task": t, "machine": platform.processor() or platform.machine(), "rows": rows},
     )
 
 

@@ -18,16 +18,15 @@ writes ``runs/bench/ray.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
 import time
-from pathlib import Path
 
 import aifm
 import numpy as np
 import ray
+from _report import finish, table
 from aifm.evaluate import BaselineController, run_episodes
 from aifm.ray import DistributedEvaluator, RayVectorEnv
 from aifm.vector import AifmVectorEnv
@@ -132,16 +131,10 @@ def main() -> None:
         assert [e.to_json() for e in eps] == [e.to_json() for e in ref], "not bit-identical"
     ray.shutdown()
 
-    print(f"\n### Ray vs local, {t}, median of {a.repeat} round(s)\n")
-    print("| case | env-steps/s |\n|---|---|")
-    for name, r in rows.items():
-        print(f"| {name} | {r:,.0f} |")
-    print("\n| step round trip, N = 1 | µs |\n|---|---|")
-    for name, v in lat.items():
-        print(f"| {name} | {v:.0f} |")
-    print(f"\n| evaluation, {a.episodes} PID episodes | wall s |\n|---|---|")
-    for name, v in ev.items():
-        print(f"| {name} | {v:.2f} |")
+    print(f"\n### Ray vs local, {t}, median of {a.repeat} round(s)")
+    table("case", "env-steps/s", rows)
+    table("step round trip, N = 1", "µs", lat)
+    table(f"evaluation, {a.episodes} PID episodes", "wall s", ev, ".2f")
     ratios: dict[str, float] = {}
     for n in a.n:
         r = {k.split(", ", 1)[0] + ", " + k.split(", ", 2)[2]: v for k, v in rows.items()
@@ -156,27 +149,20 @@ def main() -> None:
             r["RayVectorEnv, 2 actors"] / r["RayVectorEnv, 1 actor"]
         )
     ratios["evaluation speed-up, 2 actors / local"] = ev["local, 1 thread"] / ev["Ray, 2 actor(s)"]
-    print("\n| ratio | value |\n|---|---|")
-    for k, v in ratios.items():
-        print(f"| {k} | {v:.2f} |")
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(
-        json.dumps(
-            {
-                "task": t,
-                "n": a.n,
-                "machine": platform.processor() or platform.machine(),
-                "cpus": a.cpus,
-                "load_average": os.getloadavg(),
-                "throughput": rows,
-                "samples": samples,
-                "latency_us": lat,
-                "evaluation_s": ev,
-                "ratios": ratios,
-            },
-            indent=2,
-        )
+    finish(
+        ratios,
+        a.out,
+        {
+            "task": t,
+            "n": a.n,
+            "machine": platform.processor() or platform.machine(),
+            "cpus": a.cpus,
+            "load_average": os.getloadavg(),
+            "throughput": rows,
+            "samples": samples,
+            "latency_us": lat,
+            "evaluation_s": ev,
+        },
     )
 
 

@@ -27,12 +27,12 @@ import json
 import os
 import platform
 import time
-from pathlib import Path
 from typing import Any
 
 import aifm
 import gymnasium as gym
 import numpy as np
+from _report import finish, table
 from aifm.shm import ShmVectorEnv
 from aifm.vector import AifmVectorEnv
 
@@ -240,17 +240,10 @@ def main() -> None:
             f"{f(h['transport'])} | {f(e['vector_env'])} · {f(e['raw_client'])} · "
             f"{f(e['transport'])} | {f(h['server_compute'])} |"
         )
-    print(f"\n### Throughput at N = {args.throughput_n} (env-steps/s)\n")
-    print("| path | env-steps/s |\n|---|---|")
-    for k, v in thr.items():
-        print(f"| {k} | {v:,.0f} |")
-    print("\n| ratio | value |\n|---|---|")
-    for k, v in ratios.items():
-        print(f"| {k} | {v:.2f} |")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=2))
-    print(f"\nwritten to {out}")
+    print(f"\n### Throughput at N = {args.throughput_n} (env-steps/s)")
+    table("path", "env-steps/s", thr)
+    finish(ratios, args.out, res)
+    print(f"\nwritten to {args.out}")
 
 
 if __name__ == "__main__":
