@@ -14,8 +14,11 @@ help: ## list the targets
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install -q --upgrade pip
-	$(VPY) -m pip install -q "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
+	$(VPY) -m pip install -q "uv>=0.5"
+	# uv unpacks straight into a cache that it hard-links into the venv: torch's CUDA wheels
+	# take ~6 GB on disk instead of ~10 GB (pip keeps the wheels beside the installed files).
+	UV_CACHE_DIR=$(abspath $(VENV))/.uv-cache UV_LINK_MODE=hardlink \
+	$(VENV)/bin/uv pip install -q --python $(VPY) "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
 	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
 	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50"
 	touch $@
