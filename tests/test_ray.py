@@ -197,6 +197,10 @@ def test_a_killed_actor_is_replaced_and_replays_bit_identically() -> None:
                 warnings.simplefilter("ignore", RuntimeWarning)
                 assert_same_step(local.step(actions(n, t)), remote.step(actions(n, t)), t)
         assert remote.replaced == 2
+        kill(remote.actor_pids()[1])  # a state query also replaces a dead actor
+        with pytest.warns(RuntimeWarning, match="replayed"):
+            assert remote.state(4) == local.state(4)
+        assert remote.replaced == 3
     finally:
         remote.close()
 
@@ -319,6 +323,24 @@ def test_dead_evaluation_actor_is_replaced_with_the_same_numbers(run_dir: Path) 
     assert dist[11].actions is not None and local[11].actions is not None
     assert dist[11].actions.tobytes() == local[11].actions.tobytes()
     assert len(policy_local) == 6 and [e.seed for e in policy_local] == seeds[:6]
+
+
+def test_a_hung_evaluation_chunk_is_rerun_then_reported() -> None:
+    seeds = list(range(7100, 7104))
+    with pytest.raises(ConfigError, match="chunk_timeout"):
+        DistributedEvaluator(1, chunk_timeout=0)
+    # generous limit: the timeout path is armed and changes nothing
+    with DistributedEvaluator(1, chunk_timeout=600.0) as pool:
+        armed = pool.run("pid", "AIFM/Heading-v0", seeds, EVAL, chunk=2)
+        assert pool.replaced == 0
+    local = run_episodes(BaselineController("AIFM/Heading-v0", EVAL), "AIFM/Heading-v0", seeds,
+                         EVAL)  # fmt: skip
+    assert [e.to_json() for e in armed] == [e.to_json() for e in local]
+    # a limit no chunk can meet: each overrun kills and replaces the actor, then gives up
+    with DistributedEvaluator(1, chunk_timeout=1e-3, max_replacements=1) as pool:
+        with pytest.raises(ActorLost, match="hung: chunk 0 ran past"):
+            pool.run("pid", "AIFM/Heading-v0", seeds, EVAL, chunk=2)
+        assert pool.replaced == 1
 
 
 def test_evaluate_cli_with_ray(tmp_path: Path) -> None:

@@ -18,6 +18,7 @@ import contextlib
 import hashlib
 import math
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -130,6 +131,10 @@ class DistributedEvaluator:
         address: Ray address if not connected (None: ``RAY_ADDRESS`` or a local instance).
         start_timeout: longest wait for the actors to be placed and started [s].
         torch_threads: threads of the policies' forward passes in the actors.
+        chunk_timeout: longest time an actor may take over one chunk of episodes [s]
+            (None: no limit). An actor that overruns it is taken for hung (a wedged node, a
+            deadlocked library): it is killed and replaced, and its chunk runs again, as for
+            an actor that died. Set it well above a chunk's normal time.
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -144,11 +149,17 @@ class DistributedEvaluator:
         address: str | None = None,
         start_timeout: float = 120.0,
         torch_threads: int = 1,
+        chunk_timeout: float | None = None,
     ) -> None:
         if num_actors is not None and (not isinstance(num_actors, int) or num_actors < 1):
             raise ConfigError(f"num_actors = {num_actors!r} must be a positive integer")
         if not isinstance(num_threads, int) or num_threads < 1:
             raise ConfigError(f"num_threads = {num_threads!r} must be a positive integer")
+        if chunk_timeout is not None and not (
+            isinstance(chunk_timeout, (int, float)) and chunk_timeout > 0
+        ):
+            raise ConfigError(f"chunk_timeout = {chunk_timeout!r} must be a positive number [s]")
+        self.chunk_timeout = None if chunk_timeout is None else float(chunk_timeout)
         init(address)
         self._remote = ray.remote(EvalWorker).options(**_actor_options(num_cpus, actor_options))
         self._threads = num_threads
@@ -179,7 +190,7 @@ class DistributedEvaluator:
     def _replace(self, k: int, error: BaseException) -> None:
         if self.replaced >= self.max_replacements:
             raise ActorLost(
-                f"evaluation actor {k} died after {self.replaced} replacements "
+                f"evaluation actor {k} lost after {self.replaced} replacements "
                 f"(max_replacements = {self.max_replacements}): {error}"
             ) from error
         with contextlib.suppress(Exception):  # already dead
@@ -220,14 +231,22 @@ class DistributedEvaluator:
         rec = set(record)
         results: list[list[Episode] | None] = [None] * len(starts)
         todo = list(reversed(range(len(starts))))
-        inflight: dict[Any, tuple[int, int]] = {}  # ref -> (chunk, actor)
+        inflight: dict[Any, tuple[int, int, float]] = {}  # ref -> (chunk, actor, deadline)
+        limit = self.chunk_timeout
 
         def submit(c: int, k: int) -> None:
             s0 = starts[c]
             part = seeds[s0 : s0 + chunk]
             local = [i - s0 for i in rec if s0 <= i < s0 + len(part)]
             ref = self.actors[k].run.remote(rref, env_id, part, kw, local)
-            inflight[ref] = (c, k)
+            inflight[ref] = (c, k, math.inf if limit is None else time.monotonic() + limit)
+
+        def overdue() -> tuple[Any, int, int] | None:
+            now = time.monotonic()
+            for ref, (c, k, deadline) in inflight.items():
+                if now > deadline:
+                    return ref, c, k
+            return None
 
         bar, report = progress_reporter(progress, len(seeds), "evaluating on Ray")
         done = 0
@@ -235,9 +254,20 @@ class DistributedEvaluator:
             for k in range(min(self.num_actors, len(starts))):
                 submit(todo.pop(), k)
             while inflight:
-                ready, _ = ray.wait(list(inflight), num_returns=1)
+                wait = None
+                if limit is not None:
+                    wait = max(0.0, min(d for _, _, d in inflight.values()) - time.monotonic())
+                ready, _ = ray.wait(list(inflight), num_returns=1, timeout=wait)
+                if not ready:
+                    late = overdue()
+                    if late is not None:
+                        ref, c, k = late
+                        del inflight[ref]  # the actor is killed, and the chunk run again
+                        self._replace(k, TimeoutError(f"hung: chunk {c} ran past {limit} s"))
+                        submit(c, k)
+                    continue
                 ref = ready[0]
-                c, k = inflight.pop(ref)
+                c, k, _ = inflight.pop(ref)
                 try:
                     eps = get(ref)
                 except Exception as e:
@@ -283,8 +313,10 @@ def run_episodes(
     model: str = "best",
     progress: bool | Callable[[int, int], None] = False,
     address: str | None = None,
+    chunk_timeout: float | None = None,
 ) -> list[Episode]:
     """:func:`aifm.evaluate.run_episodes` on Ray (a pool made for this call): ``controller``
-    is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes, bit for bit."""
-    with DistributedEvaluator(num_actors, address=address) as pool:
+    is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes, bit for bit;
+    ``chunk_timeout`` [s] as in :class:`DistributedEvaluator`."""
+    with DistributedEvaluator(num_actors, address=address, chunk_timeout=chunk_timeout) as pool:
         return pool.run(controller, env_id, seeds, env_kwargs, chunk, record, model, progress)

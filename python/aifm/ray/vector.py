@@ -271,12 +271,17 @@ class _RayBatch:
             raise ConfigError("this Ray vector env is closed (its actors are gone)")
 
     def state(self, i: int) -> dict[str, Any]:
+        self._check_open()
         if not 0 <= int(i) < self.num_envs:
             raise ConfigError(f"env index {i} out of range 0..{self.num_envs}")
-        for sh in self.shards:
-            if sh.offset <= i < sh.offset + sh.n:
-                return get(sh.actor.state.remote(int(i) - sh.offset))
-        raise AssertionError("unreachable")
+        k = next(k for k, sh in enumerate(self.shards) if sh.offset <= i < sh.offset + sh.n)
+        while True:  # a dead actor is replaced (its history replayed) and asked again
+            try:
+                return get(self.shards[k].actor.state.remote(int(i) - self.shards[k].offset))
+            except Exception as e:
+                if not is_actor_death(e):
+                    raise
+                self._replace(k, e)
 
     def pids(self) -> list[int]:
         return [int(x["pid"]) for x in self._call(lambda k, a: a.info.remote())]
