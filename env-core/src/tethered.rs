@@ -343,7 +343,7 @@ impl TetheredBed {
     }
 
     /// Advance by one physics step: crank, gearbox and the battery energy (the output
-    /// integrals used by [`Self::run_cycles`] advance with [`Self::step_with_means`]).
+    /// integrals used by [`Self::run_cycles`] advance with `step_with_means`).
     pub fn step(&mut self) {
         let y = [self.y[0], self.y[1], self.y[2], self.energy];
         let drive = self.drive();

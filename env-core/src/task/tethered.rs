@@ -220,7 +220,7 @@ impl TetheredTask {
         &self.cfg
     }
 
-    /// Draw the target schedule (2 + 2 draws per segment, [`SEGMENTS`] segments always drawn so
+    /// Draw the target schedule (2 + 2 draws per segment, `SEGMENTS` segments always drawn so
     /// the stream does not depend on the episode length).
     pub fn reset<R: Rng>(&mut self, rng: &mut R) {
         let c = &self.cfg;
