@@ -14,7 +14,14 @@ import aifm
 import numpy as np
 import pytest
 from aifm import ConfigError
-from aifm.evaluate import BaselineController, evaluate, run_episodes, summarize
+from aifm.evaluate import (
+    BaselineController,
+    Episode,
+    evaluate,
+    markdown_table,
+    run_episodes,
+    summarize,
+)
 from aifm.train import train
 
 SHORT = {"max_episode_steps": 60}
@@ -74,6 +81,29 @@ def test_pid_report_for_every_task(tmp_path: Path, env_id: str) -> None:
     assert data["seeds"] == [aifm.evaluate.TEST_SEED, aifm.evaluate.TEST_SEED + 2]
     md = (tmp_path / "evaluation.md").read_text()
     assert "| success rate [%] |" in md and "| pid |" in md
+
+
+def test_signed_errors_are_also_summarised_as_magnitudes() -> None:
+    eps = [
+        Episode(i, 1.0, 10, True, False, {"final_heading_error_deg": e, "rmse_altitude_m": 0.1})
+        for i, e in enumerate([127.3, 103.0, -146.5, -3.5])
+    ]
+    m = summarize(eps)["metrics"]
+    assert m["final_heading_error_deg"]["mean"] == pytest.approx(20.075)  # signed: cancels
+    assert m["abs_final_heading_error_deg"]["mean"] == pytest.approx(95.075)
+    assert m["abs_final_heading_error_deg"]["max"] == 146.5
+    assert "abs_rmse_altitude_m" not in m  # already a magnitude
+    table = markdown_table({"x": summarize(eps)})
+    assert "| \\|final_heading_error_deg\\| [°] | 95.1 ± " in table
+    assert "| final_heading_error_deg [°]" not in table  # the signed mean is in the JSON only
+
+
+def test_pid_heading_settles_after_it_rises() -> None:
+    kw = {"max_episode_steps": 300}
+    eps = run_episodes(BaselineController("AIFM/Heading-v0", kw), "AIFM/Heading-v0", range(8), kw)
+    assert sum(e.metrics["rise_time_s"] < 5.9 for e in eps) >= 4  # most reach the band
+    for e in eps:
+        assert e.metrics["settling_time_s"] >= e.metrics["rise_time_s"], e.metrics
 
 
 def test_same_seeds_same_numbers_other_seeds_other_numbers(tmp_path: Path) -> None:

@@ -315,11 +315,18 @@ def _stats(values: Sequence[float]) -> dict[str, float | int | None]:
     }
 
 
+def is_signed_error(metric: str) -> bool:
+    """A task metric that is a signed error (``final_heading_error_deg``), not a magnitude
+    (``rmse_*``, ``max_*``)."""
+    return "_error" in metric and not metric.startswith(("rmse_", "max_", "abs_"))
+
+
 def summarize(episodes: Sequence[Episode]) -> dict[str, Any]:
     """Success rate, crash rate (terminated episodes: envelope exceeded or diverged), return
     and length statistics, and mean/std/median/min/max of every task metric (non-finite
-    values left out; ``n`` counts the values used). Settling and rise times are also given
-    over the successful episodes only (``<name>_success``)."""
+    values left out; ``n`` counts the values used). Signed errors also get the statistics
+    of their magnitude (``abs_<name>``). Settling and rise times are also given over the
+    successful episodes only (``<name>_success``)."""
     n = len(episodes)
     out: dict[str, Any] = {
         "episodes": n,
@@ -332,6 +339,8 @@ def summarize(episodes: Sequence[Episode]) -> dict[str, Any]:
     names = list(episodes[0].metrics) if episodes else []
     for m in names:
         out["metrics"][m] = _stats([e.metrics[m] for e in episodes])
+        if is_signed_error(m):  # a mean of signed errors lets +127° and −146° cancel
+            out["metrics"][f"abs_{m}"] = _stats([abs(e.metrics[m]) for e in episodes])
         if m.endswith("_time_s") and m != "episode_time_s":
             out["metrics"][f"{m}_success"] = _stats([e.metrics[m] for e in episodes if e.success])
     return out
@@ -552,6 +561,8 @@ def _fmt(v: float | None, digits: int = 3) -> str:
         return "–"
     if v != 0 and (abs(v) < 1e-2 or abs(v) >= 1e4):
         return f"{v:.2e}"
+    if abs(v) >= 10**digits:  # 1000, not 1e+03
+        return f"{v:.0f}"
     return f"{v:.{digits}g}"
 
 
@@ -580,8 +591,12 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str = "") -> str
         )
     metrics = list(summaries[names[0]]["metrics"]) if names else []
     for m in metrics:
+        if f"abs_{m}" in metrics or m == "crashed":
+            continue  # the magnitude's row, the crash-rate row stand for these (in the JSON)
         u = _unit(m.removesuffix("_success"))
         label = m.replace("_success", " (successful episodes)")
+        if m.startswith("abs_"):
+            label = f"\\|{m.removeprefix('abs_')}\\|"
         cells = []
         for n in names:
             st = summaries[n]["metrics"].get(m, {})

@@ -125,9 +125,11 @@ pub struct HeadingTask {
     max_loss: f64,
     max_bank: f64,
     overshoot: f64,
+    /// First step inside the band [s] (NaN until then).
     rise_time: f64,
+    /// First step of the stretch inside the band that lasts to the episode end [s] (NaN while
+    /// outside): so settling time ≥ rise time.
     settle_time: f64,
-    last_outside: f64,
     tail: (f64, f64),
 }
 
@@ -146,8 +148,7 @@ impl HeadingTask {
             max_bank: 0.0,
             overshoot: 0.0,
             rise_time: f64::NAN,
-            settle_time: 0.0,
-            last_outside: 0.0,
+            settle_time: f64::NAN,
             tail: (0.0, 0.0),
         }
     }
@@ -206,9 +207,10 @@ impl HeadingTask {
             self.rise_time = s.time;
         }
         if e.abs() >= band {
-            self.last_outside = s.time;
+            self.settle_time = f64::NAN;
+        } else if self.settle_time.is_nan() {
+            self.settle_time = s.time;
         }
-        self.settle_time = self.last_outside;
         if s.time > self.flight.episode_s - 1.0 - 1e-9 {
             self.tail = (self.tail.0 + e.abs(), self.tail.1 + 1.0);
         }
@@ -250,7 +252,8 @@ impl HeadingTask {
         let tail = if self.tail.1 > 0.0 { self.tail.0 / self.tail.1 } else { e.abs() };
         let own = [
             e.to_degrees(),
-            self.settle_time,
+            // never settled / never inside: the episode's length
+            if self.settle_time.is_nan() { s.time } else { self.settle_time },
             if self.rise_time.is_nan() { s.time } else { self.rise_time },
             self.overshoot.to_degrees(),
             self.max_loss,
@@ -271,6 +274,11 @@ mod tests {
     /// Overshoot [deg] of an episode starting at heading 0 with the target `initial_deg` away,
     /// flying through the headings `path_deg` (unwrapped; the task sees them wrapped).
     fn overshoot_deg(initial_deg: f64, path_deg: impl IntoIterator<Item = f64>) -> f64 {
+        metrics(initial_deg, path_deg)[3]
+    }
+
+    /// The metrics of such an episode (steps of 20 ms from t = 0.02 s).
+    fn metrics(initial_deg: f64, path_deg: impl IntoIterator<Item = f64>) -> [f64; METRICS.len()] {
         let mut t = HeadingTask::new(HeadingConfig::default(), 5.0, 20.0);
         t.reset(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1), 0.0, 10.0);
         t.set_target(0.0, initial_deg.to_radians());
@@ -282,7 +290,24 @@ mod tests {
         }
         let mut m = [0.0; METRICS.len()];
         t.finish(&s, false, &mut m);
-        m[3]
+        m
+    }
+
+    #[test]
+    fn settling_time_is_the_start_of_the_last_stretch_inside_the_band() {
+        let band = HeadingConfig::default().settle_band_deg;
+        let (inside, outside) = (0.5 * band, 2.0 * band);
+        // error 90° → inside at step 3 (t = 0.06 s) → out at step 5 → back in at step 7
+        let path = [0.0, 45.0, 90.0 - inside, 90.0, 90.0 + outside, 90.0, 90.0, 90.0];
+        let m = metrics(90.0, path);
+        assert!((m[2] - 0.06).abs() < 1e-12, "rise {}", m[2]);
+        assert!((m[1] - 0.12).abs() < 1e-12, "settling {}", m[1]);
+        // never left the band after entering it: settling = rise
+        let m = metrics(90.0, [0.0, 45.0, 90.0, 90.0]);
+        assert_eq!(m[1], m[2]);
+        // outside at the end: not settled, the episode's length
+        let m = metrics(90.0, [0.0, 90.0, 90.0 + outside]);
+        assert!((m[1] - 0.06).abs() < 1e-12 && (m[2] - 0.04).abs() < 1e-12, "{m:?}");
     }
 
     /// Headings from `from` to `to` [deg] in steps of 1°, both ends included.
