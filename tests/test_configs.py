@@ -142,3 +142,27 @@ def test_default_entry_schedules_and_overrides(tmp_path: Path) -> None:
     assert kw["learning_rate"](0.5) == pytest.approx(5e-4)
     assert kw["policy_kwargs"]["activation_fn"] is nn.ReLU
     assert not set(kw) & (set(RESERVED_KEYS) - {"policy_kwargs"})
+
+
+def test_lint_configs_cli_names_the_problem(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from aifm.cli import main
+
+    text = (config_dir() / "ppo.yml").read_text()
+    for name in ("ppo_mine.yml", "sac-long.yml", "mine.yml"):
+        (tmp_path / name).write_text(text)
+    assert main(["lint-configs", str(tmp_path / "ppo_mine.yml")]) == 0
+    assert main(["lint-configs", "--algo", "ppo", str(tmp_path / "mine.yml")]) == 0
+    capsys.readouterr()
+    assert main(["lint-configs", str(tmp_path / "mine.yml")]) == 2
+    assert "cannot tell the algorithm of mine.yml" in capsys.readouterr().err
+    assert main(["lint-configs", str(tmp_path / "nofile.yml")]) == 2
+    assert "nofile.yml does not exist" in capsys.readouterr().err
+    assert main(["lint-configs", str(tmp_path / "sac-long.yml")]) == 2  # PPO keys, SAC class
+    assert "sac-long.yml" in capsys.readouterr().err
+
+
+def test_algo_without_a_shipped_config_says_so(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no shipped training config for a2c .*pass --config"):
+        load_hyperparams("a2c", "AIFM/Heading-v0")

@@ -200,6 +200,12 @@ def test_clear_errors(tmp_path: Path) -> None:
     assert r.returncode == 2 and "--env" in r.stderr
     r = _cli("evaluate")
     assert r.returncode == 2 and "run folder" in r.stderr
+    r = _cli("evaluate", "--controller", "lqr", "--env", "AIFM/Heading-v0")
+    assert r.returncode == 2 and "'lqr' is neither 'pid' nor a run folder" in r.stderr
+    r = _cli("evaluate", "--controller", "pid", "--env", "AIFM/Tethered-v0", "--episodes", "1",
+             "--no-plots", "--no-video", "--out", "/proc/aifm-cannot-write")  # fmt: skip
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "aifm: error: No such file or directory: /proc/aifm-cannot-write" in r.stderr
     with pytest.raises(ConfigError, match="episodes"):
         evaluate(controller="pid", env_id="AIFM/Heading-v0", episodes=0)
     with pytest.raises(ConfigError, match="unknown environment"):

@@ -10,7 +10,7 @@
     aifm rllib    [--env AIFM/Heading-v0] [--config training_configs/rllib_ppo.yml] ...
     aifm serve    --num-envs N [--env ID] [--workers W] [--run-id ID] ...
     aifm sim tethered [--offsets=5,0,-5] [--speed 5] [--frequency 4 | --throttle U] ...
-    aifm lint-configs [FILE ...]
+    aifm lint-configs [--algo ALGO] [FILE ...]
 
 Errors in the arguments or configuration print ``aifm: error: ...`` and exit with code 2;
 an interrupted training saves its model and exits with code 130.
@@ -278,6 +278,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     lc = sub.add_parser("lint-configs", help="check training config files")
     lc.add_argument("files", nargs="*", help="YAML files (default training_configs/*.yml)")
+    lc.add_argument(
+        "--algo",
+        choices=ALGOS,
+        help="the algorithm of the files (default: from each file's name, ppo_mine.yml: ppo)",
+    )
     return p
 
 
@@ -390,7 +395,7 @@ def _cmd_lint(a: argparse.Namespace) -> int:
         if not a.files and f.stem.startswith("rllib_") and importlib.util.find_spec("ray") is None:
             print(f"{f}: skipped (an RLlib config; needs Ray: pip install 'aifm[ray]')")
             continue
-        keys = lint_file(f)
+        keys = lint_file(f, a.algo)
         print(f"{f}: ok ({', '.join(keys)})")
     return 0
 
@@ -426,6 +431,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as e:  # an --out that cannot be written, a file that cannot be read
+        where = f": {e.filename}" if e.filename else ""
+        print(f"aifm: error: {e.strerror or e}{where}", file=sys.stderr)
+        return 2
     parser.error(f"unknown command {a.command!r}")
     return 2
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 import copy
 import inspect
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -382,10 +383,28 @@ def lint_entry(algo: str, env_id: str, entry: Any, where: str = "") -> None:
         raise ConfigError(f"{where}.env_kwargs must be a mapping")
 
 
+def algo_of_file(path: str | Path) -> str:
+    """The algorithm a config file is named for: its stem, or the part of it before the first
+    ``_`` or ``-`` (``ppo_mine.yml``: ppo)."""
+    stem = Path(path).stem.lower()
+    head = re.split(r"[_-]", stem, maxsplit=1)[0]
+    for name in (stem, head):
+        if name in ALGOS:
+            return name
+    raise ConfigError(
+        f"cannot tell the algorithm of {Path(path).name} from its name (expected "
+        f"{'|'.join(ALGOS)}[_NAME].yml): pass --algo"
+    )
+
+
 def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
-    """Lint every entry of a training-config file (``algo`` defaults to the file stem).
-    Returns the checked top-level keys; raises :class:`ConfigError` on the first problem."""
+    """Lint every entry of a training-config file. ``algo`` defaults to the algorithm the
+    file is named for (``ppo.yml``, ``ppo_mine.yml``, ``sac-long.yml``; ``rllib_*.yml``: an
+    RLlib config). Returns the checked top-level keys; raises :class:`ConfigError` on the
+    first problem."""
     p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"training config {p} does not exist")
     if algo is None and p.stem.startswith("rllib_"):
         # an RLlib config (aifm.ray.rllib): needs the ray extra
         try:
@@ -393,7 +412,9 @@ def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
         except ImportError as e:
             raise ConfigError(f"{p}: an RLlib config; {e}") from e
         return lint_rllib(p)
-    algo = (algo or p.stem).lower()
+    if algo is None:
+        algo = algo_of_file(p)
+    algo = algo.lower()
     algo_class(algo)
     data = read_yaml(p)
     from .env import ENV_IDS
@@ -467,6 +488,12 @@ def load_hyperparams(
     task_of(env_id)
     path = Path(config_file) if config_file is not None else default_config_file(algo)
     if not path.exists():
+        if config_file is None:
+            shipped = sorted(a for a in ALGOS if default_config_file(a).exists())
+            raise ConfigError(
+                f"no shipped training config for {algo} ({path} does not exist; shipped: "
+                f"{', '.join(shipped)}): pass --config FILE"
+            )
         raise ConfigError(f"training config {path} does not exist")
     data = read_yaml(path)
     if env_id in data:

@@ -505,6 +505,10 @@ def make_controller(
             raise ConfigError("--controller pid needs --env (e.g. --env AIFM/Heading-v0)")
         ctl = BaselineController(env_id, env_kwargs)
         return ctl, env_id, dict(env_kwargs or {}), {"controller": "pid"}
+    if not Path(s).is_dir():
+        raise ConfigError(
+            f"controller {s!r} is neither 'pid' nor a run folder ({s} does not exist)"
+        )
     if is_rllib_run(s):
         try:
             from .ray.rllib import load_controller
