@@ -206,6 +206,10 @@ def test_clear_errors(tmp_path: Path) -> None:
              "--no-plots", "--no-video", "--out", "/proc/aifm-cannot-write")  # fmt: skip
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "aifm: error: No such file or directory: /proc/aifm-cannot-write" in r.stderr
+    r = _cli("sim", "tethered", "--offsets=50", "--out", str(tmp_path / "sim"))
+    assert (
+        r.returncode == 2 and "offset 50 mm is out of range: the gearbox travels ±5 mm" in r.stderr
+    )
     with pytest.raises(ConfigError, match="episodes"):
         evaluate(controller="pid", env_id="AIFM/Heading-v0", episodes=0)
     with pytest.raises(ConfigError, match="unknown environment"):

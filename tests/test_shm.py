@@ -28,7 +28,7 @@ from typing import Any
 import aifm
 import numpy as np
 import pytest
-from aifm import _core, shm
+from aifm import ConfigError, _core, shm
 from aifm.shm import (
     Launcher,
     ProtocolMismatch,
@@ -631,6 +631,23 @@ def test_serve_cli_hosts_a_run_that_clients_attach_to(command: list[str], procs)
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+def test_serve_config_is_inline_json_or_a_json_file(tmp_path: Path) -> None:
+    from aifm.shm import read_config_arg
+
+    assert read_config_arg('{"max_episode_steps": 7}') == {"max_episode_steps": 7}
+    f = tmp_path / "cfg.json"
+    f.write_text('{"max_episode_steps": 9}')
+    assert read_config_arg(str(f)) == {"max_episode_steps": 9}
+    with pytest.raises(ConfigError, match="neither inline JSON .* nor a file"):
+        read_config_arg(str(tmp_path / "missing.json"))
+    f.write_text("[1]")
+    with pytest.raises(ConfigError, match="must be a JSON object"):
+        read_config_arg(str(f))
+    f.write_text("{oops")
+    with pytest.raises(ConfigError, match=r"cfg.json is not valid JSON"):
+        read_config_arg(str(f))
 
 
 def test_python_worker_fallback_serves_without_the_binary(monkeypatch, closing) -> None:

@@ -261,9 +261,10 @@ class Launcher:
             sel.close()
         if not buf.startswith(b"READY"):
             p.wait(timeout=5)
+            detail = (self.log_tail(k) or buf.decode(errors="replace")).strip()
             raise ShmError(
                 f"server worker {k} of run {self.run_id} failed to start "
-                f"(exit code {p.returncode}): {self.log_tail(k) or buf.decode(errors='replace')}"
+                f"(exit code {p.returncode})" + (f": {detail}" if detail else "")
             )
         p.stdout.close()
 
@@ -667,7 +668,11 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards-per-worker", type=int, default=1)
     parser.add_argument("--threads", type=int, default=1, help="threads per shard")
     parser.add_argument("--run-id", default=None, help="run id (default: a fresh one)")
-    parser.add_argument("--config", default="{}", help="JSON overrides of the env config")
+    parser.add_argument(
+        "--config",
+        default="{}",
+        help="env config overrides: inline JSON ('{\"wind\": {...}}') or a JSON file",
+    )
     parser.add_argument(
         "--autoreset",
         default="next_step",
@@ -743,16 +748,29 @@ def serve(
 
 def serve_from_args(args: argparse.Namespace) -> int:
     """Run ``serve`` with the options of :func:`add_serve_arguments`."""
-    try:
-        config = json.loads(args.config)
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"--config is not valid JSON: {e}") from e
     return serve(
         env=args.env, num_envs=args.num_envs, workers=args.workers,
         shards_per_worker=args.shards_per_worker, threads=args.threads, run_id=args.run_id,
-        config=config, autoreset=args.autoreset, wait=args.wait, spin_us=args.spin_us,
-        restart=args.restart,
+        config=read_config_arg(args.config), autoreset=args.autoreset, wait=args.wait,
+        spin_us=args.spin_us, restart=args.restart,
     )  # fmt: skip
+
+
+def read_config_arg(text: str) -> dict[str, Any]:
+    """The env config overrides of ``--config``: inline JSON or the path of a JSON file."""
+    where = "--config"
+    if not text.lstrip().startswith("{"):
+        path = Path(text)
+        if not path.is_file():
+            raise ConfigError(f"--config {text!r} is neither inline JSON ({{...}}) nor a file")
+        text, where = path.read_text(), f"--config {path}"
+    try:
+        config = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{where} is not valid JSON: {e}") from e
+    if not isinstance(config, dict):
+        raise ConfigError(f"{where} must be a JSON object of env config overrides")
+    return config
 
 
 def main(argv: list[str] | None = None) -> int:

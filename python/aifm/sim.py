@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,16 @@ def tethered(
         raise ConfigError("give at least one offset (e.g. --offsets=5,0,-5)")
     if frequency is None and throttle is None:
         frequency = 4.0
+    pj = _params_json(params_file)
+    travel = json.loads(_core.params_json("paper"))["actuator"]["travel_mm"]  # study's preset
+    if pj is not None:  # overridden by the file's keys
+        travel = json.loads(pj).get("actuator", {}).get("travel_mm", travel)
+    for c in offs:  # checked here to speak the user's unit (the core's message is in m)
+        if not (math.isfinite(c) and abs(c) <= travel):
+            raise ConfigError(
+                f"offset {c:g} mm is out of range: the gearbox travels ±{travel:g} mm "
+                "(actuator.travel_mm)"
+            )
     raw = _core.tethered_study(
         offs,
         speed,
@@ -66,7 +77,7 @@ def tethered(
         throttle,
         int(cycles),
         float(settle),
-        _params_json(params_file),
+        pj,
     )
     out = []
     for c, (means_json, samples) in zip(offs, raw, strict=True):
