@@ -408,8 +408,12 @@ def test_aifm_rllib_run_folder_is_evaluated_locally_and_on_ray_alike(tmp_path: P
     cfg = tmp_path / "rllib_tiny.yml"
     cfg.write_text(yaml.safe_dump({"AIFM/Heading-v0": entry}))
     run = tmp_path / "run"
+    ray_results = Path.home() / "ray_results"
+    before = set(ray_results.iterdir()) if ray_results.is_dir() else set()
     res = rllib_train("AIFM/Heading-v0", cfg, run, iterations=1, eval_episodes=2, progress=False)
     assert res["iterations"] == 1 and res["timesteps"] >= 128
+    after = set(ray_results.iterdir()) if ray_results.is_dir() else set()
+    assert after <= before  # nothing left outside the run folder
     for f in ("config.yml", "progress.csv", "obs_stats.npz", "evaluation.json", "summary.json"):
         assert (run / f).is_file(), f
     assert set(res["evaluation"]) == {"rllib_ppo", "pid"}

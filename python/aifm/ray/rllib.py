@@ -16,16 +16,19 @@ sections or keywords are errors naming them.
 :func:`train` writes a run folder: ``config.yml`` (the resolved entry), ``progress.csv`` (one
 row per iteration), ``checkpoint/`` (``Algorithm.save_to_path``) and the evaluation of the
 final policy against the PID baseline on the held-out seeds (``evaluation.json``/``.md``, as
-``aifm evaluate``), with :class:`RLModuleController` acting deterministically (the mean of
+``aifm evaluate``) and ``summary.json`` (steps, wall time, throughput, success rates), with
+:class:`RLModuleController` acting deterministically (the mean of
 the Gaussian, clipped to [-1, 1]: RLlib's env runner maps actions to the bounds the same way
 for these [-1, 1] bounds, up to rounding).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import os
 import shutil
 import time
 from pathlib import Path
@@ -347,6 +350,8 @@ def train(
                                       progress)  # fmt: skip
     finally:
         algo.stop()  # also on errors and Ctrl-C: the env runners release their CPUs
+        with contextlib.suppress(OSError):  # RLlib's own log folder in ~/ray_results: unused
+            os.rmdir(algo.logdir)  # (removed only when empty)
     if not math.isfinite(summary["env_steps_per_s"]):
         summary["env_steps_per_s"] = None
     with open(outp / "summary.json", "w") as f:
