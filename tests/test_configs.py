@@ -166,3 +166,16 @@ def test_lint_configs_cli_names_the_problem(
 def test_algo_without_a_shipped_config_says_so(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no shipped training config for a2c .*pass --config"):
         load_hyperparams("a2c", "AIFM/Heading-v0")
+
+
+def test_numbers_are_checked_and_yaml_number_strings_accepted() -> None:
+    with pytest.raises(ConfigError, match=r"n_steps = 'abc' must be a number \(PPO's default"):
+        load_hyperparams("ppo", "AIFM/Heading-v0", overrides={"n_steps": "abc"})
+    with pytest.raises(ConfigError, match="gamma = True must be a number"):
+        load_hyperparams("ppo", "AIFM/Heading-v0", overrides={"gamma": True})
+    # PyYAML reads 1e-3 (no dot) as a string: taken as the number, typed as SB3's default
+    strings = {"ent_coef": "1e-3", "n_steps": "64", "learning_rate": "3e-4"}
+    hp = load_hyperparams("ppo", "AIFM/Heading-v0", overrides=strings)
+    kw = build_model_kwargs(hp)
+    assert kw["ent_coef"] == 1e-3 and kw["n_steps"] == 64 and isinstance(kw["n_steps"], int)
+    assert kw["learning_rate"] == 3e-4

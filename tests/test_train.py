@@ -179,6 +179,23 @@ def test_bad_config_and_occupied_out_are_clear_errors(tmp_path: Path) -> None:
     assert (occupied / "notes.txt").exists()
 
 
+def test_failed_set_up_leaves_no_run_folder_and_eval_freq_0_evaluates_nothing(
+    tmp_path: Path,
+) -> None:
+    out, empty = tmp_path / "x1", tmp_path / "empty"
+    empty.mkdir()
+    for where in (out, empty):
+        with pytest.raises(ConfigError, match="n_steps"):
+            train("ppo", "AIFM/Heading-v0", timesteps=64, out=where, progress_bar=False,
+                  verbose=0, hyperparams={"n_steps": "abc"})  # fmt: skip
+    assert not out.exists()  # made by the failed call: removed
+    assert empty.is_dir() and not any(empty.iterdir())  # the user's folder: emptied, kept
+    run = tiny_run(out, "inproc")  # the retry needs no --force
+    names = {p.name for p in run.iterdir()}
+    assert {"model.zip", "result.yml"} <= names
+    assert not names & {"best_model.zip", "evaluations.csv", "baseline_eval.json"}, names
+
+
 def test_ctrl_c_saves_what_was_learnt(tmp_path: Path) -> None:
     out = tmp_path / "int"
     env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -187,18 +187,24 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def _constructor_keys(cls: type[Any]) -> set[str]:
-    keys: set[str] = set()
+def _constructor_defaults(cls: type[Any]) -> dict[str, Any]:
+    """Keyword → default (``inspect.Parameter.empty`` if none) of ``cls`` and of the bases
+    its ``**kwargs`` reach."""
+    out: dict[str, Any] = {}
     for klass in cls.__mro__:
         if "__init__" in klass.__dict__:
             params = inspect.signature(klass.__init__).parameters
-            keys |= {
-                n for n, p in params.items() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-            }
+            for n, p in params.items():
+                if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                    out.setdefault(n, p.default)
             if not any(p.kind == p.VAR_KEYWORD for p in params.values()):
                 break
-    keys.discard("self")
-    return keys
+    out.pop("self", None)
+    return out
+
+
+def _constructor_keys(cls: type[Any]) -> set[str]:
+    return set(_constructor_defaults(cls))
 
 
 def _policy_class(cls: type[Any], policy: str) -> type[Any]:
@@ -228,8 +234,28 @@ def _as_number(value: Any, where: str, kind: type = float) -> float | int:
     return float(value)
 
 
+def _is_number(value: Any) -> bool:
+    """A number, or a string of one (YAML 1.1 reads ``1e-3`` as a string); None passes (an
+    unset optional)."""
+    if value is None:
+        return True
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, float)):
+        return True
+    if isinstance(value, str):
+        try:
+            float(value)
+        except ValueError:
+            return False
+        return True
+    return False
+
+
 def parse_schedule(value: Any, where: str) -> Any:
     """``lin_<v>`` → ``LinearSchedule(v, 0, 1)`` (value × progress remaining); numbers pass."""
+    if isinstance(value, str) and not value.startswith("lin_") and _is_number(value):
+        return _as_number(value, where)  # YAML reads 1e-3 (no dot) as a string
     if isinstance(value, str):
         if not value.startswith("lin_"):
             raise ConfigError(
@@ -359,10 +385,17 @@ def lint_entry(algo: str, env_id: str, entry: Any, where: str = "") -> None:
     for k in SCHEDULE_KEYS:
         if k in entry:
             parse_schedule(entry[k], f"{where}.{k}")
+    defaults = _constructor_defaults(cls)
     for k, v in entry.items():
         if isinstance(v, str) and v.startswith("lin_") and k not in SCHEDULE_KEYS:
             raise ConfigError(
                 f"{where}.{k} = {v!r}: schedules are supported for {', '.join(SCHEDULE_KEYS)}"
+            )
+        d = defaults.get(k)
+        numeric = isinstance(d, (int, float)) and not isinstance(d, bool)
+        if numeric and k not in SCHEDULE_KEYS and not _is_number(v):
+            raise ConfigError(
+                f"{where}.{k} = {v!r} must be a number ({cls.__name__}'s default is {d!r})"
             )
     if "noise_type" in entry or "noise_std" in entry:
         if algo.lower() not in _OFF_POLICY:
@@ -514,6 +547,12 @@ def build_model_kwargs(hp: Hyperparams, n_actions: int = 2) -> dict[str, Any]:
     """SB3 constructor keywords of an entry (reserved keys removed, schedules, activation and
     action noise built). The caller adds ``policy``, ``env``, ``seed`` and ``device``."""
     kw: dict[str, Any] = {k: v for k, v in hp.values.items() if k not in RESERVED_KEYS}
+    defaults = _constructor_defaults(algo_class(hp.algo))
+    for k, v in kw.items():  # numbers YAML left as strings ("1e-3"), typed as the default
+        d = defaults.get(k)
+        if isinstance(v, str) and isinstance(d, (int, float)) and not isinstance(d, bool):
+            if k not in SCHEDULE_KEYS:
+                kw[k] = _as_number(v, k, int if isinstance(d, int) else float)
     for k in SCHEDULE_KEYS:
         if k in kw:
             kw[k] = parse_schedule(kw[k], k)

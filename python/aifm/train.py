@@ -183,6 +183,18 @@ def versions(env_config: dict[str, Any] | None = None) -> dict[str, Any]:
     return out
 
 
+def _discard(rd: Path, keep_folder: bool) -> None:
+    """Remove what a failed set-up wrote into ``rd`` (and ``rd`` itself unless it existed)."""
+    if not keep_folder:
+        shutil.rmtree(rd, ignore_errors=True)
+        return
+    for p in rd.iterdir():
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+
+
 def _prepare_dir(out: str | Path | None, algo: str, env_id: str, force: bool) -> Path:
     if out is None:
         root = Path("runs") / algo
@@ -485,7 +497,8 @@ def train(
         out: the run folder (default ``runs/<algo>/<env>_<n>``); must be empty unless
             ``force`` (which deletes an earlier run folder there).
         hyperparams: overrides of the entry (nested mapping, e.g. ``{"n_steps": 64}``).
-        eval_freq: environment steps between evaluations (0: none);
+        eval_freq: environment steps between evaluations (0: no evaluation at all, not even
+            a final one: no ``best_model.zip``);
         eval_episodes: episodes per evaluation (validation seeds ``VALIDATION_SEED + k``).
         checkpoint_freq: environment steps between checkpoints (0: none).
         num_threads: env workers — threads (inproc), server processes (shm) or actors (ray);
@@ -522,153 +535,164 @@ def train(
     if not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"--seed {seed!r} must be a non-negative integer")
     env_cfg = check_env_kwargs(env_id, hp.env_kwargs)
+    existed = out is not None and Path(out).is_dir()
     rd = _prepare_dir(out, algo, env_id, force)
-    args = {
-        "algo": algo,
-        "env_id": env_id,
-        "config_file": str(config_file) if config_file is not None else None,
-        "n_envs": n_envs,
-        "transport": transport,
-        "timesteps": timesteps,
-        "seed": seed,
-        "out": str(out) if out is not None else None,
-        "hyperparams": hyperparams or {},
-        "eval_freq": eval_freq,
-        "eval_episodes": eval_episodes,
-        "checkpoint_freq": checkpoint_freq,
-        "num_threads": num_threads,
-        "torch_threads": torch_threads,
-    }
-    _yaml_dump(args, rd / "args.yml")
-    (rd / "command.txt").write_text((command or _equivalent_command(args)) + "\n")
-    _yaml_dump(
-        {
+    learning = False
+    evaluating = eval_freq > 0 and eval_episodes > 0  # --eval-freq 0: none, not even a final one
+    try:
+        args = {
             "algo": algo,
             "env_id": env_id,
+            "config_file": str(config_file) if config_file is not None else None,
+            "n_envs": n_envs,
+            "transport": transport,
+            "timesteps": timesteps,
             "seed": seed,
-            "source": hp.source,
-            "entry": hp.key,
-            "hyperparams": hp.values,
-        },
-        rd / "config.yml",
-    )
-    (rd / "env_config.json").write_text(json.dumps(env_cfg, indent=1, sort_keys=True) + "\n")
-    _yaml_dump(versions(env_cfg), rd / "versions.yml")
-
-    def say(msg: str) -> None:
-        if verbose >= 1:
-            print(msg, flush=True)
-
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.logger import Logger, make_output_format
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    if torch_threads > 0:
-        torch.set_num_threads(int(torch_threads))
-    n = hp.n_envs
-    base = _make_vec_env(transport, env_id, n, num_threads, seed, hp.env_kwargs)
-    try:
-        metric_names = list(base._metrics)
-        inner = _Timed.make(base)
-        venv: Any = VecMonitor(
-            inner, filename=str(rd / "monitor.csv"), info_keywords=("is_success",)
+            "out": str(out) if out is not None else None,
+            "hyperparams": hyperparams or {},
+            "eval_freq": eval_freq,
+            "eval_episodes": eval_episodes,
+            "checkpoint_freq": checkpoint_freq,
+            "num_threads": num_threads,
+            "torch_threads": torch_threads,
+        }
+        _yaml_dump(args, rd / "args.yml")
+        (rd / "command.txt").write_text((command or _equivalent_command(args)) + "\n")
+        _yaml_dump(
+            {
+                "algo": algo,
+                "env_id": env_id,
+                "seed": seed,
+                "source": hp.source,
+                "entry": hp.key,
+                "hyperparams": hp.values,
+            },
+            rd / "config.yml",
         )
-        norm_kw = hp.normalize_kwargs()
-        if norm_kw is not None:
-            venv = VecNormalize(venv, **norm_kw)
-        outer = _Timed.make(venv)
-        kwargs = build_model_kwargs(hp)
-        try:
-            model = cls(hp.policy, outer, seed=seed, device="cpu", verbose=0, **kwargs)
-        except (TypeError, ValueError, AssertionError) as e:
-            raise ConfigError(
-                f"{hp.source}:{hp.key}: {cls.__name__} rejected the entry: {e}"
-            ) from e
-        formats = [make_output_format("csv", str(rd))]
-        try:
-            formats.append(make_output_format("tensorboard", str(rd / "tb")))
-        except (ImportError, AssertionError):
-            say("tensorboard is not installed: TensorBoard logs skipped (pip install tensorboard)")
-        if verbose >= 2:
-            formats.append(make_output_format("stdout", str(rd)))
-        model.set_logger(Logger(str(rd), formats))
+        (rd / "env_config.json").write_text(json.dumps(env_cfg, indent=1, sort_keys=True) + "\n")
+        _yaml_dump(versions(env_cfg), rd / "versions.yml")
 
-        seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + eval_episodes))
-        PeriodicEval, EpisodeMetrics = _callbacks()
-        baseline_rate = None
-        if eval_episodes > 0:
-            pid = BaselineController(env_id, hp.env_kwargs)
-            bs = summarize(run_episodes(pid, env_id, seeds, hp.env_kwargs))
-            (rd / "baseline_eval.json").write_text(json.dumps(bs, indent=1))
-            baseline_rate = bs["success_rate"]
-            say(
-                f"PID baseline on the {eval_episodes} validation seeds: success "
-                f"{100 * bs['success_rate']:.1f} %, return {bs['return']['mean']:.1f}"
+        def say(msg: str) -> None:
+            if verbose >= 1:
+                print(msg, flush=True)
+
+        import torch
+        from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+        from stable_baselines3.common.logger import Logger, make_output_format
+        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+        if torch_threads > 0:
+            torch.set_num_threads(int(torch_threads))
+        n = hp.n_envs
+        base = _make_vec_env(transport, env_id, n, num_threads, seed, hp.env_kwargs)
+        try:
+            metric_names = list(base._metrics)
+            inner = _Timed.make(base)
+            venv: Any = VecMonitor(
+                inner, filename=str(rd / "monitor.csv"), info_keywords=("is_success",)
             )
-        evaluator = PeriodicEval(
-            env_id, hp.env_kwargs, seeds, eval_freq if eval_episodes else 0, rd, algo, say
-        )
-        t_start = time.perf_counter()
-        cbs: list[Any] = [evaluator, EpisodeMetrics(metric_names, inner, t_start)]
-        if checkpoint_freq > 0:
-            cbs.append(
-                CheckpointCallback(
-                    save_freq=max(checkpoint_freq // n, 1),
-                    save_path=str(rd / "checkpoints"),
-                    name_prefix="model",
-                    save_vecnormalize=True,
+            norm_kw = hp.normalize_kwargs()
+            if norm_kw is not None:
+                venv = VecNormalize(venv, **norm_kw)
+            outer = _Timed.make(venv)
+            kwargs = build_model_kwargs(hp)
+            try:
+                model = cls(hp.policy, outer, seed=seed, device="cpu", verbose=0, **kwargs)
+            except (TypeError, ValueError, AssertionError) as e:
+                raise ConfigError(
+                    f"{hp.source}:{hp.key}: {cls.__name__} rejected the entry: {e}"
+                ) from e
+            formats = [make_output_format("csv", str(rd))]
+            try:
+                formats.append(make_output_format("tensorboard", str(rd / "tb")))
+            except (ImportError, AssertionError):
+                say("tensorboard is not installed: TensorBoard logs skipped")
+                say("(pip install tensorboard)")
+            if verbose >= 2:
+                formats.append(make_output_format("stdout", str(rd)))
+            model.set_logger(Logger(str(rd), formats))
+
+            seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + eval_episodes))
+            PeriodicEval, EpisodeMetrics = _callbacks()
+            baseline_rate = None
+            if evaluating:
+                pid = BaselineController(env_id, hp.env_kwargs)
+                bs = summarize(run_episodes(pid, env_id, seeds, hp.env_kwargs))
+                (rd / "baseline_eval.json").write_text(json.dumps(bs, indent=1))
+                baseline_rate = bs["success_rate"]
+                say(
+                    f"PID baseline on the {eval_episodes} validation seeds: success "
+                    f"{100 * bs['success_rate']:.1f} %, return {bs['return']['mean']:.1f}"
                 )
+            evaluator = PeriodicEval(
+                env_id, hp.env_kwargs, seeds, eval_freq if evaluating else 0, rd, algo, say
             )
-        total = hp.n_timesteps
-        say(f"training {algo.upper()} on {env_id}: {total:,d} steps, {n} envs, seed {seed} → {rd}")
-        status = "completed"
-        try:
-            with _sigterm_as_interrupt():
-                model.learn(
-                    total_timesteps=total, callback=CallbackList(cbs), progress_bar=progress_bar
+            t_start = time.perf_counter()
+            cbs: list[Any] = [evaluator, EpisodeMetrics(metric_names, inner, t_start)]
+            if checkpoint_freq > 0:
+                cbs.append(
+                    CheckpointCallback(
+                        save_freq=max(checkpoint_freq // n, 1),
+                        save_path=str(rd / "checkpoints"),
+                        name_prefix="model",
+                        save_vecnormalize=True,
+                    )
                 )
-        except KeyboardInterrupt:
-            status = "interrupted"
-            say(f"\ninterrupted at {model.num_timesteps:,d} steps: saving the model")
-        wall = time.perf_counter() - t_start  # of the learning (steps/s, env fraction)
-        with _sigterm_as_interrupt(), contextlib.suppress(KeyboardInterrupt):
-            model.save(rd / "model.zip")
-            vn = model.get_vec_normalize_env()
-            if vn is not None:
-                vn.save(str(rd / "vecnormalize.pkl"))
-        final_rate = None
-        if status == "completed" and eval_episodes > 0:
-            if not evaluator.rows or evaluator.rows[-1]["timesteps"] != model.num_timesteps:
-                evaluator.evaluate()
-                model.logger.dump(model.num_timesteps)
-            final_rate = evaluator.rows[-1]["success_rate"]
-        total_s = time.perf_counter() - t_start  # also the final evaluation
-        env_s = inner.seconds
-        result = TrainResult(
-            run_dir=str(rd),
-            status=status,
-            algo=algo,
-            env_id=env_id,
-            seed=seed,
-            n_envs=n,
-            timesteps=int(model.num_timesteps),
-            requested_timesteps=total,
-            wall_s=wall,
-            env_step_s=env_s,
-            wrapper_step_s=outer.seconds,
-            eval_s=evaluator.seconds,
-            env_fraction=env_s / wall if wall > 0 else 0.0,
-            steps_per_s=model.num_timesteps / wall if wall > 0 else 0.0,
-            best_success_rate=evaluator.best[0] if evaluator.best else None,
-            best_timesteps=evaluator.best_ts,
-            final_success_rate=final_rate,
-            baseline_success_rate=baseline_rate,
-            evaluations=evaluator.rows,
-        )
-        _yaml_dump(asdict(result), rd / "result.yml")
-    finally:
-        base.close()  # also on errors: no actors or servers left holding CPUs
+            total = hp.n_timesteps
+            say(f"training {algo.upper()} on {env_id}: {total:,d} steps, {n} envs, seed {seed}")
+            say(f"run folder {rd}")
+            status = "completed"
+            try:
+                learning = True
+                with _sigterm_as_interrupt():
+                    model.learn(
+                        total_timesteps=total, callback=CallbackList(cbs), progress_bar=progress_bar
+                    )
+            except KeyboardInterrupt:
+                status = "interrupted"
+                say(f"\ninterrupted at {model.num_timesteps:,d} steps: saving the model")
+            wall = time.perf_counter() - t_start  # of the learning (steps/s, env fraction)
+            with _sigterm_as_interrupt(), contextlib.suppress(KeyboardInterrupt):
+                model.save(rd / "model.zip")
+                vn = model.get_vec_normalize_env()
+                if vn is not None:
+                    vn.save(str(rd / "vecnormalize.pkl"))
+            final_rate = None
+            if status == "completed" and evaluating:
+                if not evaluator.rows or evaluator.rows[-1]["timesteps"] != model.num_timesteps:
+                    evaluator.evaluate()
+                    model.logger.dump(model.num_timesteps)
+                final_rate = evaluator.rows[-1]["success_rate"]
+            total_s = time.perf_counter() - t_start  # also the final evaluation
+            env_s = inner.seconds
+            result = TrainResult(
+                run_dir=str(rd),
+                status=status,
+                algo=algo,
+                env_id=env_id,
+                seed=seed,
+                n_envs=n,
+                timesteps=int(model.num_timesteps),
+                requested_timesteps=total,
+                wall_s=wall,
+                env_step_s=env_s,
+                wrapper_step_s=outer.seconds,
+                eval_s=evaluator.seconds,
+                env_fraction=env_s / wall if wall > 0 else 0.0,
+                steps_per_s=model.num_timesteps / wall if wall > 0 else 0.0,
+                best_success_rate=evaluator.best[0] if evaluator.best else None,
+                best_timesteps=evaluator.best_ts,
+                final_success_rate=final_rate,
+                baseline_success_rate=baseline_rate,
+                evaluations=evaluator.rows,
+            )
+            _yaml_dump(asdict(result), rd / "result.yml")
+        finally:
+            base.close()  # also on errors: no actors or servers left holding CPUs
+    except BaseException:
+        if not learning:  # failed in the set-up: leave no half-written run folder behind
+            _discard(rd, keep_folder=existed)
+        raise
     say(
         f"{status}: {result.timesteps:,d} steps in {wall:.1f} s ({result.steps_per_s:,.0f} "
         f"steps/s); env stepping {100 * result.env_fraction:.1f} % of the wall time, "
