@@ -32,7 +32,11 @@ class Env:
         seed: int | None = None,
         target_heading: float | None = None,
         initial_heading: float | None = None,
-    ) -> npt.NDArray[np.float32]: ...
+    ) -> npt.NDArray[np.float32]:
+        """Start an episode. ``seed``: 0..=2**64-1; ``target_heading`` [rad]: the heading
+        task's target relative to the start heading (> 0 left); ``initial_heading`` [rad]: the
+        start heading in the world frame (yaw from world +x, > 0 counter-clockwise seen from
+        above). ``state()["target_heading_rad"]`` is the absolute (world-frame) target."""
     def step(
         self, a0: float, a1: float
     ) -> tuple[
@@ -44,7 +48,9 @@ class Env:
         list[float],
         tuple[bool, list[float]] | None,
     ]: ...
-    def state(self) -> dict[str, Any]: ...
+    def state(self) -> dict[str, Any]:
+        """The true state (see :meth:`aifm.AifmEnv.state`): world frame fixed, z up, origin
+        below the start point; its x axis does not follow the random start heading."""
     def rng_state(self) -> tuple[list[int], str]: ...
     def set_rng_state(self, seed: list[int], pos: str) -> None: ...
 
@@ -80,6 +86,8 @@ class BatchEnv:
     ) -> npt.NDArray[np.float32]: ...
     def step(self, actions: npt.NDArray[np.float32]) -> dict[str, npt.NDArray[Any]]: ...
     def state(self, i: int) -> dict[str, Any]: ...
+    def targets(self) -> dict[str, npt.NDArray[np.float64]]:
+        """The ``target_*`` entries of every env's state, as float64 arrays of shape (N,)."""
 
 def default_config_json(task: str) -> str: ...
 def resolve_config_json(task: str, config_json: str | None = None) -> str: ...
@@ -102,6 +110,10 @@ def bench_batch(
     config_json: str | None = None,
 ) -> float: ...
 def core_version() -> str: ...
+def built_source_hash() -> str:
+    """SHA-256 (hex) of the Rust sources the extension was built from
+    (``bindings/python/build.rs``); ``aifm.checkout_source_hash(root)`` computes the same
+    from a checkout's files."""
 
 class ShmClient:
     """Learner side of the shared-memory transport: the shards of one run of ``aifm-server``

@@ -237,6 +237,24 @@ impl BatchEnv {
         let e = self.batch.env(i);
         crate::snapshot_dict(py, e.snapshot(), e)
     }
+
+    /// The task targets of every env now (the `target_*` keys of `state()`): a dict of
+    /// float64 arrays of shape (N,).
+    fn targets<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let n = self.batch.len();
+        let first = self.batch.env(0).targets();
+        let mut cols: Vec<Vec<f64>> = first.iter().map(|_| Vec::with_capacity(n)).collect();
+        for i in 0..n {
+            for (col, (_, v, _)) in cols.iter_mut().zip(self.batch.env(i).targets()) {
+                col.push(v);
+            }
+        }
+        let d = PyDict::new(py);
+        for ((name, _, unit), col) in first.iter().zip(cols) {
+            d.set_item(crate::target_key(name, unit), PyArray1::from_vec(py, col))?;
+        }
+        Ok(d)
+    }
 }
 
 impl BatchEnv {

@@ -111,10 +111,14 @@ pub(crate) fn snapshot_dict<'py>(
     m.set_item("frequency_hz", s.mean.frequency)?;
     d.set_item("cycle_mean", m)?;
     for (name, value, unit) in env.targets() {
-        let key = format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase());
-        d.set_item(key, value)?;
+        d.set_item(target_key(name, unit), value)?;
     }
     Ok(d)
+}
+
+/// The state key of a task target: name and unit, e.g. `target_heading_rad`.
+pub(crate) fn target_key(name: &str, unit: &str) -> String {
+    format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase())
 }
 
 #[pymethods]
@@ -319,12 +323,16 @@ impl Baseline {
     /// Action (a0, a1) for an observation (float32 array of the task's layout).
     fn act(&mut self, py: Python<'_>, obs: PyReadonlyArray1<'_, f32>) -> PyResult<(f32, f32)> {
         let o =
-            obs.as_slice().map_err(|e| error(py, "ActionError", format!("observation: {e}")))?;
+            obs.as_slice().map_err(|e| error(py, "ConfigError", format!("observation: {e}")))?;
         if o.len() != self.obs_dim {
             return Err(error(
                 py,
-                "ActionError",
-                format!("observation has {} entries, expected {}", o.len(), self.obs_dim),
+                "ConfigError",
+                format!(
+                    "observation has {} entries, expected shape ({},) for this task",
+                    o.len(),
+                    self.obs_dim
+                ),
             ));
         }
         let mut v = [0f64; MAX_OBS];
@@ -441,9 +449,17 @@ fn core_version() -> &'static str {
     env!("CARGO_PKG_VERSION")
 }
 
+/// SHA-256 (hex) of the Rust sources this extension was built from (see `build.rs`):
+/// `aifm.checkout_source_hash(root)` computes the same from a checkout's files.
+#[pyfunction]
+fn built_source_hash() -> &'static str {
+    env!("AIFM_SOURCE_HASH")
+}
+
 /// The module.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(built_source_hash, m)?)?;
     m.add_class::<Env>()?;
     m.add_class::<Baseline>()?;
     m.add_class::<batch::BatchEnv>()?;
