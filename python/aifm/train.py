@@ -173,6 +173,7 @@ def versions(env_config: dict[str, Any] | None = None) -> dict[str, Any]:
             out[mod] = None
     src = Path(__file__).resolve().parent
     out["core_sha256"] = core_sha256()
+    out["core_source_sha256"] = getattr(_core, "built_source_hash", lambda: None)()
     commit = _git(["rev-parse", "HEAD"], src)
     out["git_commit"] = commit or "unknown"
     status = _git(["status", "--porcelain", "--untracked-files=no"], src)
