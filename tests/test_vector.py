@@ -94,3 +94,39 @@ def test_bad_input_raises_and_changes_nothing() -> None:
     venv.step(np.zeros((3, 2), dtype=np.float32))
     venv.reset(seed=[None, 9, None], options={"reset_mask": np.array([False, True, False])})
     assert venv.state(1)["time_s"] == 0.0 and venv.state(0)["time_s"] > 0.0
+
+
+def _assert_same_info(native: dict, sync: dict, where: str) -> None:
+    assert set(native) == set(sync), (where, set(native) ^ set(sync))
+    for k, v in sync.items():
+        if isinstance(v, dict):
+            _assert_same_info(native[k], v, f"{where}.{k}")
+            continue
+        a, b = np.asarray(native[k]), np.asarray(v)
+        assert a.shape == b.shape and a.dtype == b.dtype, (where, k, a.dtype, b.dtype)
+        if b.dtype == object:
+            for x, y in zip(a, b, strict=True):
+                assert (x is None and y is None) or np.asarray(x).tobytes() == y.tobytes()
+        else:
+            assert a.tobytes() == b.tobytes(), (where, k, a, b)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("task", ["heading", "tethered"])
+def test_infos_match_sync_vector_env_at_reset_and_autoreset(mode: AutoresetMode, task: str) -> None:
+    n, cfg = 3, {"max_episode_steps": 5}
+    native = AifmVectorEnv(task, num_envs=n, autoreset_mode=mode, config=cfg)
+    sync = SyncVectorEnv(
+        [lambda: aifm.AifmEnv(task, config=cfg) for _ in range(n)], autoreset_mode=mode
+    )
+    _, i1 = native.reset(seed=8)
+    _, i2 = sync.reset(seed=[8 + i for i in range(n)])
+    assert any(k.startswith("target_") for k in i2)
+    _assert_same_info(i1, i2, "reset")
+    for t in range(12):
+        a = actions(n, t)
+        _assert_same_info(native.step(a)[4], sync.step(a)[4], f"step {t}")
+    mask = np.array([True, False, True])
+    _, i1 = native.reset(seed=[1, None, 2], options={"reset_mask": mask})
+    _, i2 = sync.reset(seed=[1, None, 2], options={"reset_mask": mask})
+    _assert_same_info(i1, i2, "masked reset")

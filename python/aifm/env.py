@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import numbers
 import tomllib
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -15,21 +17,74 @@ from gymnasium import spaces
 from . import _core
 from ._errors import ActionError, ConfigError
 
-__all__ = ["AifmEnv", "TASKS", "ENV_IDS"]
+__all__ = ["AifmEnv", "TASKS", "ENV_IDS", "task_of"]
 
 TASKS = ("tethered", "cruise", "heading")
 ENV_IDS = {"tethered": "AIFM/Tethered-v0", "cruise": "AIFM/Cruise-v0", "heading": "AIFM/Heading-v0"}
 
 
 def task_of(env: str) -> str:
-    """The task of an env id (``"AIFM/Heading-v0"``, ``"aifm:AIFM/Heading-v0"``) or task name."""
-    e = env.removeprefix("aifm:")
-    if e in TASKS:
-        return e
-    for task, env_id in ENV_IDS.items():
-        if e == env_id:
-            return task
-    raise ConfigError(f"unknown environment {env!r}: expected one of {list(ENV_IDS.values())}")
+    """The task of an env id (``"AIFM/Heading-v0"``, ``"aifm:AIFM/Heading-v0"``) or task name
+    (``"heading"``); raises :class:`ConfigError` for anything else."""
+    if isinstance(env, str):
+        e = env.removeprefix("aifm:")
+        if e in TASKS:
+            return e
+        for task, env_id in ENV_IDS.items():
+            if e == env_id:
+                return task
+    raise ConfigError(
+        f"unknown environment {env!r}: expected a task name ({', '.join(TASKS)}) "
+        f"or an env id ({', '.join(ENV_IDS.values())})"
+    )
+
+
+#: Seeds are unsigned 64-bit integers.
+SEED_MAX = 2**64 - 1
+
+
+def check_int(name: str, value: Any, lo: int, hi: int) -> int:
+    """``value`` as a Python int if it is an integer (Python or numpy, not bool) in
+    ``lo..=hi``; else :class:`ConfigError` naming ``name`` and the range."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(f"{name} = {value!r} must be an integer in {lo}..={hi}")
+    v = int(value)
+    if not lo <= v <= hi:
+        raise ConfigError(f"{name} = {v} must be in {lo}..={hi}")
+    return v
+
+
+def check_real(name: str, value: Any, unit: str) -> float:
+    """``value`` as a finite Python float if it is a real number (Python or numpy, not bool);
+    else :class:`ConfigError` naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} = {value!r} must be a finite number ({unit})")
+    v = float(value)
+    if not np.isfinite(v):
+        raise ConfigError(f"{name} = {v} must be a finite number ({unit})")
+    return v
+
+
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def check_action_values(a: np.ndarray, name_of: Callable[[tuple[int, ...]], str]) -> None:
+    """Raise :class:`ActionError` for the first entry of ``a`` (a real array) that is not
+    finite or does not fit in float32, showing the value as given (checked before the cast
+    to float32, so numpy prints no overflow warning). ``name_of(index)`` names an entry."""
+    if a.dtype.kind != "f":
+        return  # integers are finite and (up to 2**64) within float32 range
+    bad = ~np.isfinite(a) | (np.abs(a) > _F32_MAX)
+    if not bad.any():
+        return
+    idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    v = a[idx]
+    if np.isfinite(v):
+        raise ActionError(
+            f"{name_of(idx)} = {v} does not fit in float32 (|a| <= {_F32_MAX:.4g}; "
+            "actions are clipped to [-1, 1])"
+        )
+    raise ActionError(f"{name_of(idx)} = {v} is not finite")
 
 
 _RESET_OPTIONS = {"target_heading", "initial_heading"}
@@ -61,22 +116,28 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _check_finite(value: Any, path: str) -> None:
+def _plain(value: Any, path: str) -> Any:
+    """``value`` with numpy scalars and arrays as Python numbers and lists; raises for a
+    non-finite float, naming its key path."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, float) and not np.isfinite(value):
         raise ConfigError(f"{path} = {value} is not a finite number")
     if isinstance(value, dict):
-        for k, v in value.items():
-            _check_finite(v, f"{path}.{k}" if path else str(k))
-    elif isinstance(value, (list, tuple)):
-        for i, v in enumerate(value):
-            _check_finite(v, f"{path}[{i}]")
+        return {k: _plain(v, f"{path}.{k}" if path else str(k)) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{path}[{i}]") for i, v in enumerate(value)]
+    return value
 
 
 def to_json(overrides: dict[str, Any]) -> str:
-    """Serialise overrides for the core, naming any non-finite or non-JSON value."""
-    _check_finite(overrides, "")
+    """Serialise overrides for the core (numpy numbers are accepted), naming any non-finite or
+    non-JSON value."""
+    plain = _plain(overrides, "")
     try:
-        return json.dumps(overrides, allow_nan=False)
+        return json.dumps(plain, allow_nan=False)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"configuration is not representable as JSON: {e}") from e
 
@@ -183,6 +244,20 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     ``truncated``: the time limit (tethered 10 s, cruise and heading 20 s at 50 Hz) handled by
     the core. At the episode end ``info`` carries ``is_success`` and the task metrics.
 
+    ## Reset
+    ``reset(seed=None, options=None)``: ``seed`` (integer in 0..=2**64-1) reseeds the core's
+    random stream. ``options`` (free flight only; other tasks ignore them):
+
+    * ``initial_heading`` [rad]: the start heading in the world frame (yaw of the nose from
+      world +x, > 0 counter-clockwise seen from above); default uniform in ±180°.
+    * ``target_heading`` [rad] (``heading`` task): the target *relative to the start heading*
+      (> 0 turn left); default uniform in ± ``heading.target_range_deg``.
+
+    The reset ``info`` holds the task targets ``target_*`` (e.g. ``target_heading_rad``,
+    ``target_altitude_m``). ``info["target_heading_rad"]`` is *absolute*: the world-frame
+    heading to reach, start heading + ``target_heading`` wrapped to (−π, π], comparable with
+    ``state()["heading_rad"]``.
+
     ## Arguments
     ``gymnasium.make("AIFM/Heading-v0", render_mode=None, params=None, params_file=None,
     config=None, config_file=None, **overrides)``: ``overrides`` are top-level keys of the
@@ -193,11 +268,23 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     out-of-range values raise :class:`aifm.ConfigError` naming the key.
     ``aifm.default_config("heading")`` shows every key with its default.
 
+    The episode length: ``gymnasium.make(id, max_episode_steps=N)`` (Gymnasium's own keyword,
+    which sets its ``TimeLimit`` wrapper) and ``gymnasium.make(id, config={"max_episode_steps":
+    N})`` give the same episodes, with ``is_success`` and the metrics on the last step: the
+    registered :class:`aifm.wrappers.SyncTimeLimit` passes Gymnasium's limit to the core. If
+    both are given, the ``make`` keyword wins unless it equals the registered default.
+    ``AifmEnv(task, max_episode_steps=N)`` (no Gymnasium wrappers) sets the core's limit.
+
+    ``metadata["render_fps"]`` is the control rate (one ``render()`` frame per step; 50 by
+    default), so video recorders play in real time.
+
     ## Version History
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+    #: ``render_fps`` is set per instance to the control rate (one frame per ``step``); the
+    #: class value is the default rate, 50 Hz.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
 
     def __init__(
         self,
@@ -209,8 +296,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         config_file: str | Path | None = None,
         **overrides: Any,
     ) -> None:
-        if task not in TASKS:
-            raise ConfigError(f"unknown task {task!r}: expected one of {', '.join(TASKS)}")
+        task = task_of(task)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 f"render_mode={render_mode!r} is not supported: "
@@ -245,18 +331,35 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._log_actions: list[tuple[float, float]] = []
         self._trail: deque[tuple[float, float, float]] = deque(maxlen=250)
         self._renderer: Any = None
+        self._closed = False
+        self._set_render_fps()
+
+    def _set_render_fps(self) -> None:
+        # one render() frame per control step: a video plays in real time at the control rate
+        fps = 1.0 / self._core.control_dt
+        self.metadata = dict(
+            type(self).metadata, render_fps=int(round(fps)) if abs(fps - round(fps)) < 1e-9 else fps
+        )
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ConfigError("this AifmEnv is closed: make a new environment")
 
     # ----------------------------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode. ``seed`` reseeds the core's stream (None continues it);
-        ``options`` may hold ``target_heading`` and ``initial_heading`` [rad]."""
-        if seed is not None and (
-            isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
-        ):
-            raise ConfigError(f"seed = {seed!r} must be a non-negative integer")
-        super().reset(seed=None if seed is None else int(seed))
+        """Start an episode. ``seed`` (integer in 0..=2**64-1) reseeds the core's stream (None
+        continues it). ``options``: ``initial_heading`` [rad], the start heading in the world
+        frame, and ``target_heading`` [rad], the heading task's target *relative to the start
+        heading* (> 0 left). The returned info's ``target_*`` entries are absolute
+        (``target_heading_rad`` in the world frame, like ``state()["heading_rad"]``). Bad
+        arguments raise :class:`aifm.ConfigError` and change nothing."""
+        self._check_open()
+        if seed is not None:
+            seed = check_int("seed", seed, 0, SEED_MAX)
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"options must be a dict or None, got {type(options).__name__}")
         opts = dict(options or {})
         unknown = set(opts) - _RESET_OPTIONS
         if unknown:
@@ -264,13 +367,11 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"unknown reset option(s) {sorted(unknown)}: expected {sorted(_RESET_OPTIONS)}"
             )
         for k, v in opts.items():
-            if not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise ConfigError(f"reset option {k} = {v!r} must be a finite number (radians)")
-            opts[k] = float(v)
+            opts[k] = check_real(f"reset option {k}", v, "radians")
+        super().reset(seed=seed)
         # replay log: a seeded reset is replayed from its seed; an unseeded one from the stream
         # state it started from
         if seed is not None:
-            seed = int(seed)
             self._log_rng = ("seed", str(seed))
         else:
             state = self._core.rng_state()
@@ -284,16 +385,20 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def set_time_limit(self, max_episode_steps: int) -> None:
         """Make the core end its episodes after ``max_episode_steps`` steps (rebuilds the core
-        if the limit changes; takes effect at the next reset). Called by
-        :class:`aifm.wrappers.SyncTimeLimit` so that ``gymnasium.make(..., max_episode_steps=N)``
-        and the core agree and the final step carries ``is_success`` and the metrics."""
-        n = int(max_episode_steps)
+        if the limit changes, so call it before the first reset; an episode under way is
+        lost). Called by :class:`aifm.wrappers.SyncTimeLimit` so that
+        ``gymnasium.make(..., max_episode_steps=N)`` and the core agree and the final step
+        carries ``is_success`` and the metrics."""
+        n = check_int("max_episode_steps", max_episode_steps, 1, 2**32 - 1)
         if n == self._core.max_episode_steps:
             return
-        self._init_kwargs["max_episode_steps"] = n
         kw = {k: v for k, v in self._init_kwargs.items() if k not in ("render_mode", "task")}
-        self._core = _core.Env(self.task, to_json(build_overrides(**kw)))
+        kw["max_episode_steps"] = n
+        core = _core.Env(self.task, to_json(build_overrides(**kw)))
+        self._init_kwargs["max_episode_steps"] = n
+        self._core = core
         self.config = json.loads(self._core.config_json())
+        self._log_rng, self._log_options, self._log_actions = None, {}, []
 
     def _reset_info(self) -> dict[str, Any]:
         s = self._core.state()
@@ -302,13 +407,16 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """One control step (20 ms at the default 50 Hz) with ``action`` (shape (2,), real;
+        values outside [-1, 1] are clipped). A non-finite action (or one too large for
+        float32) raises :class:`aifm.ActionError` and changes nothing."""
+        self._check_open()
         a = np.asarray(action)
         if a.dtype.kind not in "fiu":
             raise ActionError(f"action dtype {a.dtype} is not a real number type")
         if a.shape != (2,):
             raise ActionError(f"action shape {a.shape} is not (2,)")
-        if not np.all(np.isfinite(a)):
-            raise ActionError(f"action {a.tolist()} is not finite")
+        check_action_values(a, lambda i: f"action[{i[0]}]")
         a32 = a.astype(np.float32)
         a0, a1 = float(a32[0]), float(a32[1])
         obs, reward, terminated, truncated, diverged, terms, episode = self._core.step(a0, a1)
@@ -333,15 +441,24 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ----------------------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
-        """The true vehicle state after the last reset/step, SI units (keys carry the unit):
-        ``position_m`` and ``velocity_m_s`` (world frame, z up, x along the reset heading
-        frame), ``air_velocity_body_m_s`` (FLU), ``airspeed_m_s``, ``alpha_rad``,
-        ``beta_rad``, ``roll_rad`` (> 0 right wing down), ``pitch_rad`` (> 0 nose up),
-        ``heading_rad`` (> 0 nose left), ``rates_body_rad_s``, ``crank_angle_rad``,
+        """The true vehicle state after the last reset/step, SI units (keys carry the unit).
+
+        World frame: fixed and inertial (flat ground), right-handed, z up; x and y are
+        horizontal with y 90° left of x; the origin is on the ground below the start point
+        (free flight starts at ``(0, 0, start_altitude)``). Its axes do *not* turn with the
+        random start heading: the episode starts with ``heading_rad`` = the start heading.
+        The tethered task holds the body at the origin with heading 0 (x into the airflow).
+
+        Keys: ``time_s``; ``position_m`` and ``velocity_m_s`` (world frame);
+        ``air_velocity_body_m_s`` (FLU), ``airspeed_m_s``, ``alpha_rad``, ``beta_rad``,
+        ``roll_rad`` (> 0 right wing down), ``pitch_rad`` (> 0 nose up), ``heading_rad`` (yaw
+        of the nose from world +x, > 0 counter-clockwise seen from above, i.e. nose left, in
+        (−π, π]), ``rates_body_rad_s``, ``crank_angle_rad``,
         ``crank_rate_rad_s``, ``frequency_hz``, ``offset_m`` (> 0 toward the right wing),
         ``offset_command_m``, ``throttle``, ``current_a``, ``battery_power_w``, ``energy_j``,
         ``roll_moment_nm``/``yaw_moment_nm`` (wings), ``cycle_mean`` (filtered signals) and
-        the task targets ``target_*``."""
+        the task targets ``target_*`` (absolute: ``target_heading_rad`` is a world-frame
+        heading like ``heading_rad``)."""
         return self._core.state()
 
     def render(self) -> np.ndarray | None:
@@ -359,9 +476,12 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         return frame
 
     def close(self) -> None:
+        """Release the renderer; afterwards ``reset``/``step`` raise :class:`aifm.ConfigError`
+        (closing twice is fine)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._closed = True
 
     # ------------------------------------------------------------------------- pickling
     def __getstate__(self) -> dict[str, Any]:

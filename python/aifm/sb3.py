@@ -24,8 +24,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _core
 from ._errors import ConfigError
-from .env import AifmEnv, build_overrides, task_of, to_json
-from .vector import check_actions
+from .env import SEED_MAX, AifmEnv, build_overrides, check_int, task_of, to_json
+from .vector import check_actions, check_num_envs, check_num_threads
 
 __all__ = ["AifmVecEnv"]
 
@@ -35,11 +35,16 @@ class AifmVecEnv(VecEnv):
 
     Args:
         env: an env id (``"AIFM/Heading-v0"``) or a task name.
-        n_envs: number of environments.
-        num_threads: worker threads (0 = all cores).
-        seed: if given, env ``i`` is seeded with ``seed + i`` at the first reset.
+        n_envs: number of environments, 1..=2**20 (numpy integers accepted).
+        num_threads: worker threads, 0..=4 × ``os.cpu_count()`` (0 = one per core), capped at
+            ``n_envs``.
+        seed: if given (0..=2**64 - n_envs), env ``i`` is seeded with ``seed + i`` at the
+            first reset.
         env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
         render_mode: ``None`` or ``"rgb_array"``.
+
+    Bad arguments raise :class:`aifm.ConfigError` here, not at the first reset. After
+    :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
 
     def __init__(
@@ -52,6 +57,9 @@ class AifmVecEnv(VecEnv):
         render_mode: str | None = None,
     ) -> None:
         task = task_of(env)
+        n_envs = check_num_envs(n_envs, "n_envs")
+        num_threads = check_num_threads(num_threads, n_envs)
+        self._check_seed(seed, n_envs)
         kwargs = dict(env_kwargs or {})
         self._proto = AifmEnv(task, render_mode=render_mode, **kwargs)
         over = to_json(build_overrides(**kwargs))
@@ -67,18 +75,31 @@ class AifmVecEnv(VecEnv):
         self._terms = self._proto.reward_terms
         self._metrics = self._proto.metric_names
         self._renderer: Any = None
+        self._closed = False
         VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
         self.metadata = dict(self._proto.metadata)
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface
+    @staticmethod
+    def _check_seed(seed: Any, n_envs: int) -> int | None:
+        if seed is None:
+            return None
+        return check_int("seed", seed, 0, SEED_MAX - (n_envs - 1))
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ConfigError(f"this {type(self).__name__} is closed: make a new one")
+
     def reset(self) -> VecEnvObs:
+        self._check_open()
         obs = self._batch.reset(self._seeds, None)
         self._seeds = [None] * self.num_envs
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        self._check_open()
         self._actions = check_actions(actions, self.num_envs)
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -105,14 +126,20 @@ class AifmVecEnv(VecEnv):
         return out["obs"], rewards, done.copy(), infos
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
-        if seed is None:
+        """Seed env ``i`` with ``seed + i`` at the next ``reset()`` (None: continue the
+        streams); ``seed`` in 0..=2**64 - n_envs."""
+        s = self._check_seed(seed, self.num_envs)
+        if s is None:
             self._seeds = [None] * self.num_envs
         else:
-            self._seeds = [int(seed) + i for i in range(self.num_envs)]
+            self._seeds = [s + i for i in range(self.num_envs)]
         return list(self._seeds)
 
     def close(self) -> None:
+        """Release the renderer; afterwards ``reset`` and ``step`` raise (closing twice is
+        fine)."""
         self._renderer = None
+        self._closed = True
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         from .render import Renderer
@@ -160,8 +187,8 @@ class AifmVecEnv(VecEnv):
         return [False for _ in self._indices(indices)]
 
     def state(self, i: int) -> dict[str, Any]:
-        """The true state of env ``i``."""
-        return self._batch.state(int(i))
+        """The true state of env ``i`` in 0..n_envs-1 (see :meth:`aifm.AifmEnv.state`)."""
+        return self._batch.state(check_int("env index i", i, 0, self.num_envs - 1))
 
     @property
     def config(self) -> dict[str, Any]:

@@ -15,6 +15,7 @@ keeps references to observations).
 from __future__ import annotations
 
 import json
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -25,9 +26,28 @@ from gymnasium.vector.utils import batch_space
 
 from . import _core
 from ._errors import ActionError, ConfigError
-from .env import TASKS, build_overrides, to_json
+from .env import (
+    SEED_MAX,
+    build_overrides,
+    check_action_values,
+    check_int,
+    task_of,
+    to_json,
+)
 
-__all__ = ["AifmVectorEnv", "check_actions", "describe", "resolve_modes"]
+__all__ = [
+    "AifmVectorEnv",
+    "check_actions",
+    "check_num_envs",
+    "check_num_threads",
+    "check_seeds",
+    "describe",
+    "max_threads",
+    "resolve_modes",
+]
+
+#: Largest batch the core builds.
+MAX_ENVS = 1 << 20
 
 _MODES = {
     AutoresetMode.NEXT_STEP: "next_step",
@@ -36,25 +56,43 @@ _MODES = {
 }
 
 
-def _seeds(seed: int | list[int | None] | None, n: int) -> list[int | None]:
+def max_threads() -> int:
+    """The largest ``num_threads`` accepted: 4 × ``os.cpu_count()``, at most 1024 (more
+    threads than that is a typo, not a configuration)."""
+    return min(1024, 4 * (os.cpu_count() or 1))
+
+
+def check_num_envs(num_envs: Any, name: str = "num_envs") -> int:
+    """``num_envs`` as an int in 1..=2**20 (numpy integers accepted), else ConfigError."""
+    return check_int(name, num_envs, 1, MAX_ENVS)
+
+
+def check_num_threads(num_threads: Any, num_envs: int) -> int:
+    """``num_threads`` checked (an integer in 0..=:func:`max_threads`; 0 = one per core) and
+    capped at ``num_envs``: a thread beyond one per env would have nothing to step."""
+    n = check_int("num_threads", num_threads, 0, max_threads())
+    if n == 0:
+        n = os.cpu_count() or 1
+    return min(n, num_envs)
+
+
+def check_seeds(seed: Any, n: int) -> list[int | None]:
+    """Per-env seeds of ``reset(seed=...)``: None, an int ``s`` (env ``i`` gets ``s + i``; all
+    in 0..=2**64-1) or a list of ``n`` ints or Nones."""
     if seed is None:
         return [None] * n
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        if seed < 0:
-            raise ConfigError(f"seed = {seed} must be a non-negative integer")
-        return [int(seed) + i for i in range(n)]
     if isinstance(seed, (list, tuple)):
         if len(seed) != n:
             raise ConfigError(f"seed list has {len(seed)} entries, expected num_envs = {n}")
-        out: list[int | None] = []
-        for i, s in enumerate(seed):
-            if s is not None and (
-                isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0
-            ):
-                raise ConfigError(f"seed[{i}] = {s!r} must be a non-negative integer or None")
-            out.append(None if s is None else int(s))
-        return out
-    raise ConfigError(f"seed must be an int, a list of ints or None, got {type(seed).__name__}")
+        return [
+            None if s is None else check_int(f"seed[{i}]", s, 0, SEED_MAX)
+            for i, s in enumerate(seed)
+        ]
+    s = check_int("seed", seed, 0, SEED_MAX - (n - 1))
+    return [s + i for i in range(n)]
+
+
+_seeds = check_seeds
 
 
 def check_actions(actions: Any, n: int) -> np.ndarray:
@@ -64,9 +102,7 @@ def check_actions(actions: Any, n: int) -> np.ndarray:
         raise ActionError(f"actions dtype {a.dtype} is not a real number type")
     if a.shape != (n, 2):
         raise ActionError(f"actions shape {a.shape} is not ({n}, 2)")
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ActionError(f"action of env {bad[0]} (entry {bad[1]}) is not finite")
+    check_action_values(a, lambda i: f"action of env {i[0]} (entry {i[1]})")
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
@@ -104,16 +140,32 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """A batch of :class:`aifm.AifmEnv` of one task, in Rust.
 
     Args:
-        task: ``"tethered"``, ``"cruise"`` or ``"heading"``.
-        num_envs: number of environments.
-        num_threads: worker threads (0 = all cores).
+        task: a task name (``"tethered"``, ``"cruise"``, ``"heading"``) or an env id
+            (``"AIFM/Heading-v0"``).
+        num_envs: number of environments, 1..=2**20 (numpy integers accepted).
+        num_threads: worker threads, 0..=4 × ``os.cpu_count()`` (0 = one per core); capped at
+            ``num_envs`` (a thread per env is the most that can be busy), see ``num_threads``.
         autoreset_mode: Gymnasium's ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
         configs: optional list of per-env configuration dicts (same keys as the kwargs).
         **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
 
-    Infos are dicts of arrays with ``_key`` masks: ``reward_<term>`` and ``diverged`` for the
-    envs that stepped; ``is_success`` and the task metrics for envs whose episode ended
-    (``SAME_STEP``: inside ``final_info``, with ``final_obs``, like ``SyncVectorEnv``).
+    Infos follow ``gymnasium.vector.SyncVectorEnv`` over :class:`aifm.AifmEnv` (dicts of
+    arrays with ``_key`` masks):
+
+    * ``reset``: the task targets ``target_*`` (float64, absolute, see
+      :meth:`aifm.AifmEnv.reset`) of the envs reset.
+    * ``step``: ``reward_<term>`` and ``diverged`` for the envs that stepped; ``is_success``
+      and the task metrics for envs whose episode ended; the ``target_*`` of the envs
+      reset in this step (``NEXT_STEP``: the envs that finished at the previous step;
+      ``SAME_STEP``: the envs that finished now, whose step info is in ``final_info``, with
+      ``final_obs``, as in ``SyncVectorEnv``).
+
+    Value arrays of keys absent for some envs hold zeros there (``SyncVectorEnv``'s
+    convention); check the ``_key`` mask. Envs of :class:`aifm.shm.ShmVectorEnv` and
+    :class:`aifm.ray.RayVectorEnv` report no ``target_*`` keys (their batches do not send
+    them).
+
+    After :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
@@ -128,14 +180,16 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         configs: list[dict[str, Any]] | None = None,
         **kwargs: Any,
     ) -> None:
-        if task not in TASKS:
-            raise ConfigError(f"unknown task {task!r}: expected one of {', '.join(TASKS)}")
+        self.closed = True  # until fully open (gymnasium's __del__ checks it)
+        task = task_of(task)
         autoreset_mode = resolve_modes(autoreset_mode, render_mode)
-        if not isinstance(num_envs, int) or num_envs < 1:
-            raise ConfigError(f"num_envs = {num_envs!r} must be a positive integer")
+        num_envs = check_num_envs(num_envs)
+        num_threads = check_num_threads(num_threads, num_envs)
         over = build_overrides(**kwargs)
         per_env = None
         if configs is not None:
+            if not isinstance(configs, (list, tuple)):
+                raise ConfigError(f"configs must be a list of dicts, got {type(configs).__name__}")
             if len(configs) != num_envs:
                 raise ConfigError(f"configs has {len(configs)} entries, expected {num_envs}")
             per_env = [to_json(build_overrides(**{**kwargs, **c})) for c in configs]
@@ -178,7 +232,22 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     @property
     def num_threads(self) -> int:
+        """Threads stepping the batch: the ``num_threads`` asked for (0: the number of cores),
+        at most ``num_envs``."""
         return self._batch.num_threads
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise ConfigError(f"this {type(self).__name__} is closed: make a new one")
+
+    def _target_info(self, infos: dict[str, Any], envs: np.ndarray) -> None:
+        """Add the ``target_*`` of the envs in the bool mask ``envs`` (SyncVectorEnv layout)."""
+        targets = getattr(self._batch, "targets", None)
+        if targets is None or not envs.any():
+            return
+        for key, values in targets().items():
+            infos[key] = np.where(envs, values, 0.0)
+            infos[f"_{key}"] = envs.copy()
 
     def reset(
         self,
@@ -186,7 +255,11 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         seed: int | list[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all envs, or those in ``options["reset_mask"]`` (bool array of length N)."""
+        """Reset all envs, or those in ``options["reset_mask"]`` (bool array of length N).
+        ``seed``: None, an int ``s`` (env ``i`` gets ``s + i``) or a list of N ints/Nones,
+        all in 0..=2**64-1. Returns the observations (N, obs_dim) and the reset infos (the
+        ``target_*`` of the envs reset)."""
+        self._check_open()
         seeds = _seeds(seed, self.num_envs)
         mask = None
         opts = dict(options or {})
@@ -200,11 +273,14 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if opts:
             raise ConfigError(f"unknown reset option(s) {sorted(opts)}: expected ['reset_mask']")
         obs = self._batch.reset(seeds, mask)
-        return obs, {}
+        infos: dict[str, Any] = {}
+        self._target_info(infos, np.ones(self.num_envs, dtype=bool) if mask is None else mask)
+        return obs, infos
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        self._check_open()
         a = check_actions(actions, self.num_envs)
         out = self._batch.step(a)
         stepped = ~out["was_reset"]
@@ -223,11 +299,15 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 step_info[name] = out["metrics"][:, k]
                 step_info[f"_{name}"] = done
         if self._mode == AutoresetMode.SAME_STEP:
+            # as SyncVectorEnv: a finished env's step info goes to final_info only, and a key
+            # is present only if some env has it
             keep = ~done
-            for key, val in step_info.items():
-                infos[key] = val
-                if key.startswith("_"):
-                    infos[key] = val & keep
+            if keep.any():
+                for name in self.reward_terms:
+                    infos[f"reward_{name}"] = step_info[f"reward_{name}"]
+                    infos[f"_reward_{name}"] = keep
+                infos["diverged"] = step_info["diverged"]
+                infos["_diverged"] = keep
             if done.any():
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in np.flatnonzero(done):
@@ -238,13 +318,16 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                     k: (v & done if k.startswith("_") else v) for k, v in step_info.items()
                 }
                 infos["_final_info"] = done.copy()
+                self._target_info(infos, done)  # the envs reset within this step
         else:
-            infos = step_info
+            infos = step_info if stepped.any() else {}
+            if self._mode == AutoresetMode.NEXT_STEP and not stepped.all():
+                self._target_info(infos, ~stepped)
         return out["obs"], out["rewards"], out["terminated"], out["truncated"], infos
 
     def state(self, i: int) -> dict[str, Any]:
-        """The true state of env ``i`` (see :meth:`aifm.AifmEnv.state`)."""
-        return self._batch.state(int(i))
+        """The true state of env ``i`` in 0..num_envs-1 (see :meth:`aifm.AifmEnv.state`)."""
+        return self._batch.state(check_int("env index i", i, 0, self.num_envs - 1))
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
