@@ -230,7 +230,7 @@ def test_bad_input_raises_and_changes_nothing() -> None:
                 remote.step(bad)
         with pytest.raises(ConfigError, match="seed"):
             remote.reset(seed=-1)
-        with pytest.raises(ConfigError, match="out of range"):
+        with pytest.raises(ConfigError, match="env index"):
             remote.state(3)
         assert_same_step(local.step(actions(3, 0)), remote.step(actions(3, 0)), 0)
     finally:

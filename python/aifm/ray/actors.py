@@ -74,11 +74,19 @@ class BatchWorker:
             **_where(),
         }
 
-    def reset(self, seeds: list[int | None], mask: np.ndarray | None) -> np.ndarray:
-        return self.batch.reset(seeds, mask)
+    def reset(
+        self, seeds: list[int | None], mask: np.ndarray | None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The observations and the task targets (``BatchEnv.targets``) after the reset."""
+        return self.batch.reset(seeds, mask), self.batch.targets()
 
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
-        return self.batch.step(np.ascontiguousarray(actions, dtype=np.float32))
+        """``BatchEnv.step``, plus ``targets`` when an env was reset (autoreset): the targets
+        travel with the step, not in a second round trip."""
+        out = self.batch.step(np.ascontiguousarray(actions, dtype=np.float32))
+        if out["was_reset"].any() or out["done"].any():  # NEXT_STEP / SAME_STEP resets
+            out["targets"] = self.batch.targets()
+        return out
 
     def state(self, i: int) -> dict[str, Any]:
         return self.batch.state(int(i))

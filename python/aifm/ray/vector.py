@@ -72,6 +72,7 @@ class _Shard:
         self.t = 0
         self.logged = 0  # env steps in the history
         self.overflow = False  # history dropped: this shard cannot be replaced
+        self.targets: dict[str, np.ndarray] | None = None  # since the last (auto)reset
 
     def _flush(self) -> None:
         if self.t:
@@ -243,8 +244,10 @@ class _RayBatch:
             lambda k, a: a.reset.remote(*parts[k]),
             lambda k: self.shards[k].record_reset(*parts[k]),
         )
+        for sh, (_, targets) in zip(self.shards, res, strict=True):
+            sh.targets = targets
         self.needs_reset[slice(None) if mask is None else mask] = False
-        return np.concatenate(res)
+        return np.concatenate([obs for obs, _ in res])
 
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         self._check_open()
@@ -261,6 +264,9 @@ class _RayBatch:
             lambda k, a: a.step.remote(rows[k]),
             lambda k: self.shards[k].record_step(rows[k], self.replay_limit),
         )
+        for sh, r in zip(self.shards, res, strict=True):
+            if "targets" in r:  # the shard autoreset envs: its targets came with the step
+                sh.targets = r.pop("targets")
         out = _merge(res, [sh.n for sh in self.shards], self.obs_dim)
         if self.disabled:
             self.needs_reset |= out["done"]
@@ -282,6 +288,14 @@ class _RayBatch:
                 if not is_actor_death(e):
                     raise
                 self._replace(k, e)
+
+    def targets(self) -> dict[str, np.ndarray]:
+        """The task targets of every env (as ``BatchEnv.targets``), from the last reset or
+        autoreset of each shard (targets change only there)."""
+        if any(sh.targets is None for sh in self.shards):
+            return {}
+        first = self.shards[0].targets
+        return {k: np.concatenate([sh.targets[k] for sh in self.shards]) for k in first}
 
     def pids(self) -> list[int]:
         return [int(x["pid"]) for x in self._call(lambda k, a: a.info.remote())]
