@@ -19,7 +19,7 @@
 
 use nalgebra::Vector3;
 
-use crate::aero::wing::PairFlows;
+use crate::aero::wing::{PairFlows, PairInflow};
 use crate::aero::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel};
 use crate::kinematics::{LinkageGeometry, PairKinematics, V2};
 use crate::mechanism::{CrankInertia, Mechanism};
@@ -88,12 +88,7 @@ pub struct CrankOutput {
 /// positions and the wing frames, with 1/U.
 pub(crate) trait FlapInflow {
     /// Freestream and 1/U of strip `i` on each wing.
-    fn flows(
-        &mut self,
-        i: usize,
-        pos: [Vector3<f64>; 2],
-        frames: [&WingFrame; 2],
-    ) -> [(StripInflow, f64); 2];
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2], frames: [&WingFrame; 2]) -> PairInflow;
 }
 
 /// The public per-side inflow closure as [`FlapInflow`].
@@ -101,15 +96,10 @@ struct PerSide<F>(F);
 
 impl<F: FnMut(Side, usize, &Vector3<f64>, &WingFrame) -> StripInflow> FlapInflow for PerSide<F> {
     #[inline(always)]
-    fn flows(
-        &mut self,
-        i: usize,
-        p: [Vector3<f64>; 2],
-        f: [&WingFrame; 2],
-    ) -> [(StripInflow, f64); 2] {
+    fn flows(&mut self, i: usize, p: [Vector3<f64>; 2], f: [&WingFrame; 2]) -> PairInflow {
         let r = (self.0)(Side::Right, i, &p[0], f[0]);
         let l = (self.0)(Side::Left, i, &p[1], f[1]);
-        [(r, 1.0 / r.u), (l, 1.0 / l.u)]
+        PairInflow::pack((r, 1.0 / r.u), (l, 1.0 / l.u))
     }
 }
 
@@ -118,7 +108,7 @@ struct WithFrames<'a, 'b, P>(&'a mut P, [&'b WingFrame; 2]);
 
 impl<P: FlapInflow> PairFlows for WithFrames<'_, '_, P> {
     #[inline(always)]
-    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> [(StripInflow, f64); 2] {
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> PairInflow {
         self.0.flows(i, pos, self.1)
     }
 }

@@ -18,6 +18,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::actuator::GearboxServo;
+use crate::aero::wing::PairInflow;
 use crate::aero::{StripInflow, WingFrame};
 use crate::error::{check, ConfigError};
 use crate::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
@@ -158,12 +159,7 @@ struct UniformInflow {
 
 impl FlapInflow for UniformInflow {
     #[inline(always)]
-    fn flows(
-        &mut self,
-        _: usize,
-        _: [Vector3<f64>; 2],
-        frames: [&WingFrame; 2],
-    ) -> [(StripInflow, f64); 2] {
+    fn flows(&mut self, _: usize, _: [Vector3<f64>; 2], frames: [&WingFrame; 2]) -> PairInflow {
         let flow = |frame: &WingFrame| StripInflow {
             u: self.u,
             theta_a: self.theta_a,
@@ -173,7 +169,7 @@ impl FlapInflow for UniformInflow {
             lift_dir: frame.normal,
             pitch_rate: 0.0,
         };
-        [(flow(frames[0]), self.inv_u), (flow(frames[1]), self.inv_u)]
+        PairInflow::pack((flow(frames[0]), self.inv_u), (flow(frames[1]), self.inv_u))
     }
 }
 

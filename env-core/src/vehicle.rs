@@ -23,7 +23,8 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::actuator::GearboxServo;
-use crate::aero::{StripInflow, TailLoads, TailModel, WingFrame, Wrench};
+use crate::aero::wing::PairInflow;
+use crate::aero::{TailLoads, TailModel, WingFrame, Wrench};
 use crate::body::{self, BodyState, MassProps};
 use crate::error::ConfigError;
 use crate::fastmath::{Lane, F2};
@@ -101,36 +102,44 @@ struct BodyInflow {
 
 impl FlapInflow for BodyInflow {
     #[inline(always)]
-    fn flows(
-        &mut self,
-        _: usize,
-        p: [Vector3<f64>; 2],
-        frames: [&WingFrame; 2],
-    ) -> [(StripInflow, f64); 2] {
+    fn flows(&mut self, _: usize, p: [Vector3<f64>; 2], frames: [&WingFrame; 2]) -> PairInflow {
         let (rel_air, w_b) = (self.rel_air, self.w_b);
-        // both wings' strip at once (lane 0 right, lane 1 left)
-        let air = [rel_air - w_b.cross(&p[0]), rel_air - w_b.cross(&p[1])];
-        let u_fwd = F2([-air[0].x, -air[1].x]);
-        let w_down = F2([air[0].dot(&frames[0].normal), air[1].dot(&frames[1].normal)]);
+        // both wings' strip at once (lane 0 right, lane 1 left); each lane does the operations
+        // of the nalgebra expressions in the comments, in their order
+        let k = F2::splat;
+        let lanes =
+            |f: &dyn Fn(&Vector3<f64>) -> f64, v: [&Vector3<f64>; 2]| F2([f(v[0]), f(v[1])]);
+        let xyz =
+            |v: [&Vector3<f64>; 2]| [lanes(&|a| a.x, v), lanes(&|a| a.y, v), lanes(&|a| a.z, v)];
+        let [px, py, pz] = xyz([&p[0], &p[1]]);
+        let (wx, wy, wz) = (k(w_b.x), k(w_b.y), k(w_b.z));
+        // air = rel_air − ω × p
+        let ax = k(rel_air.x) - (wy * pz - wz * py);
+        let ay = k(rel_air.y) - (wz * px - wx * pz);
+        let az = k(rel_air.z) - (wx * py - wy * px);
+        let [nx, ny, nz] = xyz([&frames[0].normal, &frames[1].normal]);
+        let u_fwd = -ax;
+        // air · n
+        let w_down = ax * nx + ay * ny + az * nz;
         let speed = (u_fwd * u_fwd + w_down * w_down).sqrt();
-        let inv = F2::splat(1.0) / speed;
+        let inv = k(1.0) / speed;
         let theta_a = w_down.atan2(u_fwd);
-        let (ct, st) = (u_fwd * inv, w_down * inv);
-        let flow = |l: usize| {
-            let (ct, st) = if speed.0[l] > 1e-9 { (ct.0[l], st.0[l]) } else { (1.0, 0.0) };
-            let n = frames[l].normal;
-            let f = StripInflow {
-                u: speed.0[l],
-                theta_a: theta_a.0[l],
-                cos_theta_a: ct,
-                sin_theta_a: st,
-                thrust_dir: Vector3::x() * ct - n * st,
-                lift_dir: Vector3::x() * st + n * ct,
-                pitch_rate: w_b.dot(&frames[l].pitch_axis),
-            };
-            (f, inv.0[l])
-        };
-        [flow(0), flow(1)]
+        let moving = speed.gt(k(1e-9));
+        let ct = F2::select(moving, u_fwd * inv, k(1.0));
+        let st = F2::select(moving, w_down * inv, k(0.0));
+        let [qx, qy, qz] = xyz([&frames[0].pitch_axis, &frames[1].pitch_axis]);
+        PairInflow {
+            u: speed,
+            inv_u: inv,
+            theta_a,
+            cos_theta_a: ct,
+            sin_theta_a: st,
+            // x̂ ct − n st and x̂ st + n ct (x̂ · ct = (ct, 0 ct, 0 ct))
+            thrust_dir: [ct - nx * st, k(0.0) * ct - ny * st, k(0.0) * ct - nz * st],
+            lift_dir: [st + nx * ct, k(0.0) * st + ny * ct, k(0.0) * st + nz * ct],
+            // ω · pitch axis
+            pitch_rate: wx * qx + wy * qy + wz * qz,
+        }
     }
 }
 

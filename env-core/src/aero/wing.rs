@@ -88,11 +88,53 @@ fn gauss_legendre(n: usize) -> ([f64; MAX_STRIPS], [f64; MAX_STRIPS]) {
     (x, w)
 }
 
+/// The local freestream of one strip on both wings at once, packed in two lanes (lane 0:
+/// `frames[0]`, lane 1: `frames[1]`); the fields of [`StripInflow`] plus 1/U.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PairInflow {
+    /// U [m/s].
+    pub u: F2,
+    /// 1/U [s/m].
+    pub inv_u: F2,
+    /// θ_a [rad].
+    pub theta_a: F2,
+    /// cos θ_a.
+    pub cos_theta_a: F2,
+    /// sin θ_a.
+    pub sin_theta_a: F2,
+    /// Thrust direction (x, y, z).
+    pub thrust_dir: [F2; 3],
+    /// Lift direction (x, y, z).
+    pub lift_dir: [F2; 3],
+    /// Body rotation rate about the section's nose-up axis [rad/s].
+    pub pitch_rate: F2,
+}
+
+impl PairInflow {
+    /// Two strips' inflows with their 1/U, lane 0 then lane 1.
+    #[inline(always)]
+    pub(crate) fn pack(a: (StripInflow, f64), b: (StripInflow, f64)) -> Self {
+        let (a, inv_a, b, inv_b) = (a.0, a.1, b.0, b.1);
+        let v =
+            |x: &Vector3<f64>, y: &Vector3<f64>| [F2([x.x, y.x]), F2([x.y, y.y]), F2([x.z, y.z])];
+        Self {
+            u: F2([a.u, b.u]),
+            inv_u: F2([inv_a, inv_b]),
+            theta_a: F2([a.theta_a, b.theta_a]),
+            cos_theta_a: F2([a.cos_theta_a, b.cos_theta_a]),
+            sin_theta_a: F2([a.sin_theta_a, b.sin_theta_a]),
+            thrust_dir: v(&a.thrust_dir, &b.thrust_dir),
+            lift_dir: v(&a.lift_dir, &b.lift_dir),
+            pitch_rate: F2([a.pitch_rate, b.pitch_rate]),
+        }
+    }
+}
+
 /// Source of the freestream of strip `i` on both wings (lane 0, lane 1) at once, given the
 /// strip's positions, with 1/U.
 pub(crate) trait PairFlows {
     /// Freestream and 1/U of strip `i` on each wing.
-    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> [(StripInflow, f64); 2];
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> PairInflow;
 }
 
 /// A per-strip closure of one wing as [`PairFlows`] (both lanes get its result).
@@ -100,9 +142,10 @@ struct OneWing<F>(F);
 
 impl<F: FnMut(usize, &Vector3<f64>) -> StripInflow> PairFlows for OneWing<F> {
     #[inline(always)]
-    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> [(StripInflow, f64); 2] {
+    fn flows(&mut self, i: usize, pos: [Vector3<f64>; 2]) -> PairInflow {
         let f = (self.0)(i, &pos[0]);
-        [(f, 1.0 / f.u); 2]
+        let inv = 1.0 / f.u;
+        PairInflow::pack((f, inv), (f, inv))
     }
 }
 
@@ -384,35 +427,32 @@ impl WingModel {
             }
         };
         let mut out = [WingLoads::default(); 2];
-        // Σ dF, Σ r dF (moments: Σ (E + r s) × dF = E × Σ dF + s × Σ r dF), and the couples
-        let z = Vector3::zeros();
-        let (mut f, mut fr, mut f_q, mut fr_q) = ([z; 2], [z; 2], [z; 2], [z; 2]);
-        let (mut couple, mut couple_q, mut lift, mut lift_q) =
-            ([0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2]);
+        // Σ dF, Σ r dF (moments: Σ (E + r s) × dF = E × Σ dF + s × Σ r dF), and the couples,
+        // per lane (x, y, z components)
+        let z = [c(0.0); 3];
+        let (mut f, mut fr, mut f_q, mut fr_q) = (z, z, z, z);
+        let (mut couple, mut couple_q, mut lift, mut lift_q) = (c(0.0), c(0.0), c(0.0), c(0.0));
+        let (mut thrust, mut thrust_q) = (c(0.0), c(0.0));
         let (mut attached, mut hinge, mut hinge_q) = (c(0.0), c(0.0), c(0.0));
         let theta_w = c(self.theta_w);
+        // the first `T::N` lanes of a packed pair
+        let lanes = |v: F2| T::splat(0.0).map_index(|l| v.0[l]);
         for i in 0..self.n {
             let k = &self.consts[i];
             let r = c(self.strips[i].r);
             let gain = c(self.twist_gain[i]);
             let twist = gain * t0;
             let pos = [self.strip_position(frames[0], i), self.strip_position(frames[1], i)];
-            let flows = inflow.flows(i, pos);
-            let inv = [flows[0].1, flows[1].1];
-            let fl = |l: usize| flows[l].0;
-            let pick = |g: &dyn Fn(&StripInflow) -> f64| {
-                let v = [g(&fl(0)), g(&fl(1))];
-                c(0.0).map_index(|l| v[l])
-            };
+            let fl = inflow.flows(i, pos);
             let st = StripState {
-                u: pick(&|f| f.u),
-                inv_u: c(0.0).map_index(|l| inv[l]),
-                cos_a: pick(&|f| f.cos_theta_a),
-                sin_a: pick(&|f| f.sin_theta_a),
-                theta_bar: pick(&|f| f.theta_a) + theta_w,
+                u: lanes(fl.u),
+                inv_u: lanes(fl.inv_u),
+                cos_a: lanes(fl.cos_theta_a),
+                sin_a: lanes(fl.sin_theta_a),
+                theta_bar: lanes(fl.theta_a) + theta_w,
                 pitch_rel: theta_w + twist,
                 twist,
-                theta_dot: gain * t1 + pick(&|f| f.pitch_rate),
+                theta_dot: gain * t1 + lanes(fl.pitch_rate),
                 theta_ddot: gain * t2,
                 theta_ddot_qdd: gain * t3,
                 h_dot: -r * wing_rate,
@@ -425,29 +465,28 @@ impl WingModel {
             hinge = hinge + r * s.dperp;
             hinge_q = hinge_q + r * s.dperp_qdd;
             if FULL {
-                let r = self.strips[i].r;
-                for l in 0..T::N {
-                    let flow = fl(l);
-                    let (dn, dfx, dn_q) = (s.dn.get(l), s.dfx.get(l), s.dn_qdd.get(l));
-                    let (ct, stt) = (s.cos_theta.get(l), s.sin_theta.get(l));
-                    let dl = dn * ct + dfx * stt;
-                    let dt = dfx * ct - dn * stt;
-                    // only dN depends on q̈1: d(dL, dT)/dq̈1 = dN_qdd (cos θ, −sin θ)
-                    let dl_q = dn_q * ct;
-                    let dt_q = -dn_q * stt;
-                    let df = flow.thrust_dir * dt + flow.lift_dir * dl;
-                    let df_q = flow.thrust_dir * dt_q + flow.lift_dir * dl_q;
-                    f[l] += df;
-                    fr[l] += df * r;
-                    f_q[l] += df_q;
-                    fr_q[l] += df_q * r;
-                    couple[l] += s.dm_le.get(l);
-                    couple_q[l] += s.dm_le_qdd.get(l);
-                    lift[l] += dl;
-                    lift_q[l] += dl_q;
-                    out[l].thrust += dt;
-                    out[l].thrust_qdd += dt_q;
+                let (dn, dfx, dn_q) = (s.dn, s.dfx, s.dn_qdd);
+                let (ct, stt) = (s.cos_theta, s.sin_theta);
+                let dl = dn * ct + dfx * stt;
+                let dt = dfx * ct - dn * stt;
+                // only dN depends on q̈1: d(dL, dT)/dq̈1 = dN_qdd (cos θ, −sin θ)
+                let dl_q = dn_q * ct;
+                let dt_q = -dn_q * stt;
+                for j in 0..3 {
+                    let (td, ld) = (lanes(fl.thrust_dir[j]), lanes(fl.lift_dir[j]));
+                    let df = td * dt + ld * dl;
+                    let df_q = td * dt_q + ld * dl_q;
+                    f[j] = f[j] + df;
+                    fr[j] = fr[j] + df * r;
+                    f_q[j] = f_q[j] + df_q;
+                    fr_q[j] = fr_q[j] + df_q * r;
                 }
+                couple = couple + s.dm_le;
+                couple_q = couple_q + s.dm_le_qdd;
+                lift = lift + dl;
+                lift_q = lift_q + dl_q;
+                thrust = thrust + dt;
+                thrust_q = thrust_q + dt_q;
             }
         }
         for l in 0..T::N {
@@ -455,16 +494,20 @@ impl WingModel {
             o.hinge = hinge.get(l);
             o.hinge_qdd = hinge_q.get(l);
             if FULL {
-                o.force = f[l];
-                o.force_qdd = f_q[l];
-                o.moment = frame.hinge.cross(&f[l])
-                    + frame.spar.cross(&fr[l])
-                    + frame.pitch_axis * couple[l];
-                o.moment_qdd = frame.hinge.cross(&f_q[l])
-                    + frame.spar.cross(&fr_q[l])
-                    + frame.pitch_axis * couple_q[l];
-                o.lift = frame.cos_spar * lift[l];
-                o.lift_qdd = frame.cos_spar * lift_q[l];
+                let v = |a: &[T; 3]| Vector3::new(a[0].get(l), a[1].get(l), a[2].get(l));
+                let (f, fr, f_q, fr_q) = (v(&f), v(&fr), v(&f_q), v(&fr_q));
+                o.force = f;
+                o.force_qdd = f_q;
+                o.moment = frame.hinge.cross(&f)
+                    + frame.spar.cross(&fr)
+                    + frame.pitch_axis * couple.get(l);
+                o.moment_qdd = frame.hinge.cross(&f_q)
+                    + frame.spar.cross(&fr_q)
+                    + frame.pitch_axis * couple_q.get(l);
+                o.lift = frame.cos_spar * lift.get(l);
+                o.lift_qdd = frame.cos_spar * lift_q.get(l);
+                o.thrust = thrust.get(l);
+                o.thrust_qdd = thrust_q.get(l);
             }
             o.attached = attached.get(l) / self.n as f64;
         }
