@@ -290,7 +290,7 @@ fn transverse_coeffs(b: f64) -> ([[f64; 2]; 2], [f64; 3]) {
 }
 
 /// Wind state: the configuration plus the normalised turbulence states.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Wind {
     config: WindConfig,
     /// Longitudinal unit-variance Gauss–Markov state.
@@ -299,6 +299,32 @@ pub struct Wind {
     z_v: [f64; 2],
     /// Vertical transverse-process state (stationary covariance I).
     z_w: [f64; 2],
+    /// The step coefficients of the last [`Wind::step`] (not part of the state).
+    memo: Option<StepMemo>,
+}
+
+/// Equal configuration and turbulence state (the memo of step coefficients is ignored).
+impl PartialEq for Wind {
+    fn eq(&self, o: &Self) -> bool {
+        (&self.config, self.x_u, self.z_v, self.z_w) == (&o.config, o.x_u, o.z_v, o.z_w)
+    }
+}
+
+/// What [`Wind::step`] derives from its arguments alone, for the last (altitude, V dt,
+/// heading): a control step's physics steps share the caller's airspeed, heading and altitude,
+/// so only the first of them computes these (the same values, bit for bit).
+#[derive(Debug, Clone, Copy)]
+struct StepMemo {
+    /// Bits of the altitude [m], V dt [m] and heading [rad] the values were computed for.
+    key: [u64; 3],
+    params: DrydenParams,
+    /// Longitudinal process: (e^{−b}, √(1 − e^{−2b})).
+    u: (f64, f64),
+    /// Transverse processes: (Φ, L) of [`transverse_coeffs`] for v and w.
+    v: ([[f64; 2]; 2], [f64; 3]),
+    w: ([[f64; 2]; 2], [f64; 3]),
+    /// (sin ψ, cos ψ) of the heading used for the axes.
+    heading: (f64, f64),
 }
 
 impl Wind {
@@ -306,7 +332,7 @@ impl Wind {
     /// [`Wind::reset`] before use to draw the stationary initial state).
     pub fn new(config: WindConfig) -> Result<Self, WindConfigError> {
         config.validate()?;
-        Ok(Self { config, x_u: 0.0, z_v: [0.0; 2], z_w: [0.0; 2] })
+        Ok(Self { config, x_u: 0.0, z_v: [0.0; 2], z_w: [0.0; 2], memo: None })
     }
 
     /// The validated configuration.
@@ -342,22 +368,46 @@ impl Wind {
         altitude: f64,
         rng: &mut R,
     ) -> Vector3<f64> {
-        if let Some(p) = self.config.turbulence.params(altitude) {
-            let [n0, n1, n2, n3, n4] = draw_normals(rng);
-            // NaN airspeed → floor, NaN or negative dt → 0, infinite products → no advance.
-            let vdt = airspeed.max(DRYDEN_MIN_AIRSPEED_M_S) * dt.max(0.0);
-            let vdt = if vdt.is_finite() { vdt } else { 0.0 };
-            let b_u = vdt / p.length[0];
-            self.x_u = (-b_u).exp() * self.x_u + (-(-2.0 * b_u).exp_m1()).sqrt() * n0;
-            advance_transverse(&mut self.z_v, vdt / p.length[1], n1, n2);
-            advance_transverse(&mut self.z_w, vdt / p.length[2], n3, n4);
+        if self.config.turbulence == Turbulence::Off {
+            return self.air_velocity_w(t, heading, altitude);
         }
-        self.air_velocity_w(t, heading, altitude)
+        let [n0, n1, n2, n3, n4] = draw_normals(rng);
+        // NaN airspeed → floor, NaN or negative dt → 0, infinite products → no advance.
+        let vdt = airspeed.max(DRYDEN_MIN_AIRSPEED_M_S) * dt.max(0.0);
+        let vdt = if vdt.is_finite() { vdt } else { 0.0 };
+        let key = [altitude.to_bits(), vdt.to_bits(), heading.to_bits()];
+        let m = match self.memo {
+            Some(m) if m.key == key => m,
+            _ => {
+                let p = self.config.turbulence.params(altitude).expect("turbulence is on");
+                let b_u = vdt / p.length[0];
+                let psi = if heading.is_finite() { heading } else { 0.0 };
+                let m = StepMemo {
+                    key,
+                    params: p,
+                    u: ((-b_u).exp(), (-(-2.0 * b_u).exp_m1()).sqrt()),
+                    v: transverse_coeffs(vdt / p.length[1]),
+                    w: transverse_coeffs(vdt / p.length[2]),
+                    heading: psi.sin_cos(),
+                };
+                self.memo = Some(m);
+                m
+            }
+        };
+        self.x_u = m.u.0 * self.x_u + m.u.1 * n0;
+        advance_transverse(&mut self.z_v, m.v, n1, n2);
+        advance_transverse(&mut self.z_w, m.w, n3, n4);
+        self.air_velocity_from(t, Some(&m.params), m.heading)
     }
 
     /// Turbulence in the `(u, v, w)` axes (m/s) for the current state at `altitude` (m).
     pub fn turbulence_uvw(&self, altitude: f64) -> Vector3<f64> {
-        match self.config.turbulence.params(altitude) {
+        self.turbulence_uvw_with(self.config.turbulence.params(altitude).as_ref())
+    }
+
+    /// [`Self::turbulence_uvw`] with the Dryden parameters of the altitude given.
+    fn turbulence_uvw_with(&self, params: Option<&DrydenParams>) -> Vector3<f64> {
+        match params {
             None => Vector3::zeros(),
             Some(p) => Vector3::new(
                 p.sigma[0] * self.x_u,
@@ -370,11 +420,24 @@ impl Wind {
     /// Air velocity in the world frame (m/s) at time `t` for the current turbulence state,
     /// without advancing it or drawing random numbers (e.g. for RK stages within a step).
     pub fn air_velocity_w(&self, t: f64, heading: f64, altitude: f64) -> Vector3<f64> {
+        if self.config.turbulence == Turbulence::Off {
+            return self.air_velocity_from(t, None, (0.0, 1.0));
+        }
+        let psi = if heading.is_finite() { heading } else { 0.0 };
+        self.air_velocity_from(t, self.config.turbulence.params(altitude).as_ref(), psi.sin_cos())
+    }
+
+    /// [`Self::air_velocity_w`] with the altitude's Dryden parameters (`None`: turbulence off)
+    /// and (sin ψ, cos ψ) of the heading given.
+    fn air_velocity_from(
+        &self,
+        t: f64,
+        params: Option<&DrydenParams>,
+        (s, c): (f64, f64),
+    ) -> Vector3<f64> {
         let mut out = Vector3::from(self.config.steady_w);
         if self.config.turbulence != Turbulence::Off {
-            let uvw = self.turbulence_uvw(altitude);
-            let psi = if heading.is_finite() { heading } else { 0.0 };
-            let (s, c) = psi.sin_cos();
+            let uvw = self.turbulence_uvw_with(params);
             out += Vector3::new(c * uvw.x - s * uvw.y, s * uvw.x + c * uvw.y, uvw.z);
         }
         for g in &self.config.gusts {
@@ -384,9 +447,14 @@ impl Wind {
     }
 }
 
-/// `z ← Φ z + L n` for the unit-variance transverse process over `b = V dt / L`.
-fn advance_transverse(z: &mut [f64; 2], b: f64, n1: f64, n2: f64) {
-    let (phi, [l11, l21, l22]) = transverse_coeffs(b);
+/// `z ← Φ z + L n` for the unit-variance transverse process, with the coefficients (Φ, L) of
+/// [`transverse_coeffs`].
+fn advance_transverse(
+    z: &mut [f64; 2],
+    (phi, [l11, l21, l22]): ([[f64; 2]; 2], [f64; 3]),
+    n1: f64,
+    n2: f64,
+) {
     let z0 = phi[0][0] * z[0] + phi[0][1] * z[1] + l11 * n1;
     let z1 = phi[1][0] * z[0] + phi[1][1] * z[1] + l21 * n1 + l22 * n2;
     *z = [z0, z1];
