@@ -289,6 +289,7 @@ impl BodyDerivative {
 /// the rate is of the normalised quaternion and the renormalisation here is a second one that
 /// only moves last bits (kept: dropping it, or passing the raw quaternion, changes the
 /// trajectories bit for bit).
+#[inline(always)]
 pub fn derivative(
     state: &BodyState,
     force_b: Vector3<f64>,

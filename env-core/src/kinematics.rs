@@ -328,7 +328,7 @@ impl LinkageGeometry {
 
     /// Both halves at crank angle `q1` [rad] and gearbox offset `c` [m] (> 0 toward the right
     /// wing). Takes (cos q1, sin q1) so callers can share one sincos.
-    #[inline]
+    #[inline(always)]
     pub fn pair(&self, cos_q1: f64, sin_q1: f64, c: f64) -> PairKinematics {
         let (left_crank, left_sign) = match self.gearbox {
             GearboxReading::Mirror => ([cos_q1, sin_q1], 1.0),

@@ -122,7 +122,7 @@ impl Mechanism {
 
     /// J(q1), J'(q1) and V'(q1). `gravity_yz` is the gravity vector in the mechanism plane
     /// (Y toward the right wing, Z up) [m/s²]; (0, −g) for an upright body.
-    #[inline]
+    #[inline(always)]
     pub fn inertia(&self, k: &PairKinematics, gravity_yz: V2) -> CrankInertia {
         // both halves at once: lane 0 right, lane 1 left (its mirrored frame)
         let g = [F2([gravity_yz[0], -gravity_yz[0]]), F2([gravity_yz[1], gravity_yz[1]])];

@@ -321,6 +321,9 @@ impl Vehicle {
 
     /// Inertial reaction of the flapping wings and the spinning drive on the body: minus the
     /// rate of change of their momentum relative to the body (body-rate coupling neglected).
+    /// Inlined: as a call it made the caller store the whole `FlapOutput` (a 488-byte copy of
+    /// the linkage state per evaluation) to pass it by reference.
+    #[inline(always)]
     fn reaction(&self, f: &FlapOutput, q1d: f64) -> Wrench {
         let qdd = f.crank_acc;
         let mut out = Wrench::default();

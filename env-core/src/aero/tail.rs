@@ -128,6 +128,7 @@ impl TailModel {
     /// Loads for body velocity `v_b` [m/s] and rates `omega_b` [rad/s] of the CG, wind `wind_b`
     /// [m/s] in body axes, downwash `eps` [rad], with the CG displaced by `cg` from its c = 0
     /// position [m].
+    #[inline(always)]
     pub fn loads(
         &self,
         v_b: &Vector3<f64>,
