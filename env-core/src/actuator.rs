@@ -1,9 +1,10 @@
 //! Gearbox linear actuator: rate-limited first-order servo for the offset c (physics.md §3.4).
 //!
 //! `ċ = clip((c_cmd − c) / τ_c, ±v_max)`, with `c_cmd` and `c` clamped to ±travel. Units: the
-//! state is in metres, parameters in mm and mm/s as in [`Actuator`]. The dynamics is integrated
-//! in closed form over a step (exact for the linear and the rate-limited segments), so it does
-//! not constrain the physics step.
+//! state is in metres, parameters in mm and mm/s as in [`Actuator`]. In the vehicle and the
+//! tethered bed c is a state of the RK4 step ([`GearboxServo::rate`]); [`GearboxServo::advance`]
+//! is the closed-form solution over a step (exact for the linear and the rate-limited
+//! segments), used to check the integration.
 
 use crate::params::Actuator;
 

@@ -1,12 +1,13 @@
 //! Atmospheric disturbances: steady wind, Dryden turbulence and discrete 1-cosine gusts.
 //!
 //! Model: the air velocity (velocity *of the air*, m/s, world frame: x forward/north-ish,
-//! y left, z up, physics.md §0.1) is `steady_w + turbulence + Σ gusts`. Turbulence is the
+//! y left, z up; docs/model.md) is `steady_w + turbulence + Σ gusts`. Turbulence is the
 //! Dryden low-altitude model of MIL-F-8785C / MIL-HDBK-1797 (h < 1000 ft): `L_w = h`,
 //! `L_u = L_v = h / (0.177 + 0.000823 h)^1.2`, `σ_w = 0.1 W20`,
 //! `σ_u = σ_v = σ_w / (0.177 + 0.000823 h)^0.4` (h in ft, clamped to 10…1000 ft as the
-//! standard's low-altitude model does; lengths are converted to m), with W20 = 15 / 30 / 45 kt
-//! for light / moderate / severe. The spatial (frozen-field) spectra become time processes with
+//! standard's low-altitude model does; lengths are converted to m). The named levels light /
+//! moderate / severe use W20 = 1.5 / 3 / 6 m/s, scaled for this vehicle (see [`Turbulence`]);
+//! the standard's own W20 = 15 / 30 / 45 kt is `Turbulence::MilSpec`. The spatial (frozen-field) spectra become time processes with
 //! the time constant `L / V`, V the airspeed in m/s (clamped below at
 //! [`DRYDEN_MIN_AIRSPEED_M_S`]). `u` is first-order Gauss–Markov (autocorrelation
 //! `exp(−Vτ/L)`); `v` and `w` follow the Dryden transverse form
@@ -16,9 +17,9 @@
 //! discrete noise covariance `Q = I − Φ Φᵀ` (exact because the stationary covariance is I), and
 //! scaled by the current σ at the output, so the stationary variance is σ² for any dt.
 //! Turbulence axes: `u` along the body's horizontal heading ψ, `v` horizontal to the left of it,
-//! `w` along world +z (up). Note that for a 15 g MAV flying at ≈5 m/s a few metres up,
-//! σ_u ≈ 1.5 / 3.0 / 4.5 m/s (light / moderate / severe): severe turbulence is brutal for this
-//! vehicle, and that is intended. Randomness: standard normals by Box–Muller from a
+//! `w` along world +z (up). At 10 m the named levels give σ_u ≈ 0.28 / 0.57 / 1.1 m/s (6 / 11 /
+//! 23 % of the cruise speed); the standard's light level alone would give ≈ 1.45 m/s, 29 % of
+//! this vehicle's airspeed. Randomness: standard normals by Box–Muller from a
 //! caller-supplied `RngCore`; with turbulence on, [`Wind::reset`] and every [`Wind::step`]
 //! consume exactly [`U64_PER_DRAW`] `next_u64` words (5 normals used, 1 discarded) whatever the
 //! level, dt or inputs; with turbulence `Off` nothing is drawn. Source: MIL-F-8785C §3.7,

@@ -16,7 +16,7 @@
 //! The crank acceleration q̈1 enters only through ḧ and θ̈; the section is evaluated at
 //! q̈1 = 0 and also returns ∂(dN)/∂q̈1 so the crank dynamics can carry the apparent mass as
 //! inertia (physics.md §1.7). The q̈1 part of α̇ inside the lag term of α' (the Theodorsen
-//! G′ term) is neglected; see `docs/physics_decisions.md`.
+//! G′ term) is neglected; see `docs/model.md` §13.
 //!
 //! Implementation: `SectionModel::strip` is the kernel of the hot loop. The planform products
 //! (apparent mass, ½ρ c dr, …) come precomputed per strip ([`StripConsts`]), 1/U comes with the

@@ -16,7 +16,7 @@ use aifm_core::tethered::{CycleMeans, TetheredBed, TetheredConfig, TetheredDrive
 use clap::{Args, Parser, Subcommand};
 
 const SIGNS: &str = "\
-Sign conventions (physics.md §0.1): body frame FLU (x forward, y left, z up).
+Sign conventions (docs/model.md): body frame FLU (x forward, y left, z up).
   offset c > 0: gearbox shifted toward the right wing (larger right amplitude);
   roll  M_x > 0: right wing down;   pitch M_y > 0: nose down;   yaw M_z > 0: nose left;
   lift is normal to the airflow, thrust along the direction of flight (forward +);
