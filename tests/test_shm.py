@@ -139,10 +139,17 @@ def same(a: Any, b: Any, where: str = "") -> None:
     assert a.tobytes() == b.tobytes(), where
 
 
+def no_targets(shm_info: dict[str, Any], ref_info: dict[str, Any]) -> dict[str, Any]:
+    """``ref_info`` without the ``target_*`` keys, which the shm protocol does not carry
+    (documented in :class:`aifm.vector.AifmVectorEnv`); ``shm_info`` must have none."""
+    assert not any(k.lstrip("_").startswith("target_") for k in shm_info), shm_info.keys()
+    return {k: v for k, v in ref_info.items() if not k.lstrip("_").startswith("target_")}
+
+
 def same_step(r1: tuple, r2: tuple, t: int) -> None:
     for k, name in enumerate(["obs", "rewards", "terminated", "truncated"]):
         same(r1[k], r2[k], f"step {t} {name}")
-    same(r1[4], r2[4], f"step {t} infos")
+    same(r1[4], no_targets(r1[4], r2[4]), f"step {t} infos")
 
 
 # ---------------------------------------------------------------------------------- parity
@@ -182,7 +189,7 @@ def test_bit_identical_to_the_in_process_vector_env(
     o1, i1 = env.reset(seed=21)
     o2, i2 = ref.reset(seed=21)
     same(o1, o2, "reset")
-    assert i1 == i2
+    assert i1 == no_targets(i1, i2) == {}
     ends = 0
     for t in range(30):
         a = actions(n, t)

@@ -161,9 +161,9 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
       ``final_obs``, as in ``SyncVectorEnv``).
 
     Value arrays of keys absent for some envs hold zeros there (``SyncVectorEnv``'s
-    convention); check the ``_key`` mask. Envs of :class:`aifm.shm.ShmVectorEnv` and
-    :class:`aifm.ray.RayVectorEnv` report no ``target_*`` keys (their batches do not send
-    them).
+    convention); check the ``_key`` mask. :class:`aifm.ray.RayVectorEnv` gives the same
+    infos; :class:`aifm.shm.ShmVectorEnv` reports no ``target_*`` keys (the shared-memory
+    protocol does not carry them; ``state(i)`` has them).
 
     After :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
