@@ -29,7 +29,9 @@ use crate::realism::{Randomization, SensorConfig, RANDOMIZATION_DRAWS};
 use crate::task::cruise::{CruiseConfig, CruiseTask};
 use crate::task::heading::{HeadingConfig, HeadingTask};
 use crate::task::tethered::{TetheredTask, TetheredTaskConfig};
-use crate::task::{self, CycleMean, ObsField, Snapshot, TaskKind, MAX_METRICS, MAX_OBS, MAX_TERMS};
+use crate::task::{
+    self, CycleMean, ObsField, Snapshot, TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS,
+};
 use crate::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
 use crate::trim::{trim, Trim, TrimError};
 use crate::vehicle::{Controls, Vehicle, IC, IENERGY, IQ1, IQ1D, NX};
@@ -446,7 +448,7 @@ impl Env {
     }
 
     /// Task targets: (name, value, unit) for the state readout.
-    pub fn targets(&self) -> [(&'static str, f64, &'static str); 2] {
+    pub fn targets(&self) -> [(&'static str, f64, &'static str); MAX_TARGETS] {
         match &self.task {
             Task::Tethered(t) => {
                 let (f, m) = t.targets(self.snap.time);

@@ -23,6 +23,8 @@ pub const MAX_OBS: usize = 32;
 pub const MAX_TERMS: usize = 6;
 /// Largest number of episode metrics.
 pub const MAX_METRICS: usize = 12;
+/// Number of task targets of every task (`Env::targets`).
+pub const MAX_TARGETS: usize = 2;
 
 /// Which task an environment runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
