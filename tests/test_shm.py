@@ -139,17 +139,10 @@ def same(a: Any, b: Any, where: str = "") -> None:
     assert a.tobytes() == b.tobytes(), where
 
 
-def no_targets(shm_info: dict[str, Any], ref_info: dict[str, Any]) -> dict[str, Any]:
-    """``ref_info`` without the ``target_*`` keys, which the shm protocol does not carry
-    (documented in :class:`aifm.vector.AifmVectorEnv`); ``shm_info`` must have none."""
-    assert not any(k.lstrip("_").startswith("target_") for k in shm_info), shm_info.keys()
-    return {k: v for k, v in ref_info.items() if not k.lstrip("_").startswith("target_")}
-
-
 def same_step(r1: tuple, r2: tuple, t: int) -> None:
     for k, name in enumerate(["obs", "rewards", "terminated", "truncated"]):
         same(r1[k], r2[k], f"step {t} {name}")
-    same(r1[4], no_targets(r1[4], r2[4]), f"step {t} infos")
+    same(r1[4], r2[4], f"step {t} infos")
 
 
 # ---------------------------------------------------------------------------------- parity
@@ -189,14 +182,17 @@ def test_bit_identical_to_the_in_process_vector_env(
     o1, i1 = env.reset(seed=21)
     o2, i2 = ref.reset(seed=21)
     same(o1, o2, "reset")
-    assert i1 == no_targets(i1, i2) == {}
-    ends = 0
+    same(i1, i2, "reset infos")
+    assert any(k.startswith("target_") for k in i1)
+    ends = targets = 0
     for t in range(30):
         a = actions(n, t)
         r1, r2 = env.step(a), ref.step(a)
         same_step(r1, r2, t)
         ends += int(np.sum(r2[2] | r2[3]))
+        targets += any(k.startswith("target_") for k in r1[4])
     assert ends >= n  # crossed autoresets
+    assert targets > 0  # with target_* infos
     # a second seeded reset replays the episodes, state() matches
     same(env.reset(seed=[3 + i for i in range(n)])[0], ref.reset(seed=[3 + i for i in range(n)])[0])
     for t in range(3):
@@ -206,22 +202,36 @@ def test_bit_identical_to_the_in_process_vector_env(
     assert env.server_pids == []
 
 
-def test_masked_reset_per_env_configs_and_errors_match(closing) -> None:
+@pytest.mark.parametrize(
+    "task, mode",
+    [
+        ("cruise", AutoresetMode.NEXT_STEP),
+        ("tethered", AutoresetMode.SAME_STEP),
+        ("heading", AutoresetMode.SAME_STEP),
+    ],
+)
+def test_masked_reset_per_env_configs_and_errors_match(
+    task: str, mode: AutoresetMode, closing
+) -> None:
     n = 5
     configs = [{"max_episode_steps": 10 + i} for i in range(n)]
-    env = closing(ShmVectorEnv("cruise", num_envs=n, workers=2, configs=configs))
-    ref = AifmVectorEnv("cruise", num_envs=n, num_threads=1, configs=configs)
+    env = closing(ShmVectorEnv(task, num_envs=n, workers=2, configs=configs, autoreset_mode=mode))
+    ref = AifmVectorEnv(task, num_envs=n, num_threads=1, configs=configs, autoreset_mode=mode)
     with pytest.raises(aifm.ResetNeeded):
         env.reset(seed=0, options={"reset_mask": np.ones(n, dtype=bool)})
-    same(env.reset(seed=4)[0], ref.reset(seed=4)[0])
+    r1, r2 = env.reset(seed=4), ref.reset(seed=4)
+    same(r1[0], r2[0], "reset")
+    same(r1[1], r2[1], "reset infos")
     for t in range(14):
         same_step(env.step(actions(n, t)), ref.step(actions(n, t)), t)
     mask = np.array([False, True, False, True, False])
     seeds = [None, 9, None, 11, None]
-    same(
-        env.reset(seed=seeds, options={"reset_mask": mask})[0],
-        ref.reset(seed=seeds, options={"reset_mask": mask})[0],
-    )
+    r1 = env.reset(seed=seeds, options={"reset_mask": mask})
+    r2 = ref.reset(seed=seeds, options={"reset_mask": mask})
+    same(r1[0], r2[0], "masked reset")
+    same(r1[1], r2[1], "masked reset infos")
+    masks = [v for k, v in r1[1].items() if k.startswith("_target_")]
+    assert len(masks) == 2 and all(m.tolist() == mask.tolist() for m in masks)
     same_step(env.step(actions(n, 99)), ref.step(actions(n, 99)), 99)
     bad = np.zeros((n, 2), dtype=np.float32)
     bad[1, 0] = np.nan
@@ -515,7 +525,7 @@ def _zombie(pid: int) -> bool:
 
 
 @needs_pypi_iceoryx2
-@pytest.mark.parametrize("kind", ["v2", "layout", "attrs"])
+@pytest.mark.parametrize("kind", ["v1", "layout", "attrs"])
 def test_version_or_layout_mismatch_is_refused_at_connect(kind: str, procs) -> None:
     run = run_id()
     fake = subprocess.Popen(
@@ -528,7 +538,9 @@ def test_version_or_layout_mismatch_is_refused_at_connect(kind: str, procs) -> N
     with pytest.raises(ProtocolMismatch, match="protocol|layout") as e:
         ShmVectorEnv(run_id=run, connect_timeout=2.0)
     assert time.monotonic() - t0 < 3.0
-    assert run in str(e.value) or "aifm/v1" in str(e.value)
+    assert run in str(e.value) or "aifm/v2" in str(e.value)
+    if kind == "v1":  # a server of the previous protocol: both versions named
+        assert "v1" in str(e.value) and "v2" in str(e.value), e.value
     fake.stdin.close()  # type: ignore[union-attr]
     fake.wait(timeout=5)
 
@@ -593,7 +605,9 @@ def tp_actions(n: int, t: int) -> np.ndarray:
 @needs_pypi_iceoryx2
 def test_third_party_client_on_pypi_iceoryx2_matches(closing) -> None:
     run = run_id()
-    closing(Launcher(run, plan_shards(4, 1, 2), env="heading")).start()
+    cfg = {"max_episode_steps": 6}  # autoresets within the 20 steps: targets in the replies
+    launcher = Launcher(run, plan_shards(4, 1, 2), env="heading", config_json=json.dumps(cfg))
+    closing(launcher).start()
     out = subprocess.run(
         [PY, str(THIRD_PARTY), "--run", run, "--shard", "1", "--steps", "20", "--seed", "7"],
         capture_output=True, text=True, timeout=60,
@@ -601,15 +615,34 @@ def test_third_party_client_on_pypi_iceoryx2_matches(closing) -> None:
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout)
     assert (res["n"], res["env_offset"], res["obs_dim"]) == (2, 2, 23)
-    ref = AifmVectorEnv("heading", num_envs=4, num_threads=1)
-    obs, _ = ref.reset(seed=7)
+    ref = AifmVectorEnv("heading", num_envs=4, num_threads=1, config=cfg)
+    obs, info = ref.reset(seed=7)
+    names = res["target_names"]
+    assert names == [k for k in info if not k.startswith("_")] == [
+        "target_heading_rad", "target_altitude_m",
+    ]  # fmt: skip
+
+    def rows(info: dict[str, Any]) -> bytes:
+        # envs 2, 3 (shard 1): env-major rows of the targets, zero where not reset
+        cols = [np.where(info[f"_{k}"], info[k], 0.0)[2:] for k in names]
+        return np.stack(cols, axis=1).tobytes()
+
     assert bytes.fromhex(res["reset_obs"]) == obs[2:].tobytes()
+    assert bytes.fromhex(res["reset_targets"]) == rows(info)
+    with_targets = 0
     for t, step in enumerate(res["steps"]):
-        o, r, te, tr, _ = ref.step(tp_actions(4, t))
+        o, r, te, tr, info = ref.step(tp_actions(4, t))
         assert bytes.fromhex(step["obs"]) == o[2:].tobytes(), t
         assert bytes.fromhex(step["rewards"]) == r[2:].tobytes(), t
         assert bytes.fromhex(step["terminated"]) == te[2:].astype(np.uint8).tobytes()
         assert bytes.fromhex(step["truncated"]) == tr[2:].astype(np.uint8).tobytes()
+        reset_here = any(info.get(f"_{k}", np.zeros(4, bool))[2:].any() for k in names)
+        if step["targets"] is None:
+            assert not reset_here, t
+        else:
+            assert reset_here and bytes.fromhex(step["targets"]) == rows(info), t
+            with_targets += 1
+    assert with_targets >= 2
 
 
 # ---------------------------------------------------------------------------- CLI, fallback

@@ -8,9 +8,10 @@ imports nothing but the standard library, so pytest can collect it harmlessly; n
     python tests/test_shm_thirdparty.py --run RUN [--shard 0] [--steps 20] [--seed 7]
         [--malformed]
 
-Prints one JSON object: the reset observation and per-step observations, rewards and flags
-as hex strings of their bytes (so the caller can compare bits), and with ``--malformed`` the
-status codes the server replied to malformed requests.
+Prints one JSON object: the target names, the reset observation and targets, and per-step
+observations, rewards, flags and targets (when the reply carries them) as hex strings of their
+bytes (so the caller can compare bits), and with ``--malformed`` the status codes the server
+replied to malformed requests.
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ import sys
 import time
 
 ALIGN = 64
-TERMS_STRIDE, METRICS_STRIDE = 6, 12
+PROTOCOL = 2
+LAYOUT_TAG = "act24-obs48-ctl32-sec64-t6-m12-g2"
+TERMS_STRIDE, METRICS_STRIDE, TARGETS_STRIDE = 6, 12, 2
+FLAG_ANY_DONE, FLAG_TARGETS = 1, 2
 OP_ATTACH, OP_MAKE, OP_RESET, OP_SPACES, OP_CLOSE, OP_STATE = 1, 2, 3, 4, 5, 6
 
 
@@ -86,6 +90,7 @@ def layout(n: int, d: int) -> dict[str, int]:
         ("rewards", n * 8),
         ("terms", n * TERMS_STRIDE * 8),
         ("metrics", n * METRICS_STRIDE * 8),
+        ("targets", n * TARGETS_STRIDE * 8),
         ("terminated", n),
         ("truncated", n),
         ("diverged", n),
@@ -99,6 +104,18 @@ def layout(n: int, d: int) -> dict[str, int]:
         off = align_up(off + size)
     out["total"] = off
     return out
+
+
+def reset_layout(n: int, d: int) -> dict[str, int]:
+    """Offsets of an OK RESET reply (docs/shm_protocol.md, "RESET reply")."""
+    targets = align_up(n * d * 4)
+    return {"obs": 0, "targets": targets, "total": align_up(targets + n * TARGETS_STRIDE * 8)}
+
+
+def target_rows(data: bytes, off: int, n: int, nt: int) -> str:
+    """The used columns of the ``n`` rows of a targets section at ``off``, as hex."""
+    row = TARGETS_STRIDE * 8
+    return b"".join(data[off + i * row : off + i * row + nt * 8] for i in range(n)).hex()
 
 
 class Client:
@@ -120,9 +137,11 @@ class Client:
             .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
             .create(iox2.ServiceType.Ipc)
         )
-        base = f"aifm/v1/{run}/s{shard}/"
-        verifier = iox2.AttributeVerifier.new().require(
-            iox2.AttributeKey.new("aifm.protocol"), iox2.AttributeValue.new("1")
+        base = f"aifm/v{PROTOCOL}/{run}/s{shard}/"
+        verifier = (
+            iox2.AttributeVerifier.new()
+            .require(iox2.AttributeKey.new("aifm.protocol"), iox2.AttributeValue.new(str(PROTOCOL)))
+            .require(iox2.AttributeKey.new("aifm.layout"), iox2.AttributeValue.new(LAYOUT_TAG))
         )
         u8 = iox2.Slice[ctypes.c_uint8]
         ctl = (
@@ -194,10 +213,13 @@ class Client:
             self.listener.timed_wait(self.iox2.Duration.from_millis(50))
 
     def attach(self) -> dict:
-        st, data = self.request(OP_ATTACH, json.dumps({"protocol": 1}).encode())
+        body = {"protocol": PROTOCOL, "layout": LAYOUT_TAG}
+        st, data = self.request(OP_ATTACH, json.dumps(body).encode())
         assert st == 0, data
         info = json.loads(data)
+        assert info["targets_stride"] == TARGETS_STRIDE
         self.d = int(info["obs_dim"])
+        self.target_names = list(info["target_names"])
         self.seq = 0
         return info
 
@@ -246,9 +268,9 @@ class OldCtlHeader(ctypes.Structure):
 
 
 def fake_server(run: str, kind: str) -> int:
-    """Create the services of a server of another protocol version (``v2``), another header
-    layout (``layout``) or another layout tag (``attrs``), print READY, and wait for stdin to
-    close."""
+    """Create the services of a server of the previous protocol version (``v1``), another
+    header layout (``layout``) or another layout tag (``attrs``), print READY, and wait for
+    stdin to close."""
     import iceoryx2 as iox2
 
     uid = os.geteuid()
@@ -262,8 +284,11 @@ def fake_server(run: str, kind: str) -> int:
         .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
         .create(iox2.ServiceType.Ipc)
     )
-    version = "2" if kind == "v2" else "1"
-    tag = "old-layout" if kind == "attrs" else "act24-obs48-ctl32-sec64-t6-m12"
+    version = "1" if kind == "v1" else str(PROTOCOL)
+    if kind == "v1":
+        tag = "act24-obs48-ctl32-sec64-t6-m12"  # protocol v1's layout
+    else:
+        tag = "old-layout" if kind == "attrs" else LAYOUT_TAG
     spec = iox2.AttributeSpecifier.new()
     for k, v in [
         ("aifm.protocol", version),
@@ -306,7 +331,7 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--malformed", action="store_true")
-    ap.add_argument("--fake", choices=["v2", "layout", "attrs"])
+    ap.add_argument("--fake", choices=["v1", "layout", "attrs"])
     args = ap.parse_args()
     assert "aifm" not in sys.modules
     if args.fake:
@@ -314,8 +339,14 @@ def main() -> int:
     c = Client(args.run, args.shard)
     info = c.attach()
     out: dict = {"n": c.n, "obs_dim": c.d, "env_offset": c.env_offset, "shard": info["shard"]}
+    nt = len(c.target_names)
+    out["target_names"] = c.target_names
     seeds = [args.seed + c.env_offset + i for i in range(c.n)]
-    out["reset_obs"] = c.reset(seeds).hex()
+    reply = c.reset(seeds)
+    rl = reset_layout(c.n, c.d)
+    assert len(reply) == rl["total"]
+    out["reset_obs"] = reply[rl["obs"] : rl["obs"] + c.n * c.d * 4].hex()
+    out["reset_targets"] = target_rows(reply, rl["targets"], c.n, nt)
     lay = layout(c.n, c.d)
     steps = []
     for t in range(args.steps):
@@ -330,6 +361,9 @@ def main() -> int:
                 "terminated": data[lay["terminated"] : lay["terminated"] + c.n].hex(),
                 "truncated": data[lay["truncated"] : lay["truncated"] + c.n].hex(),
                 "was_reset": data[lay["was_reset"] : lay["was_reset"] + c.n].hex(),
+                "targets": (
+                    target_rows(data, lay["targets"], c.n, nt) if h.flags & FLAG_TARGETS else None
+                ),
             }
         )
     out["steps"] = steps

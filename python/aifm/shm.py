@@ -334,6 +334,8 @@ class _ShmBatch:
         self.owned = owned
         self.infos = [json.loads(s) for s in client.make(json.dumps(spec))]
         self.step = client.step
+        # the target_* of the envs reset by the last reply (AifmVectorEnv._target_info)
+        self.targets = client.targets
 
     @property
     def info(self) -> dict[str, Any]:

@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 
 use aifm_shm::iceoryx2;
 use aifm_shm::protocol::{
-    attr, obs_flags, op, status, ActHeader, CtlHeader, Domain, ObsHeader, ObsLayout, ACT_DIM,
-    LAYOUT_TAG, METRICS_STRIDE, PROTOCOL_VERSION, TERMS_STRIDE,
+    attr, obs_flags, op, status, ActHeader, CtlHeader, Domain, ObsHeader, ObsLayout, ResetLayout,
+    ACT_DIM, LAYOUT_TAG, METRICS_STRIDE, PROTOCOL_VERSION, TARGETS_STRIDE, TERMS_STRIDE,
 };
 use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::port::client::Client;
@@ -563,6 +563,11 @@ pub struct ShmClient {
     /// Autoreset disabled: envs whose episode ended (need a reset before the next step).
     pending_reset: Vec<bool>,
     never_reset: bool,
+    /// Info keys of the task targets (`target_names` of the info JSON).
+    target_names: Vec<String>,
+    /// `f64[num_envs][target_names.len()]`: the targets of the envs reset by the last reply
+    /// that reset some env (zero for the other envs).
+    targets: Vec<f64>,
 }
 
 impl ShmClient {
@@ -626,9 +631,21 @@ impl ShmClient {
             }
             expect += s.n;
         }
+        self.target_names = first["target_names"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_str().map(String::from)).collect())
+            .unwrap_or_default();
+        if self.target_names.len() > TARGETS_STRIDE {
+            return Err(CErr::Mismatch(format!(
+                "shard {} reports {} targets, more than the layout's {TARGETS_STRIDE}",
+                conn.shards[0].index,
+                self.target_names.len()
+            )));
+        }
         self.num_envs = total;
         self.pending_reset = vec![false; total];
         self.never_reset = true;
+        self.targets = vec![0.0; total * self.target_names.len()];
         Ok(())
     }
 
@@ -821,6 +838,25 @@ impl ShmClient {
             }
             any_done |= h.flags & obs_flags::ANY_DONE != 0;
         }
+        // the targets of the envs reset in this step: only when some shard reset an env
+        if samples.iter().any(|smp| smp.user_header().flags & obs_flags::TARGETS != 0) {
+            let nt = self.target_names.len();
+            let mut rows = self.targets.chunks_exact_mut(nt.max(1));
+            for (s, smp) in conn.shards.iter().zip(&samples) {
+                let l = ObsLayout::new(s.n, d);
+                let b = &smp.payload()[l.targets..l.targets + s.n * TARGETS_STRIDE * 8];
+                let x = bytemuck::try_cast_slice::<u8, f64>(b)
+                    .map_err(|e| CErr::Shm(format!("misaligned payload: {e:?}")))?;
+                let valid = smp.user_header().flags & obs_flags::TARGETS != 0;
+                for (src, dst) in x.chunks_exact(TARGETS_STRIDE).zip(rows.by_ref()) {
+                    if valid {
+                        dst.copy_from_slice(&src[..nt]);
+                    } else {
+                        dst.fill(0.0);
+                    }
+                }
+            }
+        }
         let n = n_total;
         // copy everything but the observations out of the chunks (gathered over shards)
         let f32s =
@@ -953,19 +989,36 @@ impl ShmClient {
             }
         };
         let d = self.obs_dim;
+        let nt = self.target_names.len();
         let mut obs = Vec::with_capacity(n * d);
+        let mut targets = Vec::with_capacity(n * nt);
         for ((h, b), s) in replies.iter().zip(&conn.shards) {
             remote(h, b)?;
-            if b.len() != s.n * d * 4 {
+            let l = ResetLayout::new(s.n, d);
+            if b.len() != l.total {
                 return Err(CErr::Shm(format!(
                     "shard {}: RESET reply has {} bytes, expected {}",
                     s.index,
                     b.len(),
-                    s.n * d * 4
+                    l.total
                 )));
             }
-            obs.extend(b.chunks_exact(4).map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])));
+            obs.extend(
+                b[l.obs..l.obs + s.n * d * 4]
+                    .chunks_exact(4)
+                    .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])),
+            );
+            for row in
+                b[l.targets..l.targets + s.n * TARGETS_STRIDE * 8].chunks_exact(TARGETS_STRIDE * 8)
+            {
+                targets.extend(
+                    row[..nt * 8].chunks_exact(8).map(|c| {
+                        f64::from_ne_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+                    }),
+                );
+            }
         }
+        self.targets = targets;
         match &mask {
             None => self.pending_reset.iter_mut().for_each(|p| *p = false),
             Some(m) => {
@@ -1118,6 +1171,8 @@ impl ShmClient {
             mode: String::new(),
             pending_reset: Vec::new(),
             never_reset: true,
+            target_names: Vec::new(),
+            targets: Vec::new(),
         };
         py.detach(|| c.attach()).map_err(|e| e.into_py(py))?;
         Ok(c)
@@ -1204,6 +1259,22 @@ impl ShmClient {
             .as_slice()
             .map_err(|e| crate::error(py, "ActionError", format!("actions: {e}")))?;
         self.step_impl(py, a).map_err(|e| e.into_py(py))
+    }
+
+    /// The task targets of the envs reset by the last `reset` or by the last `step` that reset
+    /// some env (zero for the other envs): a dict of float64 arrays of shape (N,) keyed like
+    /// `BatchEnv.targets()` (`target_heading_rad`, ...).
+    fn targets<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (n, nt) = (self.num_envs, self.target_names.len());
+        let d = PyDict::new(py);
+        if self.targets.len() != n * nt {
+            return Ok(d);
+        }
+        for (k, name) in self.target_names.iter().enumerate() {
+            let col: Vec<f64> = (0..n).map(|i| self.targets[i * nt + k]).collect();
+            d.set_item(name, PyArray1::from_vec(py, col))?;
+        }
+        Ok(d)
     }
 
     /// JSON of the true state of env `i` (the keys of `Env.state()`).

@@ -6,17 +6,18 @@ use std::fmt::Write as _;
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
 use std::path::PathBuf;
 
-use aifm_core::task::{MAX_METRICS, MAX_OBS, MAX_TERMS};
+use aifm_core::task::{MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::Path as IoxPath;
 use iceoryx2::prelude::*;
 
-/// Protocol version; part of every service name (`aifm/v1/...`).
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Protocol version; part of every service name (`aifm/v2/...`). History: v1 had no targets
+/// (no `targets` section, RESET replied the observations only); v2 carries them.
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Layout tag: a service attribute checked at connect. It changes whenever a header or the
-/// payload layout changes (together with the `V1` suffix of the header type names).
-pub const LAYOUT_TAG: &str = "act24-obs48-ctl32-sec64-t6-m12";
+/// payload layout changes (a changed header also gets a new `V<k>` suffix of its type name).
+pub const LAYOUT_TAG: &str = "act24-obs48-ctl32-sec64-t6-m12-g2";
 
 /// Alignment of every section of an observation payload (bytes).
 pub const SECTION_ALIGN: usize = 64;
@@ -25,6 +26,8 @@ pub const SECTION_ALIGN: usize = 64;
 pub const TERMS_STRIDE: usize = 6;
 /// Row stride of the metrics section (f64 per env).
 pub const METRICS_STRIDE: usize = 12;
+/// Row stride of the targets section (f64 per env): the core's number of task targets.
+pub const TARGETS_STRIDE: usize = 2;
 /// Action entries per env.
 pub const ACT_DIM: usize = 2;
 /// Largest observation length of any task (sizes the data segments).
@@ -32,7 +35,9 @@ pub const MAX_OBS_DIM: usize = MAX_OBS;
 /// Largest number of envs in one shard.
 pub const MAX_SHARD_ENVS: usize = 1 << 16;
 
-const _: () = assert!(TERMS_STRIDE == MAX_TERMS && METRICS_STRIDE == MAX_METRICS);
+const _: () = assert!(
+    TERMS_STRIDE == MAX_TERMS && METRICS_STRIDE == MAX_METRICS && TARGETS_STRIDE == MAX_TARGETS
+);
 
 /// Attribute keys of every service of a shard.
 pub mod attr {
@@ -124,6 +129,10 @@ pub mod status {
 pub mod obs_flags {
     /// At least one env's episode ended at this step (`final_obs`/`metrics` rows are set).
     pub const ANY_DONE: u32 = 1;
+    /// At least one env was reset within this step (next-step autoreset: `was_reset`;
+    /// same-step autoreset: `done`): the `targets` section is set (rows of the envs reset,
+    /// zero elsewhere). When clear the section is stale and must not be read.
+    pub const TARGETS: u32 = 2;
 }
 
 /// User header of an action message (client → server, `.../act`). 24 bytes.
@@ -205,6 +214,9 @@ pub struct ObsLayout {
     pub terms: usize,
     /// `f64[n][METRICS_STRIDE]` metrics (rows of envs that ended; zero elsewhere).
     pub metrics: usize,
+    /// `f64[n][TARGETS_STRIDE]` task targets (with [`obs_flags::TARGETS`]: rows of the envs
+    /// reset in this step, zero elsewhere; stale without it).
+    pub targets: usize,
     /// `u8[n]` terminated (0/1).
     pub terminated: usize,
     /// `u8[n]` truncated.
@@ -240,6 +252,7 @@ impl ObsLayout {
         let rewards = section(n * 8);
         let terms = section(n * TERMS_STRIDE * 8);
         let metrics = section(n * METRICS_STRIDE * 8);
+        let targets = section(n * TARGETS_STRIDE * 8);
         let terminated = section(n);
         let truncated = section(n);
         let diverged = section(n);
@@ -254,6 +267,7 @@ impl ObsLayout {
             rewards,
             terms,
             metrics,
+            targets,
             terminated,
             truncated,
             diverged,
@@ -270,6 +284,36 @@ impl ObsLayout {
     }
 }
 
+/// Byte offsets of an OK RESET reply: the observations of every env, then the targets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct ResetLayout {
+    /// Envs.
+    pub n: usize,
+    /// Observation length.
+    pub obs_dim: usize,
+    /// `f32[n][obs_dim]` observations of every env (0).
+    pub obs: usize,
+    /// `f64[n][TARGETS_STRIDE]` task targets: rows of the envs reset, zero elsewhere.
+    pub targets: usize,
+    /// Total payload length.
+    pub total: usize,
+}
+
+impl ResetLayout {
+    /// The layout for `n` envs with observations of length `obs_dim` (the same alignment
+    /// rule as [`ObsLayout`]).
+    pub fn new(n: usize, obs_dim: usize) -> Self {
+        let targets = align_up(n * obs_dim * 4);
+        Self { n, obs_dim, obs: 0, targets, total: align_up(targets + n * TARGETS_STRIDE * 8) }
+    }
+}
+
+/// The key of a task target in infos and states: `<name>_<unit>` with the unit lower-cased,
+/// spaces dropped and `/` as `_` (`target_heading_rad`, `target_yaw_moment_nm`).
+pub fn target_key(name: &str, unit: &str) -> String {
+    format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase())
+}
+
 /// Is `run` a valid run id (1-64 of `[A-Za-z0-9_-]`)?
 pub fn valid_run_id(run: &str) -> bool {
     !run.is_empty()
@@ -277,12 +321,12 @@ pub fn valid_run_id(run: &str) -> bool {
         && run.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
-/// Prefix of every service of a run: `aifm/v1/<run>/`.
+/// Prefix of every service of a run: `aifm/v2/<run>/`.
 pub fn run_prefix(run: &str) -> String {
     format!("aifm/v{PROTOCOL_VERSION}/{run}/")
 }
 
-/// Name of a shard's service: `aifm/v1/<run>/s<shard>/<kind>` with kind `ctl`, `act` or `obs`.
+/// Name of a shard's service: `aifm/v2/<run>/s<shard>/<kind>` with kind `ctl`, `act` or `obs`.
 pub fn service_name(run: &str, shard: u32, kind: &str) -> String {
     format!("{}s{shard}/{kind}", run_prefix(run))
 }
@@ -417,6 +461,7 @@ pub fn describe() -> String {
         std::mem::size_of::<CtlHeader>()
     );
     let _ = writeln!(s, "{:?}", ObsLayout::new(3, 23));
+    let _ = writeln!(s, "{:?}", ResetLayout::new(3, 23));
     s
 }
 
@@ -437,15 +482,20 @@ mod tests {
         // docs/shm_protocol.md quotes these numbers (n = 3, obs_dim = 23)
         let l = ObsLayout::new(3, 23);
         assert_eq!((l.obs, l.final_obs, l.rewards, l.terms, l.metrics), (0, 320, 640, 704, 896));
-        assert_eq!(l.flag_offsets(), [1216, 1280, 1344, 1408, 1472, 1536]);
-        assert_eq!(l.total, 1600);
+        assert_eq!(l.targets, 1216);
+        assert_eq!(l.flag_offsets(), [1280, 1344, 1408, 1472, 1536, 1600]);
+        assert_eq!(l.total, 1664);
         let one = ObsLayout::new(1, 23);
-        assert_eq!(one.total, 896);
+        assert_eq!((one.targets, one.total), (512, 960));
+        let r = ResetLayout::new(3, 23);
+        assert_eq!((r.obs, r.targets, r.total), (0, 320, 384));
+        assert_eq!(target_key("target_yaw_moment", "N m"), "target_yaw_moment_nm");
+        assert_eq!(target_key("target_airspeed", "m/s"), "target_airspeed_m_s");
     }
 
     #[test]
     fn names_and_run_ids() {
-        assert_eq!(service_name("r1", 3, "act"), "aifm/v1/r1/s3/act");
+        assert_eq!(service_name("r1", 3, "act"), "aifm/v2/r1/s3/act");
         assert!(valid_run_id("abc-DEF_09"));
         assert!(!valid_run_id("a/b") && !valid_run_id("") && !valid_run_id(&"x".repeat(65)));
         assert_ne!(new_instance_id(), 0);

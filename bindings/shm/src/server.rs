@@ -31,8 +31,9 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::protocol::{
-    attr, obs_flags, op, status, ActHeader, CtlHeader, Domain, ObsHeader, ObsLayout, ACT_DIM,
-    LAYOUT_TAG, MAX_OBS_DIM, MAX_SHARD_ENVS, METRICS_STRIDE, PROTOCOL_VERSION, TERMS_STRIDE,
+    attr, obs_flags, op, status, target_key, ActHeader, CtlHeader, Domain, ObsHeader, ObsLayout,
+    ResetLayout, ACT_DIM, LAYOUT_TAG, MAX_OBS_DIM, MAX_SHARD_ENVS, METRICS_STRIDE,
+    PROTOCOL_VERSION, TARGETS_STRIDE, TERMS_STRIDE,
 };
 
 type Svc = ipc::Service;
@@ -79,7 +80,7 @@ fn parse_shard(s: &str) -> Result<ShardSpec, String> {
 #[command(
     name = "aifm-server",
     version,
-    about = "Serve shards of aifm environments over iceoryx2 shared memory (protocol v1)",
+    about = "Serve shards of aifm environments over iceoryx2 shared memory (protocol v2)",
     long_about = "Serve shards of aifm environments over iceoryx2 shared memory.\n\n\
                   Usually started by `aifm serve` / `python -m aifm.shm serve` or by \
                   aifm.shm.ShmVectorEnv, which split N envs over K such processes. The wire \
@@ -278,6 +279,7 @@ fn meta_of(env: &Env) -> Value {
         "obs_fields": obs_fields_json(env),
         "term_names": env.term_names(),
         "metric_names": env.metric_names(),
+        "target_names": env.targets().iter().map(|(n, _, u)| target_key(n, u)).collect::<Vec<_>>(),
         "config": serde_json::to_value(env.config()).unwrap_or(Value::Null),
         "trim": env.trim().and_then(|t| serde_json::to_value(t).ok()),
         "control_dt": env.control_dt(),
@@ -324,8 +326,7 @@ fn state_json(env: &Env) -> Value {
     });
     if let Value::Object(m) = &mut d {
         for (name, value, unit) in env.targets() {
-            let key = format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase());
-            m.insert(key, json!(value));
+            m.insert(target_key(name, unit), json!(value));
         }
     }
     d
@@ -361,28 +362,57 @@ impl Made {
         })
     }
 
-    fn obs_bytes(&self) -> &[u8] {
-        let l = &self.layout;
-        &bytemuck::cast_slice::<u64, u8>(&self.stage)[l.obs..l.obs + l.n * l.obs_dim * 4]
+    /// Write the targets section of `stage`: the targets of the envs where `reset` is true,
+    /// zero elsewhere. No allocation.
+    fn fill_targets(
+        stage: &mut [u64],
+        batch: &BatchEnv,
+        l: &ObsLayout,
+        reset: impl Fn(usize) -> bool,
+    ) {
+        let rows: &mut [f64] = bytemuck::cast_slice_mut(
+            &mut stage[l.targets / 8..(l.targets + l.n * TARGETS_STRIDE * 8) / 8],
+        );
+        for (i, row) in rows.chunks_exact_mut(TARGETS_STRIDE).enumerate() {
+            if reset(i) {
+                for (x, (_, v, _)) in row.iter_mut().zip(batch.env(i).targets()) {
+                    *x = v;
+                }
+            } else {
+                row.fill(0.0);
+            }
+        }
     }
 
-    fn reset(&mut self, seeds: &[Option<u64>], mask: Option<&[bool]>) -> Result<(), Reply> {
+    /// Reset and return the RESET reply ([`ResetLayout`]): every env's observation, then the
+    /// targets of the envs reset.
+    fn reset(&mut self, seeds: &[Option<u64>], mask: Option<&[bool]>) -> Result<Vec<u8>, Reply> {
         let l = self.layout;
         let obs: &mut [f32] = bytemuck::cast_slice_mut(&mut self.stage[l.obs / 8..l.final_obs / 8]);
         self.batch.reset(seeds, mask, &mut obs[..l.n * l.obs_dim]).map_err(env_reply)?;
         self.initialized = true;
-        Ok(())
+        Self::fill_targets(&mut self.stage, &self.batch, &l, |i| mask.is_none_or(|m| m[i]));
+        let r = ResetLayout::new(l.n, l.obs_dim);
+        let stage: &[u8] = bytemuck::cast_slice(&self.stage);
+        let mut reply = vec![0u8; r.total];
+        let obs_len = l.n * l.obs_dim * 4;
+        reply[r.obs..r.obs + obs_len].copy_from_slice(&stage[l.obs..l.obs + obs_len]);
+        let tgt_len = l.n * TARGETS_STRIDE * 8;
+        reply[r.targets..r.targets + tgt_len]
+            .copy_from_slice(&stage[l.targets..l.targets + tgt_len]);
+        Ok(reply)
     }
 
-    /// Step and assemble the payload in `stage`. Returns whether an episode ended.
-    fn step(&mut self, actions: &[f32]) -> Result<bool, Reply> {
+    /// Step and assemble the payload in `stage`. Returns the [`obs_flags`] of the reply.
+    fn step(&mut self, actions: &[f32]) -> Result<u32, Reply> {
         let l = self.layout;
         let (n, d) = (l.n, l.obs_dim);
         let (head, flags_part) = self.stage.split_at_mut(l.terminated / 8);
         let (obs, rest) = head.split_at_mut(l.final_obs / 8);
         let (final_obs, rest) = rest.split_at_mut((l.rewards - l.final_obs) / 8);
         let (rewards, rest) = rest.split_at_mut((l.terms - l.rewards) / 8);
-        let (terms, metrics) = rest.split_at_mut((l.metrics - l.terms) / 8);
+        let (terms, rest) = rest.split_at_mut((l.metrics - l.terms) / 8);
+        let (metrics, _targets) = rest.split_at_mut((l.targets - l.metrics) / 8);
         let obs: &mut [f32] = bytemuck::cast_slice_mut(obs);
         let final_obs: &mut [f32] = bytemuck::cast_slice_mut(final_obs);
         let rewards: &mut [f64] = bytemuck::cast_slice_mut(rewards);
@@ -411,7 +441,20 @@ impl Made {
                 *b = v as u8;
             }
         }
-        Ok(self.flags[3].iter().any(|&x| x))
+        let mut flags = 0;
+        if self.flags[3].iter().any(|&x| x) {
+            flags |= obs_flags::ANY_DONE;
+        }
+        // the envs reset within this step: next-step autoreset marks them was_reset, same-step
+        // autoreset resets the envs that are done now
+        let same_step = self.spec.mode == AutoresetMode::SameStep;
+        let (done, was_reset) = (&self.flags[3], &self.flags[5]);
+        let reset_now = |i: usize| was_reset[i] || (same_step && done[i]);
+        if (0..n).any(reset_now) {
+            flags |= obs_flags::TARGETS;
+            Self::fill_targets(&mut self.stage, &self.batch, &l, reset_now);
+        }
+        Ok(flags)
     }
 }
 
@@ -470,6 +513,7 @@ impl Shard {
             "server_pid": std::process::id(),
             "terms_stride": TERMS_STRIDE,
             "metrics_stride": METRICS_STRIDE,
+            "targets_stride": TARGETS_STRIDE,
             "made": self.made.is_some(),
         });
         if let (Some(m), Value::Object(o)) = (&self.made, &mut v) {
@@ -631,9 +675,9 @@ impl Shard {
                         ));
                     }
                 }
-                m.reset(&req.seeds, req.mask.as_deref())?;
+                let reply = m.reset(&req.seeds, req.mask.as_deref())?;
                 self.session.needs_reset = false;
-                Ok(m.obs_bytes().to_vec())
+                Ok(reply)
             })(),
             op::STATE => (|| {
                 let req: StateReq = parse_json_required(payload, "STATE")?;
@@ -674,7 +718,7 @@ impl Shard {
     }
 
     /// Handle one action message; the result is published on `.../obs`.
-    fn data(&mut self, hdr: &ActHeader, actions: &[f32]) -> Result<bool, Reply> {
+    fn data(&mut self, hdr: &ActHeader, actions: &[f32]) -> Result<u32, Reply> {
         if self.session.owner.is_none() {
             return Err(Reply(status::NOT_ATTACHED, "no session: send ATTACH first".into()));
         }
@@ -711,7 +755,7 @@ impl Shard {
         m.step(actions)
     }
 
-    fn publish(&self, ctx: &Ctx<'_>, seq: u64, compute_ns: u64, r: Result<bool, Reply>) {
+    fn publish(&self, ctx: &Ctx<'_>, seq: u64, compute_ns: u64, r: Result<u32, Reply>) {
         let made = self.made.as_ref();
         let mut hdr = ObsHeader {
             seq,
@@ -726,9 +770,9 @@ impl Shard {
             hdr.n_metrics = m.n_metrics as u32;
         }
         let res = match r {
-            Ok(any_done) => {
+            Ok(flags) => {
                 let Some(m) = made else { return };
-                hdr.flags = if any_done { obs_flags::ANY_DONE } else { 0 };
+                hdr.flags = flags;
                 self.obs.loan_slice_uninit(m.layout.total).map(|mut s| {
                     *s.user_header_mut() = hdr;
                     s.write_from_slice(&bytemuck::cast_slice::<u64, u8>(&m.stage)[..m.layout.total])
