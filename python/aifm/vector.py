@@ -161,9 +161,8 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
       ``final_obs``, as in ``SyncVectorEnv``).
 
     Value arrays of keys absent for some envs hold zeros there (``SyncVectorEnv``'s
-    convention); check the ``_key`` mask. :class:`aifm.ray.RayVectorEnv` gives the same
-    infos; :class:`aifm.shm.ShmVectorEnv` reports no ``target_*`` keys (the shared-memory
-    protocol does not carry them; ``state(i)`` has them).
+    convention); check the ``_key`` mask. Every transport gives the same infos, bit for bit:
+    :class:`aifm.ray.RayVectorEnv` and :class:`aifm.shm.ShmVectorEnv` included.
 
     After :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
