@@ -42,7 +42,9 @@ def test_ppo_and_sac_train_under_vecmonitor_and_vecnormalize(tmp_path) -> None:
     assert np.allclose(loaded.obs_rms.mean, venv.obs_rms.mean)
     assert np.allclose(loaded.obs_rms.var, venv.obs_rms.var)
     assert loaded.ret_rms.count == venv.ret_rms.count
-    sac_env = VecMonitor(AifmVecEnv("AIFM/Tethered-v0", n_envs=2, seed=1))
+    monitor = tmp_path / "monitor.csv"
+    sac_env = VecMonitor(AifmVecEnv("AIFM/Tethered-v0", n_envs=2, seed=1), str(monitor))
+    assert '"env_id": "AIFM/Tethered-v0"' in monitor.read_text().splitlines()[0]
     sac = SAC("MlpPolicy", sac_env, learning_starts=200, batch_size=64, seed=0, device="cpu")
     sac.learn(total_timesteps=600)
     assert sac.num_timesteps >= 600

@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _core
 from ._errors import ConfigError
-from .env import SEED_MAX, AifmEnv, build_overrides, check_int, task_of, to_json
+from .env import ENV_IDS, SEED_MAX, AifmEnv, build_overrides, check_int, task_of, to_json
 from .vector import check_actions, check_num_envs, check_num_threads
 
 __all__ = ["AifmVecEnv"]
@@ -78,6 +78,8 @@ class AifmVecEnv(VecEnv):
         self._closed = False
         VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
         self.metadata = dict(self._proto.metadata)
+        # the registered spec: SB3's VecMonitor writes its id into monitor.csv's header
+        self.spec = gym.spec(ENV_IDS[task])
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface
