@@ -183,6 +183,15 @@ def test_evaluate_run_against_pid_cli(run_dir: Path, tmp_path: Path) -> None:
 def test_final_model_and_run_without_normalisation_files(run_dir: Path, tmp_path: Path) -> None:
     rep = evaluate(run_dir, model="final", episodes=2, out=tmp_path, plots=False, video=False)
     assert rep["controllers"]["ppo"]["model"].endswith("model.zip")
+    final_only = tmp_path / "final_only"  # a run trained with --eval-freq 0: says so
+    final_only.mkdir()
+    for f in ("config.yml", "model.zip", "vecnormalize.pkl"):
+        if (run_dir / f).exists():
+            (final_only / f).write_bytes((run_dir / f).read_bytes())
+    r = _cli("evaluate", str(final_only), "--episodes", "1", "--no-plots", "--no-video",
+             "--out", str(tmp_path / "f"))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "has no best_model.zip (trained without evaluations): evaluating its final" in r.stdout
     broken = tmp_path / "broken"
     broken.mkdir()
     for f in ("config.yml", "model.zip"):

@@ -815,7 +815,10 @@ def _evaluate_controllers(
     traces: dict[str, dict[str, np.ndarray]] = {}
     frames: list[np.ndarray] = []
     timing: dict[str, float] = {}
-    for (c, _d), spec, label in zip(controllers, specs, labels, strict=True):
+    for (c, d), spec, label in zip(controllers, specs, labels, strict=True):
+        if not quiet and model == "best" and Path(str(d.get("model", ""))).name == "model.zip":
+            print(f"{label}: {d['run']} has no best_model.zip (trained without evaluations): "
+                  "evaluating its final model.zip")  # fmt: skip
         t0 = time.perf_counter()
         eps = runner(c, spec, eid, seeds, kw, batch, [trace_episode], model)
         timing[label] = time.perf_counter() - t0
