@@ -96,6 +96,9 @@ def test_signed_errors_are_also_summarised_as_magnitudes() -> None:
     table = markdown_table({"x": summarize(eps)})
     assert "| \\|final_heading_error_deg\\| [°] | 95.1 ± " in table
     assert "| final_heading_error_deg [°]" not in table  # the signed mean is in the JSON only
+    assert "| length [steps] | 10 ± 0 |" in table
+    st = {"mean": 20.0, "std": 3.55e-15}  # 20 s summed from 1000 steps of 20 ms
+    assert markdown_table({"x": {**summarize(eps), "length": st}}).count("| 20 ± 0 |") == 1
 
 
 def test_pid_heading_settles_after_it_rises() -> None:

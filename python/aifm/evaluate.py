@@ -570,6 +570,14 @@ def _fmt(v: float | None, digits: int = 3) -> str:
     return f"{v:.{digits}g}"
 
 
+def _mean_std(st: dict[str, Any]) -> str:
+    """``mean ± std``; a spread at rounding level (20 s ± 3.6e-15) is written 0."""
+    mean, std = st["mean"], st["std"]
+    if mean is not None and std is not None and std <= 1e-9 * abs(mean):
+        std = 0.0
+    return f"{_fmt(mean)} ± {_fmt(std)}"
+
+
 def markdown_table(summaries: dict[str, dict[str, Any]], title: str = "") -> str:
     """One Markdown table: a row per quantity, a column per controller (mean ± std)."""
     names = list(summaries)
@@ -588,10 +596,7 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str = "") -> str
     for key, label in (("return", "return"), ("length", "length [steps]")):
         row(
             label,
-            [
-                f"{_fmt(summaries[n][key]['mean'])} ± {_fmt(summaries[n][key]['std'])}"
-                for n in names
-            ],
+            [_mean_std(summaries[n][key]) for n in names],
         )
     metrics = list(summaries[names[0]]["metrics"]) if names else []
     for m in metrics:
@@ -607,7 +612,7 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str = "") -> str
             if st.get("mean") is None:
                 cells.append("–")
             else:
-                cells.append(f"{_fmt(st['mean'])} ± {_fmt(st['std'])}")
+                cells.append(_mean_std(st))
         row(f"{label}" + (f" [{u}]" if u else ""), cells)
     return "\n".join(lines) + "\n"
 
