@@ -366,15 +366,22 @@ def test_ray_transport_trains_the_same_model_as_inproc(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------ RLlib
-def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
-    from aifm.ray.rllib import RLModuleController, build_config, read_entry
+def tiny_rllib_entry(envs: int, batch: int) -> dict[str, Any]:
+    """The shipped Heading entry, shrunk to one env runner and one small epoch."""
+    from aifm.ray.rllib import read_entry
 
     entry = read_entry("AIFM/Heading-v0")
-    entry["env_runners"] = {"num_env_runners": 1, "num_envs_per_env_runner": 4,
+    entry["env_runners"] = {"num_env_runners": 1, "num_envs_per_env_runner": envs,
                             "rollout_fragment_length": 64}  # fmt: skip
-    entry["training"] = dict(entry["training"], train_batch_size_per_learner=256,
-                             minibatch_size=128, num_epochs=1)  # fmt: skip
-    cfg = build_config("AIFM/Heading-v0", entry, seed=0)
+    entry["training"] = dict(entry["training"], train_batch_size_per_learner=batch,
+                             minibatch_size=batch // 2, num_epochs=1)  # fmt: skip
+    return entry
+
+
+def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
+    from aifm.ray.rllib import RLModuleController, build_config
+
+    cfg = build_config("AIFM/Heading-v0", tiny_rllib_entry(envs=4, batch=256), seed=0)
     algo = cfg.build_algo()
     try:
         kinds = algo.env_runner_group.foreach_env_runner(
@@ -396,14 +403,9 @@ def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
 
 def test_aifm_rllib_run_folder_is_evaluated_locally_and_on_ray_alike(tmp_path: Path) -> None:
     import yaml
-    from aifm.ray.rllib import read_entry
     from aifm.ray.rllib import train as rllib_train
 
-    entry = read_entry("AIFM/Heading-v0")
-    entry["env_runners"] = {"num_env_runners": 1, "num_envs_per_env_runner": 2,
-                            "rollout_fragment_length": 64}  # fmt: skip
-    entry["training"] = dict(entry["training"], train_batch_size_per_learner=128,
-                             minibatch_size=64, num_epochs=1)  # fmt: skip
+    entry = tiny_rllib_entry(envs=2, batch=128)
     entry["env_config"] = EVAL
     cfg = tmp_path / "rllib_tiny.yml"
     cfg.write_text(yaml.safe_dump({"AIFM/Heading-v0": entry}))

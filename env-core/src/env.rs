@@ -297,6 +297,13 @@ pub struct Env {
 /// EMA time constant of the cycle-mean signals [s].
 const MEAN_TAU: f64 = 0.2;
 
+/// The key of a task target in infos and states, from its name and unit ([`Env::targets`]):
+/// `<name>_<unit>` with the unit lower-cased, spaces dropped and `/` as `_`
+/// (`target_heading_rad`, `target_yaw_moment_nm`, `target_airspeed_m_s`). One function for
+/// every binding and transport, so their keys cannot drift apart.
+pub fn target_key(name: &str, unit: &str) -> String {
+    format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase())
+}
 impl Env {
     /// Build an environment (runs the free-flight trim once).
     pub fn new(cfg: EnvConfig) -> Result<Self, EnvError> {
@@ -447,7 +454,7 @@ impl Env {
         self.rng.set_word_pos(word_pos);
     }
 
-    /// Task targets: (name, value, unit) for the state readout.
+    /// Task targets: (name, value, unit) for the state readout ([`target_key`] names them).
     pub fn targets(&self) -> [(&'static str, f64, &'static str); MAX_TARGETS] {
         match &self.task {
             Task::Tethered(t) => {

@@ -203,6 +203,11 @@ def _constructor_defaults(cls: type[Any]) -> dict[str, Any]:
     return out
 
 
+def _numeric_default(default: Any) -> bool:
+    """A constructor default that makes the keyword a number (int or float, not bool)."""
+    return isinstance(default, (int, float)) and not isinstance(default, bool)
+
+
 def _constructor_keys(cls: type[Any]) -> set[str]:
     return set(_constructor_defaults(cls))
 
@@ -239,17 +244,11 @@ def _is_number(value: Any) -> bool:
     unset optional)."""
     if value is None:
         return True
-    if isinstance(value, bool):
+    try:
+        _as_number(value, "")
+    except ConfigError:
         return False
-    if isinstance(value, (int, float)):
-        return True
-    if isinstance(value, str):
-        try:
-            float(value)
-        except ValueError:
-            return False
-        return True
-    return False
+    return True
 
 
 def parse_schedule(value: Any, where: str) -> Any:
@@ -392,8 +391,7 @@ def lint_entry(algo: str, env_id: str, entry: Any, where: str = "") -> None:
                 f"{where}.{k} = {v!r}: schedules are supported for {', '.join(SCHEDULE_KEYS)}"
             )
         d = defaults.get(k)
-        numeric = isinstance(d, (int, float)) and not isinstance(d, bool)
-        if numeric and k not in SCHEDULE_KEYS and not _is_number(v):
+        if _numeric_default(d) and k not in SCHEDULE_KEYS and not _is_number(v):
             raise ConfigError(
                 f"{where}.{k} = {v!r} must be a number ({cls.__name__}'s default is {d!r})"
             )
@@ -550,7 +548,7 @@ def build_model_kwargs(hp: Hyperparams, n_actions: int = 2) -> dict[str, Any]:
     defaults = _constructor_defaults(algo_class(hp.algo))
     for k, v in kw.items():  # numbers YAML left as strings ("1e-3"), typed as the default
         d = defaults.get(k)
-        if isinstance(v, str) and isinstance(d, (int, float)) and not isinstance(d, bool):
+        if isinstance(v, str) and _numeric_default(d):
             if k not in SCHEDULE_KEYS:
                 kw[k] = _as_number(v, k, int if isinstance(d, int) else float)
     for k in SCHEDULE_KEYS:

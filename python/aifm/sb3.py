@@ -24,8 +24,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _core
 from ._errors import ConfigError
-from .env import ENV_IDS, SEED_MAX, AifmEnv, build_overrides, check_int, task_of, to_json
-from .vector import check_actions, check_num_envs, check_num_threads
+from .env import ENV_IDS, AifmEnv, build_overrides, check_int, task_of, to_json
+from .vector import check_actions, check_num_envs, check_num_threads, check_seeds
 
 __all__ = ["AifmVecEnv"]
 
@@ -59,7 +59,7 @@ class AifmVecEnv(VecEnv):
         task = task_of(env)
         n_envs = check_num_envs(n_envs, "n_envs")
         num_threads = check_num_threads(num_threads, n_envs)
-        self._check_seed(seed, n_envs)
+        check_seeds(seed, n_envs)  # bad seeds fail here, not at the first reset
         kwargs = dict(env_kwargs or {})
         self._proto = AifmEnv(task, render_mode=render_mode, **kwargs)
         over = to_json(build_overrides(**kwargs))
@@ -83,12 +83,6 @@ class AifmVecEnv(VecEnv):
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface
-    @staticmethod
-    def _check_seed(seed: Any, n_envs: int) -> int | None:
-        if seed is None:
-            return None
-        return check_int("seed", seed, 0, SEED_MAX - (n_envs - 1))
-
     def _check_open(self) -> None:
         if self._closed:
             raise ConfigError(f"this {type(self).__name__} is closed: make a new one")
@@ -130,11 +124,7 @@ class AifmVecEnv(VecEnv):
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
         """Seed env ``i`` with ``seed + i`` at the next ``reset()`` (None: continue the
         streams); ``seed`` in 0..=2**64 - n_envs."""
-        s = self._check_seed(seed, self.num_envs)
-        if s is None:
-            self._seeds = [None] * self.num_envs
-        else:
-            self._seeds = [s + i for i in range(self.num_envs)]
+        self._seeds = check_seeds(seed, self.num_envs)
         return list(self._seeds)
 
     def close(self) -> None:

@@ -92,8 +92,6 @@ def check_seeds(seed: Any, n: int) -> list[int | None]:
     return [s + i for i in range(n)]
 
 
-_seeds = check_seeds
-
 
 def check_actions(actions: Any, n: int) -> np.ndarray:
     """Validate a batch of actions: numeric, shape (n, 2), finite. Returns float32, C order."""
@@ -241,10 +239,9 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def _target_info(self, infos: dict[str, Any], envs: np.ndarray) -> None:
         """Add the ``target_*`` of the envs in the bool mask ``envs`` (SyncVectorEnv layout)."""
-        targets = getattr(self._batch, "targets", None)
-        if targets is None or not envs.any():
+        if not envs.any():
             return
-        for key, values in targets().items():
+        for key, values in self._batch.targets().items():
             infos[key] = np.where(envs, values, 0.0)
             infos[f"_{key}"] = envs.copy()
 
@@ -259,7 +256,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         all in 0..=2**64-1. Returns the observations (N, obs_dim) and the reset infos (the
         ``target_*`` of the envs reset)."""
         self._check_open()
-        seeds = _seeds(seed, self.num_envs)
+        seeds = check_seeds(seed, self.num_envs)
         mask = None
         opts = dict(options or {})
         if "reset_mask" in opts:

@@ -251,7 +251,7 @@ impl BatchEnv {
         }
         let d = PyDict::new(py);
         for ((name, _, unit), col) in first.iter().zip(cols) {
-            d.set_item(crate::target_key(name, unit), PyArray1::from_vec(py, col))?;
+            d.set_item(aifm_core::env::target_key(name, unit), PyArray1::from_vec(py, col))?;
         }
         Ok(d)
     }

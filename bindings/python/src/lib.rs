@@ -6,7 +6,7 @@
 //! from the core. The GIL is released while the core computes.
 
 use aifm_core::controller::Baseline as CoreBaseline;
-use aifm_core::env::{Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
+use aifm_core::env::{target_key, Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
 use aifm_core::error::ConfigError;
 use aifm_core::params::Params;
 use aifm_core::task::{Snapshot, TaskKind, MAX_OBS};
@@ -114,11 +114,6 @@ pub(crate) fn snapshot_dict<'py>(
         d.set_item(target_key(name, unit), value)?;
     }
     Ok(d)
-}
-
-/// The state key of a task target: name and unit, e.g. `target_heading_rad`.
-pub(crate) fn target_key(name: &str, unit: &str) -> String {
-    format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase())
 }
 
 #[pymethods]

@@ -308,11 +308,7 @@ impl ResetLayout {
     }
 }
 
-/// The key of a task target in infos and states: `<name>_<unit>` with the unit lower-cased,
-/// spaces dropped and `/` as `_` (`target_heading_rad`, `target_yaw_moment_nm`).
-pub fn target_key(name: &str, unit: &str) -> String {
-    format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase())
-}
+pub use aifm_core::env::target_key;
 
 /// Is `run` a valid run id (1-64 of `[A-Za-z0-9_-]`)?
 pub fn valid_run_id(run: &str) -> bool {

@@ -241,30 +241,20 @@ class DistributedEvaluator:
             ref = self.actors[k].run.remote(rref, env_id, part, kw, local)
             inflight[ref] = (c, k, math.inf if limit is None else time.monotonic() + limit)
 
-        def overdue() -> tuple[Any, int, int] | None:
-            now = time.monotonic()
-            for ref, (c, k, deadline) in inflight.items():
-                if now > deadline:
-                    return ref, c, k
-            return None
-
         bar, report = progress_reporter(progress, len(seeds), "evaluating on Ray")
         done = 0
         try:
             for k in range(min(self.num_actors, len(starts))):
                 submit(todo.pop(), k)
             while inflight:
-                wait = None
-                if limit is not None:
-                    wait = max(0.0, min(d for _, _, d in inflight.values()) - time.monotonic())
+                first = min(inflight, key=lambda r: inflight[r][2])  # earliest deadline
+                left = inflight[first][2] - time.monotonic()
+                wait = None if math.isinf(left) else max(0.0, left)
                 ready, _ = ray.wait(list(inflight), num_returns=1, timeout=wait)
-                if not ready:
-                    late = overdue()
-                    if late is not None:
-                        ref, c, k = late
-                        del inflight[ref]  # the actor is killed, and the chunk run again
-                        self._replace(k, TimeoutError(f"hung: chunk {c} ran past {limit} s"))
-                        submit(c, k)
+                if not ready:  # the earliest deadline passed: that actor is hung
+                    c, k, _ = inflight.pop(first)  # it is killed, and the chunk run again
+                    self._replace(k, TimeoutError(f"hung: chunk {c} ran past {limit} s"))
+                    submit(c, k)
                     continue
                 ref = ready[0]
                 c, k, _ = inflight.pop(ref)

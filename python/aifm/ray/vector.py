@@ -211,22 +211,31 @@ class _RayBatch:
         out: list[Any] = []
         failure: BaseException | None = None
         for k, ref in enumerate(refs):
-            while True:
-                try:
-                    out.append(get(ref))
-                    if record is not None:
-                        record(k)
-                    break
-                except Exception as e:
-                    if not is_actor_death(e):
-                        failure = failure or e
-                        out.append(None)
-                        break
-                    self._replace(k, e)
-                    ref = submit(k, self.shards[k].actor)
+            try:
+                out.append(self._answer(k, ref, submit))
+            except ActorLost:
+                raise
+            except Exception as e:
+                failure = failure or e
+                out.append(None)
+                continue
+            if record is not None:
+                record(k)
         if failure is not None:
             raise failure
         return out
+
+    def _answer(self, k: int, ref: Any, submit: Callable[[int, Any], Any]) -> Any:
+        """The result of shard ``k``'s call ``ref``; a dead actor is replaced (its history
+        replayed) and the call submitted again."""
+        while True:
+            try:
+                return get(ref)
+            except Exception as e:
+                if not is_actor_death(e):
+                    raise
+                self._replace(k, e)
+                ref = submit(k, self.shards[k].actor)
 
     # ------------------------------------------------------------- BatchEnv interface
     @property
@@ -277,17 +286,13 @@ class _RayBatch:
             raise ConfigError("this Ray vector env is closed (its actors are gone)")
 
     def state(self, i: int) -> dict[str, Any]:
-        self._check_open()
-        if not 0 <= int(i) < self.num_envs:
-            raise ConfigError(f"env index {i} out of range 0..{self.num_envs}")
+        self._check_open()  # (the vector envs check the index)
         k = next(k for k, sh in enumerate(self.shards) if sh.offset <= i < sh.offset + sh.n)
-        while True:  # a dead actor is replaced (its history replayed) and asked again
-            try:
-                return get(self.shards[k].actor.state.remote(int(i) - self.shards[k].offset))
-            except Exception as e:
-                if not is_actor_death(e):
-                    raise
-                self._replace(k, e)
+
+        def submit(k: int, actor: Any) -> Any:
+            return actor.state.remote(int(i) - self.shards[k].offset)
+
+        return self._answer(k, submit(k, self.shards[k].actor), submit)
 
     def targets(self) -> dict[str, np.ndarray]:
         """The task targets of every env (as ``BatchEnv.targets``), from the last reset or
