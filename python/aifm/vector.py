@@ -92,7 +92,6 @@ def check_seeds(seed: Any, n: int) -> list[int | None]:
     return [s + i for i in range(n)]
 
 
-
 def check_actions(actions: Any, n: int) -> np.ndarray:
     """Validate a batch of actions: numeric, shape (n, 2), finite. Returns float32, C order."""
     a = np.asarray(actions)
