@@ -68,6 +68,35 @@ def test_make_vec_paths_honour_max_episode_steps() -> None:
         assert info["_is_success"].all(), type(venv.unwrapped).__name__
 
 
+def test_make_vec_async_equals_native_and_sync_bit_for_bit() -> None:
+    """The registered wrapper also travels to AsyncVectorEnv's worker processes: the three
+    make_vec paths give the same bits, rewards, time limit and success flags."""
+    kw: dict[str, Any] = {"num_envs": 2, "max_episode_steps": N}
+    paths = {
+        "native": gym.make_vec("AIFM/Heading-v0", **kw),
+        "sync": gym.make_vec("AIFM/Heading-v0", vectorization_mode="sync", **kw),
+        "async": gym.make_vec("AIFM/Heading-v0", vectorization_mode="async", **kw),
+    }
+    assert type(paths["async"]).__name__ == "AsyncVectorEnv"
+    a = np.array([[0.3, 0.6], [-0.2, 0.7]], dtype=np.float32)
+    runs: dict[str, list[Any]] = {}
+    try:
+        for name, venv in paths.items():
+            obs, _ = venv.reset(seed=11)
+            trace = [obs.tobytes()]
+            for _ in range(N):
+                obs, rew, term, trunc, info = venv.step(a)
+                trace += [obs.tobytes(), rew.tobytes(), term.tolist(), trunc.tolist()]
+            trace.append(info["_is_success"].tolist())
+            runs[name] = trace
+    finally:
+        for venv in paths.values():
+            venv.close()
+    assert runs["native"][-2] == [True, True]  # truncated at N
+    assert runs["sync"] == runs["native"]
+    assert runs["async"] == runs["native"]
+
+
 def test_sb3_make_vec_env_honours_max_episode_steps() -> None:
     from stable_baselines3.common.env_util import make_vec_env
 
