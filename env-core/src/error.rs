@@ -39,8 +39,15 @@ pub enum ConfigError {
     UnknownPreset(String),
 }
 
-/// Check that `value` is finite and in `[lo, hi]`.
-pub(crate) fn check(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+/// Check that `value` is finite and in `[lo, hi]`. The field name is formatted only on error
+/// (pass `format_args!` for indexed names): validation runs at every randomised reset, which
+/// must not allocate.
+pub(crate) fn check(
+    field: impl std::fmt::Display,
+    value: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<(), ConfigError> {
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {

@@ -698,7 +698,7 @@ impl Params {
         check("actuator.max_rate_mm_s", ac.max_rate_mm_s, 1e-3, 1e4)?;
         let b = &self.body;
         for (i, v) in b.inertia.iter().enumerate() {
-            check(&format!("body.inertia[{i}]"), *v, 1e-9, 1.0)?;
+            check(format_args!("body.inertia[{i}]"), *v, 1e-9, 1.0)?;
         }
         let [ixx, iyy, izz] = b.inertia;
         if ixx + iyy < izz || iyy + izz < ixx || izz + ixx < iyy {
@@ -715,17 +715,17 @@ impl Params {
         check("body.hinge_z", b.hinge_z, -0.2, 0.2)?;
         check("body.gearbox_mass", b.gearbox_mass, 0.0, self.mass)?;
         for i in 0..3 {
-            check(&format!("body.drag_area[{i}]"), b.drag_area[i], 0.0, 1.0)?;
-            check(&format!("body.drag_point[{i}]"), b.drag_point[i], -1.0, 1.0)?;
+            check(format_args!("body.drag_area[{i}]"), b.drag_area[i], 0.0, 1.0)?;
+            check(format_args!("body.drag_point[{i}]"), b.drag_point[i], -1.0, 1.0)?;
         }
         let t = &self.tail;
         for (name, s) in [("tail.horizontal", &t.horizontal), ("tail.vertical", &t.vertical)] {
-            check(&format!("{name}.area"), s.area, 0.0, 1.0)?;
-            check(&format!("{name}.aspect_ratio"), s.aspect_ratio, 0.1, 20.0)?;
-            check(&format!("{name}.oswald"), s.oswald, 0.1, 1.0)?;
-            check(&format!("{name}.incidence"), s.incidence, -0.5, 0.5)?;
+            check(format_args!("{name}.area"), s.area, 0.0, 1.0)?;
+            check(format_args!("{name}.aspect_ratio"), s.aspect_ratio, 0.1, 20.0)?;
+            check(format_args!("{name}.oswald"), s.oswald, 0.1, 1.0)?;
+            check(format_args!("{name}.incidence"), s.incidence, -0.5, 0.5)?;
             for i in 0..3 {
-                check(&format!("{name}.position[{i}]"), s.position[i], -2.0, 2.0)?;
+                check(format_args!("{name}.position[{i}]"), s.position[i], -2.0, 2.0)?;
             }
         }
         check("tail.cd0", t.cd0, 0.0, 1.0)?;

@@ -1,0 +1,162 @@
+//! The step loop allocates nothing: `Env::reset`/`Env::step` and `BatchEnv::step` (with
+//! autoresets, on one and two threads) run without a heap allocation once the env exists, for
+//! every task, with and without the realism layer (sensor noise, bias and delay, actuator
+//! delay, domain randomisation, turbulence and a gust).
+//!
+//! A counting global allocator counts every allocation of the process while a switch is on, so
+//! this binary holds a single test (the harness runs tests of one binary in parallel threads).
+
+// A counting `GlobalAlloc` needs `unsafe`; this test binary is the only place in the workspace
+// that allows it, and it only forwards to the system allocator.
+#![allow(unsafe_code)]
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering::SeqCst};
+
+use aifm_core::batch::{AutoresetMode, BatchEnv};
+use aifm_core::env::{Env, EnvConfig, ResetOptions};
+use aifm_core::task::TaskKind;
+use aifm_core::wind::{Gust, Turbulence};
+use common::{hashed_action as action, Buffers};
+
+struct Counting;
+
+static ON: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards every call to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ON.load(SeqCst) {
+            ALLOCATIONS.fetch_add(1, SeqCst);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        if ON.load(SeqCst) {
+            ALLOCATIONS.fetch_add(1, SeqCst);
+        }
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ON.load(SeqCst) {
+            ALLOCATIONS.fetch_add(1, SeqCst);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f`.
+fn allocations(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(SeqCst);
+    ON.store(true, SeqCst);
+    f();
+    ON.store(false, SeqCst);
+    ALLOCATIONS.load(SeqCst) - before
+}
+
+/// A task's defaults with short episodes; `realism` turns every source of randomness on.
+fn config(task: TaskKind, realism: bool) -> EnvConfig {
+    let mut c = EnvConfig::for_task(task);
+    c.max_episode_steps = 12;
+    if realism {
+        c.sensors.noise_scale = 1.0;
+        c.sensors.bias_scale = 1.0;
+        c.sensors.delay_steps = 2;
+        c.actuator_delay_steps = 1;
+        c.randomization.enabled = true;
+        if task != TaskKind::Tethered {
+            c.wind.steady_w = [0.5, -0.3, 0.0];
+            c.wind.turbulence = Turbulence::Moderate;
+            c.wind.gusts =
+                vec![Gust { start_s: 0.05, duration_s: 0.1, amplitude_w: [0.0, 0.8, -0.4] }];
+        }
+    }
+    c.validate().expect("valid test configuration");
+    c
+}
+
+#[test]
+fn reset_and_step_do_not_allocate() {
+    let opts = ResetOptions::default();
+    let mut checked = 0;
+    for task in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
+        for realism in [false, true] {
+            let what = format!("{task:?}, realism {realism}");
+            let cfg = config(task, realism);
+
+            // one env: two whole episodes, each reset and every step counted
+            let mut env = Env::new(cfg.clone()).unwrap();
+            let mut obs = vec![0f32; env.obs_dim()];
+            let mut ends = 0;
+            let n = allocations(|| {
+                for episode in 0..2u64 {
+                    env.reset(Some(7 + episode), &opts, &mut obs).unwrap();
+                    for t in 0..cfg.max_episode_steps {
+                        let s = env.step(&action(0, t), &mut obs).unwrap();
+                        if s.done() {
+                            ends += 1;
+                            break;
+                        }
+                    }
+                }
+            });
+            assert_eq!(n, 0, "{what}: Env reset/step allocated {n} times");
+            assert_eq!(ends, 2, "{what}: both episodes must end within the test");
+            assert!(obs.iter().all(|x| x.is_finite()), "{what}: observation not finite");
+
+            // a batch across autoresets: steps counted (the buffers are the caller's)
+            for (threads, mode) in [
+                (1, AutoresetMode::NextStep),
+                (1, AutoresetMode::SameStep),
+                (2, AutoresetMode::NextStep),
+                (2, AutoresetMode::SameStep),
+            ] {
+                let nenv = 5;
+                let mut b = BatchEnv::new(vec![cfg.clone(); nenv], threads, mode).unwrap();
+                let mut buf = Buffers::new(nenv, b.obs_dim());
+                let seeds: Vec<Option<u64>> = (0..nenv as u64).map(|i| Some(3 + i)).collect();
+                b.reset(&seeds, None, &mut buf.obs).unwrap();
+                let steps = 3 * cfg.max_episode_steps;
+                let actions: Vec<Vec<f32>> =
+                    (0..steps).map(|t| (0..nenv).flat_map(|i| action(i, t)).collect()).collect();
+                // rayon's workers allocate their own state on first use: warm the pool up
+                for a in &actions[..steps / 3] {
+                    b.step(a, &mut buf.out()).unwrap();
+                }
+                let mut ends = 0;
+                let counted = &actions[steps / 3..];
+                let n = allocations(|| {
+                    for a in counted {
+                        b.step(a, &mut buf.out()).unwrap();
+                        ends += buf.flags[3].iter().filter(|d| **d).count();
+                    }
+                });
+                assert!(ends >= nenv, "{what}: the batch must autoreset within the test");
+                if threads == 1 {
+                    assert_eq!(n, 0, "{what}: batch step ({mode:?}) allocated {n} times");
+                } else {
+                    // rayon's scheduler (not aifm) now and then allocates a block of its job
+                    // queue (observed: 0–2 in these 24 steps); one per step or per env would
+                    // be ours
+                    assert!(
+                        n <= counted.len() / 8,
+                        "{what}: batch step ({threads} threads, {mode:?}) allocated {n} times \
+                         in {} steps",
+                        counted.len()
+                    );
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 6);
+}
