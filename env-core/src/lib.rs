@@ -10,16 +10,26 @@
 //! * [`params`]: every physical constant, presets, validation, file loading;
 //! * [`kinematics`]: closed-form linkage positions and crank-angle derivatives;
 //! * [`mechanism`]: reduced crank inertia J(q1), J'(q1), V'(q1);
-//! * [`aero`]: DeLaurier modified strip theory and wing wrenches;
+//! * [`aero`]: DeLaurier modified strip theory, wing wrenches, the Penaud tail and body drag;
 //! * [`motor`], [`actuator`]: DC motor with gear and battery; gearbox servo;
+//! * [`flapping`]: the coupled drive (crank equation with both wings and the motor);
 //! * [`integrator`]: fixed-step RK4;
 //! * [`tethered`]: the seed paper's test bed (body fixed in a uniform airflow);
 //! * [`body`], [`wind`], [`vehicle`]: 6-DOF rigid body, wind and turbulence, the free-flying
-//!   vehicle.
+//!   vehicle;
+//! * [`trim`], [`floquet`]: periodic trim of level flight; monodromy and flight modes;
+//! * [`task`], [`realism`], [`env`], [`batch`]: tasks (observation, reward terms, termination,
+//!   metrics), sensor and actuator realism, one environment, N environments on a thread pool;
+//! * [`controller`]: PID baselines; [`fastmath`]: portable elementary functions;
+//!   [`error`]: typed errors.
 //!
-//! Frames and signs follow `physics.md` §0.1: body frame FLU (x forward, y left, z up);
-//! `M_x > 0` puts the right wing down, `M_y > 0` the nose down, `M_z > 0` turns the nose left;
-//! `c > 0` shifts the gearbox toward the right wing (larger right amplitude).
+//! The architecture and its contracts (determinism, errors, buffers, units) are described in
+//! `docs/architecture.md`, the model in `docs/model.md`.
+//!
+//! Frames and signs (`docs/model.md` §1; the team reference's §0.1): body frame FLU (x
+//! forward, y left, z up); `M_x > 0` puts the right wing down, `M_y > 0` the nose down,
+//! `M_z > 0` turns the nose left; `c > 0` shifts the gearbox toward the right wing (larger
+//! right amplitude).
 
 pub mod actuator;
 pub mod aero;
