@@ -42,6 +42,11 @@ default: &rllib-ppo
 # Untuned (the SB3 PPO entry's values). Measured 2026-12-13 (Ray 2.61, seed 0, 2 shared cores,
 # load 2-5): 91 % success on the 100 held-out seeds (PID 100 %, 9 % crashes) after 1.0 M steps
 # in 911 s (1.1 k steps/s); without `normalize` 0 % (return 730 vs 870 at 1 M steps).
+# Tried 2026-12-13 (same seed, 1.0 M steps, 1041 s): SB3's network structure, i.e.
+# rl_module.model_config vf_share_layers: false and free_log_std: true, and training
+# use_kl_loss: false: 0 % success (return 744 +- 22 vs PID 910): the policy turns well
+# (|final heading error| 0.11 deg) but saves throttle and sinks 8.8 m, out of the altitude
+# band; so RLlib's defaults for these three stay.
 AIFM/Heading-v0:
   <<: *rllib-ppo
 
