@@ -10,9 +10,10 @@
 //!   within the same step, its final observation and final info are kept aside), `NextStep`
 //!   (Gymnasium's default: the step after the end resets the env and ignores its action,
 //!   returning reward 0), or `Disabled`.
-//! * Output goes into caller-provided flat row-major buffers ([`BatchOut`]); nothing is
-//!   allocated per step. Actions are validated for every env before any env moves, so a bad
-//!   action changes no state.
+//! * Output goes into caller-provided flat row-major buffers ([`BatchOut`], borrowed from an
+//!   owned [`BatchBuffers`] or from any other storage); nothing is allocated per step.
+//!   Actions are validated for every env before any env moves, so a bad action changes no
+//!   state.
 //! * With `threads == 1` there is no pool: reset and step run on the calling thread (a pool
 //!   hand-off costs two cross-thread wake-ups per call, tens of µs, which dominates at small N).
 //!   The per-env work is the same function on both paths, so results do not depend on it.
@@ -59,6 +60,87 @@ pub struct BatchOut<'a> {
     pub metrics: &'a mut [f64],
     /// The env was reset at the start of this step (`NextStep` only).
     pub was_reset: &'a mut [bool],
+}
+
+/// Names of the per-env flags of a step, in the order of [`BatchBuffers::flags`] (and of the
+/// shm layout's flag columns).
+pub const FLAG_NAMES: [&str; 6] =
+    ["terminated", "truncated", "diverged", "done", "is_success", "was_reset"];
+
+impl<'a> BatchOut<'a> {
+    /// Output rows over the given buffers, with the flags in the order of [`FLAG_NAMES`].
+    pub fn new(
+        obs: &'a mut [f32],
+        final_obs: &'a mut [f32],
+        rewards: &'a mut [f64],
+        terms: &'a mut [f64],
+        metrics: &'a mut [f64],
+        flags: &'a mut [Vec<bool>; 6],
+    ) -> Self {
+        let [terminated, truncated, diverged, done, is_success, was_reset] = flags;
+        Self {
+            obs,
+            rewards,
+            terminated,
+            truncated,
+            diverged,
+            done,
+            is_success,
+            final_obs,
+            terms,
+            metrics,
+            was_reset,
+        }
+    }
+}
+
+/// Owned output buffers of a batch of `n` envs (the storage a [`BatchOut`] borrows), sized as
+/// [`BatchEnv::step`] expects. Allocated once; stepping into them allocates nothing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchBuffers {
+    /// Observations, `n · obs_dim`.
+    pub obs: Vec<f32>,
+    /// Final observations of finished episodes, `n · obs_dim`.
+    pub final_obs: Vec<f32>,
+    /// Rewards, `n`.
+    pub rewards: Vec<f64>,
+    /// Per-env flags, `n` each, in the order of [`FLAG_NAMES`].
+    pub flags: [Vec<bool>; 6],
+    /// Reward terms, `n · MAX_TERMS`.
+    pub terms: Vec<f64>,
+    /// Metrics, `n · MAX_METRICS`.
+    pub metrics: Vec<f64>,
+}
+
+impl BatchBuffers {
+    /// Zeroed buffers for `n` envs with observations of length `obs_dim`.
+    pub fn new(n: usize, obs_dim: usize) -> Self {
+        Self {
+            obs: vec![0.0; n * obs_dim],
+            final_obs: vec![0.0; n * obs_dim],
+            rewards: vec![0.0; n],
+            flags: std::array::from_fn(|_| vec![false; n]),
+            terms: vec![0.0; n * MAX_TERMS],
+            metrics: vec![0.0; n * MAX_METRICS],
+        }
+    }
+
+    /// The `done` flags (episode ended at this step).
+    pub fn done(&self) -> &[bool] {
+        &self.flags[3]
+    }
+
+    /// The step output borrowing these buffers.
+    pub fn out(&mut self) -> BatchOut<'_> {
+        BatchOut::new(
+            &mut self.obs,
+            &mut self.final_obs,
+            &mut self.rewards,
+            &mut self.terms,
+            &mut self.metrics,
+            &mut self.flags,
+        )
+    }
 }
 
 struct Slot {

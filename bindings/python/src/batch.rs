@@ -2,34 +2,20 @@
 //! results are copied out of Rust-owned buffers into fresh numpy arrays, so arrays handed to
 //! Python never change afterwards (stable-baselines3 keeps references to them).
 
-use aifm_core::batch::{AutoresetMode, BatchEnv as CoreBatch, BatchOut};
+use aifm_core::batch::{AutoresetMode, BatchBuffers, BatchEnv as CoreBatch, FLAG_NAMES};
 use aifm_core::env::EnvConfig;
 use aifm_core::task::{MAX_METRICS, MAX_TERMS};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::{config_err, env_err, error, parse_json, parse_task};
-
-struct Buffers {
-    obs: Vec<f32>,
-    final_obs: Vec<f32>,
-    rewards: Vec<f64>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    diverged: Vec<bool>,
-    done: Vec<bool>,
-    is_success: Vec<bool>,
-    was_reset: Vec<bool>,
-    terms: Vec<f64>,
-    metrics: Vec<f64>,
-}
+use crate::{config_err, env_err, error, parse_json, parse_mask, parse_task};
 
 /// N environments of one task stepped together on a thread pool.
 #[pyclass(module = "aifm._core", name = "BatchEnv")]
 pub struct BatchEnv {
     batch: CoreBatch,
-    buf: Buffers,
+    buf: BatchBuffers,
     n_terms: usize,
     n_metrics: usize,
 }
@@ -110,24 +96,7 @@ impl BatchEnv {
         let (n, d) = (batch.len(), batch.obs_dim());
         let n_terms = batch.env(0).term_names().len();
         let n_metrics = batch.env(0).metric_names().len();
-        Ok(Self {
-            batch,
-            buf: Buffers {
-                obs: vec![0.0; n * d],
-                final_obs: vec![0.0; n * d],
-                rewards: vec![0.0; n],
-                terminated: vec![false; n],
-                truncated: vec![false; n],
-                diverged: vec![false; n],
-                done: vec![false; n],
-                is_success: vec![false; n],
-                was_reset: vec![false; n],
-                terms: vec![0.0; n * MAX_TERMS],
-                metrics: vec![0.0; n * MAX_METRICS],
-            },
-            n_terms,
-            n_metrics,
-        })
+        Ok(Self { batch, buf: BatchBuffers::new(n, d), n_terms, n_metrics })
     }
 
     /// Number of environments.
@@ -157,12 +126,7 @@ impl BatchEnv {
         seeds: Vec<Option<u64>>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let m: Option<Vec<bool>> = match mask {
-            Some(a) => Some(
-                a.as_slice().map_err(|e| error(py, "ActionError", format!("mask: {e}")))?.to_vec(),
-            ),
-            None => None,
-        };
+        let m = parse_mask(py, mask)?;
         let (batch, obs) = (&mut self.batch, &mut self.buf.obs);
         py.detach(|| batch.reset(&seeds, m.as_deref(), obs)).map_err(|e| env_err(py, e))?;
         self.obs_array(py, false)
@@ -188,34 +152,18 @@ impl BatchEnv {
         }
         let a =
             actions.as_slice().map_err(|e| error(py, "ActionError", format!("actions: {e}")))?;
-        let b = &mut self.buf;
-        b.metrics.fill(0.0);
-        let mut out = BatchOut {
-            obs: &mut b.obs,
-            rewards: &mut b.rewards,
-            terminated: &mut b.terminated,
-            truncated: &mut b.truncated,
-            diverged: &mut b.diverged,
-            done: &mut b.done,
-            is_success: &mut b.is_success,
-            final_obs: &mut b.final_obs,
-            terms: &mut b.terms,
-            metrics: &mut b.metrics,
-            was_reset: &mut b.was_reset,
-        };
+        self.buf.metrics.fill(0.0);
+        let mut out = self.buf.out();
         let batch = &mut self.batch;
         py.detach(|| batch.step(a, &mut out)).map_err(|e| env_err(py, e))?;
         let d = PyDict::new(py);
         d.set_item("obs", self.obs_array(py, false)?)?;
         d.set_item("rewards", PyArray1::from_slice(py, &self.buf.rewards))?;
-        d.set_item("terminated", PyArray1::from_slice(py, &self.buf.terminated))?;
-        d.set_item("truncated", PyArray1::from_slice(py, &self.buf.truncated))?;
-        d.set_item("diverged", PyArray1::from_slice(py, &self.buf.diverged))?;
-        d.set_item("done", PyArray1::from_slice(py, &self.buf.done))?;
-        d.set_item("is_success", PyArray1::from_slice(py, &self.buf.is_success))?;
-        d.set_item("was_reset", PyArray1::from_slice(py, &self.buf.was_reset))?;
+        for (name, flags) in FLAG_NAMES.iter().zip(&self.buf.flags) {
+            d.set_item(*name, PyArray1::from_slice(py, flags))?;
+        }
         d.set_item("terms", Self::rows(py, &self.buf.terms, n, MAX_TERMS, self.n_terms)?)?;
-        if self.buf.done.iter().any(|x| *x) {
+        if self.buf.done().iter().any(|x| *x) {
             d.set_item("final_obs", self.obs_array(py, true)?)?;
             d.set_item(
                 "metrics",
@@ -297,34 +245,15 @@ pub fn bench_batch(
         .map_err(|e| config_err(py, e))?;
     py.detach(|| {
         let mut b = CoreBatch::new(vec![cfg; num_envs], num_threads, AutoresetMode::SameStep)?;
-        let (n, d) = (b.len(), b.obs_dim());
-        let mut obs = vec![0f32; n * d];
-        let mut final_obs = vec![0f32; n * d];
-        let mut rewards = vec![0f64; n];
-        let mut flags: Vec<Vec<bool>> = (0..7).map(|_| vec![false; n]).collect();
-        let mut terms = vec![0f64; n * MAX_TERMS];
-        let mut metrics = vec![0f64; n * MAX_METRICS];
+        let n = b.len();
+        let mut buf = BatchBuffers::new(n, b.obs_dim());
         let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
-        b.reset(&seeds, None, &mut obs)?;
+        b.reset(&seeds, None, &mut buf.obs)?;
         let actions: Vec<f32> =
             (0..n * 2).map(|k| ((k * 37 % 17) as f32 / 8.0 - 1.0) * 0.3).collect();
         let t0 = std::time::Instant::now();
         for _ in 0..steps {
-            let [te, tr, dv, dn, su, wr, _] = &mut flags[..] else { unreachable!() };
-            let mut out = BatchOut {
-                obs: &mut obs,
-                rewards: &mut rewards,
-                terminated: te,
-                truncated: tr,
-                diverged: dv,
-                done: dn,
-                is_success: su,
-                final_obs: &mut final_obs,
-                terms: &mut terms,
-                metrics: &mut metrics,
-                was_reset: wr,
-            };
-            b.step(&actions, &mut out)?;
+            b.step(&actions, &mut buf.out())?;
         }
         Ok((n * steps) as f64 / t0.elapsed().as_secs_f64())
     })

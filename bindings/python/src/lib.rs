@@ -66,6 +66,20 @@ pub(crate) fn parse_json(py: Python<'_>, text: Option<&str>) -> PyResult<serde_j
     }
 }
 
+/// A reset mask from Python as a `Vec` (None: no mask); an array numpy cannot view as a slice
+/// is an `ActionError`.
+pub(crate) fn parse_mask(
+    py: Python<'_>,
+    mask: Option<PyReadonlyArray1<'_, bool>>,
+) -> PyResult<Option<Vec<bool>>> {
+    mask.map(|a| {
+        a.as_slice()
+            .map(<[bool]>::to_vec)
+            .map_err(|e| error(py, "ActionError", format!("mask: {e}")))
+    })
+    .transpose()
+}
+
 /// One environment of the core (see `aifm.AifmEnv` for the Gymnasium wrapper).
 #[pyclass(module = "aifm._core", name = "Env")]
 struct Env {

@@ -13,6 +13,7 @@
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use aifm_core::batch::FLAG_NAMES;
 use aifm_shm::iceoryx2;
 use aifm_shm::protocol::{
     attr, obs_flags, op, status, ActHeader, CtlHeader, Domain, ObsHeader, ObsLayout, ResetLayout,
@@ -222,18 +223,23 @@ fn discover(cfg: &Config, run: &str) -> Result<(Vec<Found>, Vec<String>), CErr> 
     Ok((found, foreign))
 }
 
+/// Service `name` exists with another message layout or other protocol attributes (`e`).
+fn layout_mismatch(name: &str, e: impl std::fmt::Debug) -> CErr {
+    CErr::Mismatch(format!(
+        "service {name} exists but its message layout or protocol attributes differ ({e:?}): \
+         the server was built for another protocol/layout than this client \
+         (v{PROTOCOL_VERSION}, {LAYOUT_TAG}); rebuild or restart it"
+    ))
+}
+
 fn open_err_rr(run: &str, shard: u32, e: RequestResponseOpenError) -> CErr {
     let name = aifm_shm::protocol::service_name(run, shard, "ctl");
     match e {
         RequestResponseOpenError::DoesNotExist => {
             CErr::Gone(format!("no server: service {name} does not exist"))
         }
-        RequestResponseOpenError::IncompatibleRequestOrResponseType
-        | RequestResponseOpenError::IncompatibleAttributes => CErr::Mismatch(format!(
-            "service {name} exists but its message layout or protocol attributes differ ({e:?}): \
-             the server was built for another protocol/layout than this client \
-             (v{PROTOCOL_VERSION}, {LAYOUT_TAG}); rebuild or restart it"
-        )),
+        e @ (RequestResponseOpenError::IncompatibleRequestOrResponseType
+        | RequestResponseOpenError::IncompatibleAttributes) => layout_mismatch(&name, e),
         e => CErr::Shm(format!("cannot open {name}: {e:?}")),
     }
 }
@@ -244,12 +250,8 @@ fn open_err_ps(run: &str, shard: u32, kind: &str, e: PublishSubscribeOpenError) 
         PublishSubscribeOpenError::DoesNotExist => {
             CErr::Gone(format!("no server: service {name} does not exist"))
         }
-        PublishSubscribeOpenError::IncompatibleTypes
-        | PublishSubscribeOpenError::IncompatibleAttributes => CErr::Mismatch(format!(
-            "service {name} exists but its message layout or protocol attributes differ ({e:?}): \
-             the server was built for another protocol/layout than this client \
-             (v{PROTOCOL_VERSION}, {LAYOUT_TAG}); rebuild or restart it"
-        )),
+        e @ (PublishSubscribeOpenError::IncompatibleTypes
+        | PublishSubscribeOpenError::IncompatibleAttributes) => layout_mismatch(&name, e),
         e => CErr::Shm(format!("cannot open {name}: {e:?}")),
     }
 }
@@ -896,7 +898,7 @@ impl ShmClient {
             v
         };
         let rewards = f64rows(|l| l.rewards, 1, 1)?;
-        let flags: Vec<Vec<bool>> = (0..6).map(bools).collect();
+        let flags: Vec<Vec<bool>> = (0..FLAG_NAMES.len()).map(bools).collect();
         let terms = f64rows(|l| l.terms, TERMS_STRIDE, nt)?;
         let finals = if any_done {
             Some((f32s(&samples, |l| l.final_obs)?, f64rows(|l| l.metrics, METRICS_STRIDE, nm)?))
@@ -916,13 +918,12 @@ impl ShmClient {
         let dict = PyDict::new(py);
         dict.set_item("obs", obs).map_err(pyerr)?;
         dict.set_item("rewards", PyArray1::from_vec(py, rewards)).map_err(pyerr)?;
-        let names = ["terminated", "truncated", "diverged", "done", "is_success", "was_reset"];
         if self.mode == "disabled" {
             for (p, &dn) in self.pending_reset.iter_mut().zip(&flags[3]) {
                 *p |= dn;
             }
         }
-        for (name, v) in names.iter().zip(flags) {
+        for (name, v) in FLAG_NAMES.iter().zip(flags) {
             dict.set_item(*name, PyArray1::from_vec(py, v)).map_err(pyerr)?;
         }
         let terms = PyArray1::from_vec(py, terms).reshape([n, nt]).map_err(pyerr)?;
@@ -1229,14 +1230,7 @@ impl ShmClient {
         seeds: Vec<Option<u64>>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let m = match mask {
-            Some(a) => Some(
-                a.as_slice()
-                    .map_err(|e| crate::error(py, "ActionError", format!("mask: {e}")))?
-                    .to_vec(),
-            ),
-            None => None,
-        };
+        let m = crate::parse_mask(py, mask)?;
         self.reset_impl(py, seeds, m).map_err(|e| e.into_py(py))
     }
 

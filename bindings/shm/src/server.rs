@@ -419,20 +419,14 @@ impl Made {
         let terms: &mut [f64] = bytemuck::cast_slice_mut(terms);
         let metrics: &mut [f64] = bytemuck::cast_slice_mut(metrics);
         metrics.fill(0.0);
-        let [te, tr, dv, dn, su, wr] = &mut self.flags;
-        let mut out = BatchOut {
-            obs: &mut obs[..n * d],
-            rewards: &mut rewards[..n],
-            terminated: te,
-            truncated: tr,
-            diverged: dv,
-            done: dn,
-            is_success: su,
-            final_obs: &mut final_obs[..n * d],
-            terms: &mut terms[..n * TERMS_STRIDE],
-            metrics: &mut metrics[..n * METRICS_STRIDE],
-            was_reset: wr,
-        };
+        let mut out = BatchOut::new(
+            &mut obs[..n * d],
+            &mut final_obs[..n * d],
+            &mut rewards[..n],
+            &mut terms[..n * TERMS_STRIDE],
+            &mut metrics[..n * METRICS_STRIDE],
+            &mut self.flags,
+        );
         self.batch.step(actions, &mut out).map_err(env_reply)?;
         let bytes: &mut [u8] = bytemuck::cast_slice_mut(flags_part);
         for (off, f) in l.flag_offsets().iter().zip(&self.flags) {

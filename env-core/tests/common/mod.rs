@@ -1,9 +1,7 @@
 //! Shared helpers of the integration tests (each test binary uses a subset).
 #![allow(dead_code)]
 
-use aifm_core::batch::BatchOut;
 use aifm_core::params::Params;
-use aifm_core::task::{MAX_METRICS, MAX_TERMS};
 use aifm_core::tethered::{CycleMeans, TetheredBed, TetheredConfig, TetheredDrive, TetheredSample};
 
 /// Throttle that gives ≈ 4 Hz at c = 0, U = 5 m/s (physics.md §3.4, dyn_out.txt).
@@ -201,42 +199,7 @@ pub fn hashed_action(i: usize, t: usize) -> [f32; 2] {
     [a as f32, b as f32]
 }
 
-/// Output buffers of a `BatchEnv` of `n` envs; `flags` are terminated, truncated, diverged,
-/// done, is_success, was_reset (and one spare).
-pub struct Buffers {
-    pub obs: Vec<f32>,
-    pub final_obs: Vec<f32>,
-    pub rewards: Vec<f64>,
-    pub flags: [Vec<bool>; 7],
-    pub terms: Vec<f64>,
-    pub metrics: Vec<f64>,
-}
-
-impl Buffers {
-    pub fn new(n: usize, d: usize) -> Self {
-        Self {
-            obs: vec![0.0; n * d],
-            final_obs: vec![0.0; n * d],
-            rewards: vec![0.0; n],
-            flags: std::array::from_fn(|_| vec![false; n]),
-            terms: vec![0.0; n * MAX_TERMS],
-            metrics: vec![0.0; n * MAX_METRICS],
-        }
-    }
-    pub fn out(&mut self) -> BatchOut<'_> {
-        let [te, tr, dv, dn, su, wr, _] = &mut self.flags;
-        BatchOut {
-            obs: &mut self.obs,
-            rewards: &mut self.rewards,
-            terminated: te,
-            truncated: tr,
-            diverged: dv,
-            done: dn,
-            is_success: su,
-            final_obs: &mut self.final_obs,
-            terms: &mut self.terms,
-            metrics: &mut self.metrics,
-            was_reset: wr,
-        }
-    }
-}
+/// Output buffers of a `BatchEnv` (flags: terminated, truncated, diverged, done, is_success,
+/// was_reset).
+#[allow(unused_imports)] // not every test binary steps a batch
+pub use aifm_core::batch::BatchBuffers as Buffers;
