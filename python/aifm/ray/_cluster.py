@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
 from typing import Any
@@ -10,12 +11,15 @@ import ray
 from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
 from .._errors import AifmError, ConfigError
+from ..env import check_int, check_real
 
 __all__ = [
     "ActorLost",
+    "ActorPool",
     "actor_options",
     "check_builds",
     "check_fits",
+    "check_seconds",
     "default_num_actors",
     "get",
     "init",
@@ -26,7 +30,8 @@ __all__ = [
 
 class ActorLost(AifmError):
     """A Ray actor died and could not be replaced (replacements exhausted, or the history to
-    replay into a new actor was longer than ``replay_limit``)."""
+    replay into a new actor was dropped: longer than ``replay_limit``, or a call interrupted
+    by Ctrl-C), or died while starting, or could not be placed in ``start_timeout``."""
 
 
 def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:
@@ -72,9 +77,10 @@ def check_fits(num_actors: int, num_cpus: float) -> None:
         )
 
 
-def wait_started(refs: list[Any], timeout: float) -> list[Any]:
+def wait_started(refs: list[Any], timeout: float, doing: str = "starting") -> list[Any]:
     """The answers of freshly created actors, or a clear error if they cannot be placed in
-    ``timeout`` seconds (CPUs held by other actors) or die while starting."""
+    ``timeout`` seconds (CPUs held by other actors) or die while starting (``doing``): an
+    aifm error of the actor's constructor as itself, a death as :class:`ActorLost`."""
     try:
         return [get(r, timeout=timeout) for r in refs]
     except ray.exceptions.GetTimeoutError as e:
@@ -82,6 +88,13 @@ def wait_started(refs: list[Any], timeout: float) -> list[Any]:
         raise ActorLost(
             f"actors did not start within {timeout:g} s: the cluster has {free:g} CPUs free "
             "(other actors hold the rest); close other envs/pools or lower num_cpus"
+        ) from e
+    except Exception as e:
+        if not is_actor_death(e):
+            raise
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ActorLost(
+            f"an actor died while {doing} (is the same aifm installed on every node?): {first}"
         ) from e
 
 
@@ -113,6 +126,8 @@ def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, An
     """Options of our actors: ``num_cpus``, no automatic restarts (the driver replaces dead
     actors itself, deterministically), plus the user's ``extra`` (resources, scheduling
     strategy, runtime_env...)."""
+    if extra is not None and not isinstance(extra, dict):
+        raise ConfigError(f"actor_options must be a dict of ray.remote options, got {extra!r}")
     reserved = sorted(set(extra or {}) & {"num_cpus", "max_restarts", "max_task_retries"})
     if reserved:
         raise ConfigError(
@@ -120,11 +135,101 @@ def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, An
             "own restarts would bring an actor back without its state (aifm replaces dead "
             "actors itself)"
         )
+    num_cpus = check_real("num_cpus", num_cpus, "CPUs per actor")
     if not num_cpus > 0:
         raise ConfigError(f"num_cpus = {num_cpus!r} must be positive")
     opts: dict[str, Any] = {"num_cpus": num_cpus, "max_restarts": 0, "max_task_retries": 0}
     opts.update(extra or {})
     return opts
+
+
+def check_seconds(name: str, value: Any) -> float:
+    """A positive, finite duration [s] (numpy numbers accepted, bools not), else ConfigError."""
+    v = check_real(name, value, "s")
+    if not v > 0:
+        raise ConfigError(f"{name} = {v!r} must be a positive number [s]")
+    return v
+
+
+def kill(actor: Any) -> None:
+    """Kill an actor for good (nothing happens if it is already dead)."""
+    with contextlib.suppress(Exception):
+        ray.kill(actor, no_restart=True)
+
+
+class ActorPool:
+    """Actors of one class (with an ``info()`` method, see :mod:`aifm.ray.actors`), started
+    together and replaced one at a time by their owner: the actors of a
+    :class:`aifm.ray.RayVectorEnv` and of a :class:`aifm.ray.DistributedEvaluator`.
+
+    The constructor checks the options, joins Ray (:func:`init`) and makes nothing yet;
+    :meth:`start` places the actors, :meth:`replace` swaps a dead one for a new one (at most
+    ``max_replacements`` times over the pool's life), :meth:`close` kills them all."""
+
+    def __init__(
+        self,
+        cls: type,
+        num_cpus: float,
+        options: dict[str, Any] | None,
+        max_replacements: int,
+        start_timeout: float,
+        address: str | None,
+    ) -> None:
+        opts = actor_options(num_cpus, options)
+        self.num_cpus = float(opts["num_cpus"])
+        self.max_replacements = check_int("max_replacements", max_replacements, 0, 2**31 - 1)
+        self.start_timeout = check_seconds("start_timeout", start_timeout)
+        init(address)
+        try:
+            self._remote = ray.remote(cls).options(**opts)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"actor_options: {e}") from e
+        self.replaced = 0
+        self.actors: list[Any] = []
+
+    def default_size(self) -> int:
+        """One actor per ``num_cpus`` CPUs of the cluster (at least one)."""
+        return default_num_actors(self.num_cpus)
+
+    def start(self, args: list[tuple[Any, ...]]) -> list[dict[str, Any]]:
+        """One actor per entry of ``args`` (its constructor's arguments); their ``info()``
+        once all are up (same aifm build checked). On any error they are killed."""
+        check_fits(len(args), self.num_cpus)
+        self.actors = [self._remote.remote(*a) for a in args]
+        try:
+            infos = wait_started([a.info.remote() for a in self.actors], self.start_timeout)
+            check_builds(infos)
+        except BaseException:
+            self.close()
+            raise
+        return infos
+
+    def replace(
+        self,
+        k: int,
+        args: tuple[Any, ...],
+        error: BaseException,
+        what: str,
+        doing: str | None = None,
+    ) -> None:
+        """Kill actor ``k`` (``what``, for messages) and start a new one with ``args`` in its
+        place (``doing``: what its start does, for messages), or raise :class:`ActorLost`
+        once ``max_replacements`` are used up."""
+        if self.replaced >= self.max_replacements:
+            raise ActorLost(
+                f"{what} was lost after {self.replaced} replacements "
+                f"(max_replacements = {self.max_replacements}): {error}"
+            ) from error
+        kill(self.actors[k])
+        self.actors[k] = self._remote.remote(*args)
+        self.replaced += 1
+        doing = doing or f"replacing {what}"
+        wait_started([self.actors[k].info.remote()], self.start_timeout, doing)
+
+    def close(self) -> None:
+        for a in self.actors:
+            kill(a)
+        self.actors = []
 
 
 def get(ref: Any, timeout: float | None = None) -> Any:

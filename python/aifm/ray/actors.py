@@ -48,7 +48,9 @@ class BatchWorker:
     """One shard of a :class:`aifm.ray.RayVectorEnv`: ``num_envs`` envs in a Rust batch.
 
     Arguments as for ``aifm._core.BatchEnv`` (configuration as JSON, per-env JSON list,
-    ``num_threads``, autoreset mode name); ``log`` is a history to replay first."""
+    ``num_threads``, autoreset mode name); ``log`` is a history to replay first. An error of
+    the batch's constructor (e.g. more threads than the node allows) is raised by
+    :meth:`info`, so the driver gets aifm's error rather than an actor death."""
 
     def __init__(
         self,
@@ -62,11 +64,18 @@ class BatchWorker:
     ) -> None:
         from aifm import _core
 
-        self.batch = _core.BatchEnv(task, num_envs, config_json, per_env, num_threads, mode)
-        if log:
+        self.error: Exception | None = None
+        try:
+            self.batch = _core.BatchEnv(task, num_envs, config_json, per_env, num_threads, mode)
+        except Exception as e:
+            self.error = e
+            return
+        if log:  # a failure here kills the actor: the driver reports a failed replacement
             replay_log(self.batch, log)
 
     def info(self) -> dict[str, Any]:
+        if self.error is not None:
+            raise self.error
         return {
             "num_envs": self.batch.num_envs,
             "obs_dim": self.batch.obs_dim,

@@ -27,18 +27,9 @@ from typing import Any
 import ray
 
 from .._errors import ConfigError
+from ..env import ENV_IDS, check_int, task_of
 from ..evaluate import _BASELINE_NAMES, Episode, progress_reporter
-from ._cluster import (
-    ActorLost,
-    check_builds,
-    check_fits,
-    default_num_actors,
-    get,
-    init,
-    is_actor_death,
-    wait_started,
-)
-from ._cluster import actor_options as _actor_options
+from ._cluster import ActorPool, check_seconds, get, is_actor_death
 from .actors import EvalWorker
 
 __all__ = ["ControllerRecipe", "DistributedEvaluator", "pack_controller", "run_episodes"]
@@ -151,53 +142,44 @@ class DistributedEvaluator:
         torch_threads: int = 1,
         chunk_timeout: float | None = None,
     ) -> None:
-        if num_actors is not None and (not isinstance(num_actors, int) or num_actors < 1):
-            raise ConfigError(f"num_actors = {num_actors!r} must be a positive integer")
-        if not isinstance(num_threads, int) or num_threads < 1:
-            raise ConfigError(f"num_threads = {num_threads!r} must be a positive integer")
-        if chunk_timeout is not None and not (
-            isinstance(chunk_timeout, (int, float)) and chunk_timeout > 0
-        ):
-            raise ConfigError(f"chunk_timeout = {chunk_timeout!r} must be a positive number [s]")
-        self.chunk_timeout = None if chunk_timeout is None else float(chunk_timeout)
-        init(address)
-        self._remote = ray.remote(EvalWorker).options(**_actor_options(num_cpus, actor_options))
-        self._threads = num_threads
-        self._torch_threads = int(torch_threads)
-        self.start_timeout = float(start_timeout)
-        self.max_replacements = int(max_replacements)
-        self.replaced = 0
-        n = num_actors or default_num_actors(num_cpus)
-        check_fits(n, num_cpus)
-        self.actors = [self._spawn() for _ in range(n)]
-        try:
-            check_builds(wait_started([a.info.remote() for a in self.actors], start_timeout))
-        except BaseException:
-            self.close()
-            raise
+        if num_actors is not None:
+            num_actors = check_int("num_actors", num_actors, 1, 1 << 20)
+        num_threads = check_int("num_threads", num_threads, 1, 1024)
+        torch_threads = check_int("torch_threads", torch_threads, 0, 1024)
+        self.chunk_timeout = (
+            None if chunk_timeout is None else check_seconds("chunk_timeout", chunk_timeout)
+        )
+        self.pool = ActorPool(EvalWorker, num_cpus, actor_options, max_replacements,
+                              start_timeout, address)  # fmt: skip
+        self._worker_args = (num_threads, torch_threads)
+        n = num_actors or self.pool.default_size()
+        self.pool.start([self._worker_args] * n)
 
-    def _spawn(self) -> Any:
-        return self._remote.remote(self._threads, self._torch_threads)
+    @property
+    def actors(self) -> list[Any]:
+        """The actor handles (empty once closed)."""
+        return self.pool.actors
 
     @property
     def num_actors(self) -> int:
-        return len(self.actors)
+        return len(self.pool.actors)
+
+    @property
+    def replaced(self) -> int:
+        """Dead (or hung) actors replaced so far."""
+        return self.pool.replaced
+
+    def _check_open(self) -> None:
+        if not self.pool.actors:
+            raise ConfigError("this DistributedEvaluator is closed: make a new one")
 
     def actor_pids(self) -> list[int]:
         """Process ids of the actors (on their nodes)."""
+        self._check_open()
         return [int(get(a.info.remote())["pid"]) for a in self.actors]
 
     def _replace(self, k: int, error: BaseException) -> None:
-        if self.replaced >= self.max_replacements:
-            raise ActorLost(
-                f"evaluation actor {k} lost after {self.replaced} replacements "
-                f"(max_replacements = {self.max_replacements}): {error}"
-            ) from error
-        with contextlib.suppress(Exception):  # already dead
-            ray.kill(self.actors[k], no_restart=True)
-        self.actors[k] = self._spawn()
-        self.replaced += 1
-        wait_started([self.actors[k].info.remote()], self.start_timeout)
+        self.pool.replace(k, self._worker_args, error, f"evaluation actor {k}")
 
     def run(
         self,
@@ -215,6 +197,7 @@ class DistributedEvaluator:
         ``chunk`` seeds go to an actor at a time (default: about two chunks per actor, at
         most 128); ``progress`` shows a bar (True) or is called with (episodes done,
         total)."""
+        self._check_open()
         seeds = [int(s) for s in seeds]
         if not seeds:
             raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
@@ -225,6 +208,13 @@ class DistributedEvaluator:
         if not isinstance(chunk, int) or chunk < 1:
             raise ConfigError(f"chunk = {chunk!r} must be a positive integer")
         recipe = pack_controller(controller, env_id, env_kwargs, model)
+        if ENV_IDS[task_of(recipe.env_id)] != ENV_IDS[task_of(env_id)]:
+            what = (
+                f"run {controller} was trained on"  # as aifm.evaluate.make_controller says
+                if isinstance(controller, (str, Path))
+                else f"the {recipe.name} controller is for"
+            )
+            raise ConfigError(f"{what} {recipe.env_id}, not {env_id}")
         rref = ray.put(recipe)
         kw = dict(env_kwargs or {})
         starts = list(range(0, len(seeds), chunk))
@@ -280,10 +270,8 @@ class DistributedEvaluator:
         return [e for part in results if part is not None for e in part]
 
     def close(self) -> None:
-        for a in self.actors:
-            with contextlib.suppress(Exception):
-                ray.kill(a, no_restart=True)
-        self.actors = []
+        """Kill the actors (closing twice is fine); afterwards :meth:`run` raises."""
+        self.pool.close()
 
     def __enter__(self) -> DistributedEvaluator:
         return self

@@ -15,34 +15,23 @@ with explicit seeds (that reset makes the past irrelevant) — the reset seeds a
 every action (8 bytes per env step). When an actor dies, a new one is started on the
 cluster, replays the history (bit-identical, the simulator is deterministic) and the failed
 call is repeated. A history longer than ``replay_limit`` env steps is dropped and a later
-death raises :class:`ActorLost`.
+death raises :class:`ActorLost`; so are the histories of shards whose call was interrupted
+(Ctrl-C while waiting for them: the driver cannot know whether they made it).
 """
 
 from __future__ import annotations
 
-import contextlib
 import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import ray
 from gymnasium.vector import AutoresetMode
 
-from .._errors import ConfigError
-from ..env import build_overrides, task_of, to_json
-from ..vector import _MODES, AifmVectorEnv, describe, resolve_modes
-from ._cluster import (
-    ActorLost,
-    actor_options,
-    check_builds,
-    check_fits,
-    default_num_actors,
-    get,
-    init,
-    is_actor_death,
-    wait_started,
-)
+from .._errors import ConfigError, ResetNeeded
+from ..env import build_overrides, check_int, task_of, to_json
+from ..vector import _MODES, AifmVectorEnv, check_num_envs, check_seeds, describe, resolve_modes
+from ._cluster import ActorLost, ActorPool, get, is_actor_death
 from .actors import BatchWorker
 
 __all__ = ["RayVectorEnv", "plan"]
@@ -58,20 +47,19 @@ def plan(num_envs: int, num_actors: int) -> list[int]:
 
 
 class _Shard:
-    """Driver-side record of one actor: its handle, size, offset and replay history.
+    """Driver-side record of one actor's shard: its size, offset and replay history.
 
     The history is the log since the last full reset with explicit seeds: resets as entries,
     actions in one growing float32 array (8 bytes per env step)."""
 
-    def __init__(self, actor: Any, n: int, offset: int) -> None:
-        self.actor = actor
+    def __init__(self, n: int, offset: int) -> None:
         self.n = n
         self.offset = offset
         self.log: list[tuple[Any, ...]] = []
         self.buf = np.empty((16, n, 2), dtype=np.float32)  # actions since the last entry
         self.t = 0
         self.logged = 0  # env steps in the history
-        self.overflow = False  # history dropped: this shard cannot be replaced
+        self.lost: str | None = None  # why the history was dropped: no replacement then
         self.targets: dict[str, np.ndarray] | None = None  # since the last (auto)reset
 
     def _flush(self) -> None:
@@ -83,18 +71,25 @@ class _Shard:
         self._flush()
         return list(self.log)
 
+    def drop(self, why: str) -> None:
+        """Forget the history (``why``: for the error of a later death)."""
+        self.log, self.t, self.lost = [], 0, why
+        self.buf = np.empty((16, self.n, 2), dtype=np.float32)
+
     def record_reset(self, seeds: list[int | None], mask: np.ndarray | None) -> None:
         full = mask is None or bool(np.all(mask))
         if full and all(s is not None for s in seeds):
             # the past no longer matters; stored unmasked (a batch's first reset must be)
-            self.log, self.t, self.logged, self.overflow = [], 0, 0, False
+            self.log, self.t, self.logged, self.lost = [], 0, 0, None
             self.log.append(("reset", list(seeds), None))
+            return
+        if self.lost:
             return
         self._flush()
         self.log.append(("reset", list(seeds), None if mask is None else mask.copy()))
 
     def record_step(self, actions: np.ndarray, limit: int) -> None:
-        if self.overflow:
+        if self.lost:
             return
         if self.t == len(self.buf):
             grown = np.empty((2 * len(self.buf), self.n, 2), dtype=np.float32)
@@ -104,8 +99,7 @@ class _Shard:
         self.t += 1
         self.logged += self.n
         if self.logged > limit:
-            self.log, self.t, self.overflow = [], 0, True
-            self.buf = np.empty((16, self.n, 2), dtype=np.float32)
+            self.drop(f"its history passed replay_limit = {limit} env steps")
             warnings.warn(
                 f"aifm.ray: the history of envs {self.offset}..{self.offset + self.n - 1} "
                 f"passed replay_limit = {limit} env steps and was dropped: until the next "
@@ -134,63 +128,40 @@ class _RayBatch:
         address: str | None,
         start_timeout: float = 120.0,
     ) -> None:
-        init(address)
+        if num_actors is not None:
+            num_actors = check_int("num_actors", num_actors, 1, num_envs)
+        self.pool = ActorPool(BatchWorker, num_cpus, options, max_replacements, start_timeout,
+                              address)  # fmt: skip
         if num_actors is None:
-            num_actors = min(num_envs, default_num_actors(num_cpus))
-        if not isinstance(num_actors, int) or not 1 <= num_actors <= num_envs:
-            raise ConfigError(f"num_actors = {num_actors!r} must be an integer in 1..num_envs")
-        check_fits(num_actors, num_cpus)
+            num_actors = min(num_envs, self.pool.default_size())
         self._args = (task, config_json, per_env, num_threads, mode)
-        self._remote = ray.remote(BatchWorker).options(**actor_options(num_cpus, options))
-        self.replay_limit = int(replay_limit)
-        self.max_replacements = int(max_replacements)
-        self.start_timeout = float(start_timeout)
+        self.replay_limit = replay_limit
         self.disabled = mode == "disabled"
         self.needs_reset = np.ones(num_envs, dtype=bool)  # driver-side view (DISABLED mode)
-        self.replaced = 0
         self.shards: list[_Shard] = []
         offset = 0
         for n in plan(num_envs, num_actors):
-            self.shards.append(_Shard(self._spawn(offset, n, None), n, offset))
+            self.shards.append(_Shard(n, offset))
             offset += n
-        try:
-            self.infos = wait_started([sh.actor.info.remote() for sh in self.shards], start_timeout)
-            check_builds(self.infos)
-        except BaseException:
-            self.close()
-            raise
+        self.infos = self.pool.start([self._worker_args(sh, None) for sh in self.shards])
         self.num_envs = num_envs
         self.obs_dim = int(self.infos[0]["obs_dim"])
 
-    def _spawn(self, offset: int, n: int, log: list[tuple[Any, ...]] | None) -> Any:
+    def _worker_args(self, sh: _Shard, log: list[tuple[Any, ...]] | None) -> tuple[Any, ...]:
+        """The :class:`BatchWorker` arguments of shard ``sh`` (threads capped at its size)."""
         task, config_json, per_env, num_threads, mode = self._args
-        mine = None if per_env is None else per_env[offset : offset + n]
-        return self._remote.remote(task, n, config_json, mine, num_threads, mode, log)
+        mine = None if per_env is None else per_env[sh.offset : sh.offset + sh.n]
+        return task, sh.n, config_json, mine, min(num_threads, sh.n), mode, log
 
     def _replace(self, k: int, error: BaseException) -> None:
         sh = self.shards[k]
-        if sh.overflow:
+        if sh.lost:
             raise ActorLost(
-                f"actor of shard {k} (envs {sh.offset}..{sh.offset + sh.n - 1}) died and its "
-                f"history exceeds replay_limit = {self.replay_limit} env steps: {error}"
+                f"actor of shard {k} (envs {sh.offset}..{sh.offset + sh.n - 1}) died and "
+                f"{sh.lost}: {error}"
             ) from error
-        if self.replaced >= self.max_replacements:
-            raise ActorLost(
-                f"actor of shard {k} died after {self.replaced} replacements "
-                f"(max_replacements = {self.max_replacements}): {error}"
-            ) from error
-        with contextlib.suppress(Exception):  # already dead
-            ray.kill(sh.actor, no_restart=True)
-        sh.actor = self._spawn(sh.offset, sh.n, sh.history())
-        self.replaced += 1
-        try:  # placed, and the replay went through
-            wait_started([sh.actor.info.remote()], self.start_timeout)
-        except Exception as e:
-            if not is_actor_death(e):
-                raise
-            raise ActorLost(
-                f"the replacement actor of shard {k} failed while replaying its history: {e}"
-            ) from e
+        self.pool.replace(k, self._worker_args(sh, sh.history()), error, f"actor of shard {k}",
+                          f"replaying the history of shard {k}")  # fmt: skip
         warnings.warn(
             f"aifm.ray: actor of shard {k} died ({type(error).__name__}); replaced by a new "
             f"actor that replayed {sh.logged} env steps",
@@ -206,21 +177,30 @@ class _RayBatch:
         """``submit(k, actor)`` to every actor at once, collect in order; a dead actor is
         replaced and its call submitted again. ``record(k)`` follows each success, also when
         another shard raised (whose error is re-raised once every shard has answered, so the
-        histories stay true)."""
-        refs = [submit(k, sh.actor) for k, sh in enumerate(self.shards)]
+        histories stay true). Interrupted (Ctrl-C), the shards not yet recorded may or may
+        not have made the call: their histories are dropped (a later death is ActorLost, not
+        a replay to another state)."""
+        refs = [submit(k, a) for k, a in enumerate(self.pool.actors)]
         out: list[Any] = []
         failure: BaseException | None = None
-        for k, ref in enumerate(refs):
-            try:
-                out.append(self._answer(k, ref, submit))
-            except ActorLost:
-                raise
-            except Exception as e:
-                failure = failure or e
-                out.append(None)
-                continue
-            if record is not None:
-                record(k)
+        k = 0
+        try:
+            for k, ref in enumerate(refs):
+                try:
+                    out.append(self._answer(k, ref, submit))
+                except ActorLost:
+                    raise
+                except Exception as e:
+                    failure = failure or e
+                    out.append(None)
+                    continue
+                if record is not None:
+                    record(k)
+        except BaseException as e:
+            if record is not None and not isinstance(e, Exception):
+                for sh in self.shards[k:]:
+                    sh.drop("a call to it was interrupted (its state is unknown to the driver)")
+            raise
         if failure is not None:
             raise failure
         return out
@@ -235,7 +215,7 @@ class _RayBatch:
                 if not is_actor_death(e):
                     raise
                 self._replace(k, e)
-                ref = submit(k, self.shards[k].actor)
+                ref = submit(k, self.pool.actors[k])
 
     # ------------------------------------------------------------- BatchEnv interface
     @property
@@ -262,8 +242,6 @@ class _RayBatch:
         self._check_open()
         if self.disabled and self.needs_reset.any():
             # checked here, before any actor moves, as the local batch checks every env first
-            from .._errors import ResetNeeded
-
             i = int(np.flatnonzero(self.needs_reset)[0])
             raise ResetNeeded(
                 f"env {i} needs a reset (autoreset is disabled or reset() was never called)"
@@ -283,7 +261,7 @@ class _RayBatch:
 
     def _check_open(self) -> None:
         if not self.shards:
-            raise ConfigError("this Ray vector env is closed (its actors are gone)")
+            raise ConfigError("this Ray vector env is closed (its actors are gone): make a new one")
 
     def state(self, i: int) -> dict[str, Any]:
         self._check_open()  # (the vector envs check the index)
@@ -292,7 +270,7 @@ class _RayBatch:
         def submit(k: int, actor: Any) -> Any:
             return actor.state.remote(int(i) - self.shards[k].offset)
 
-        return self._answer(k, submit(k, self.shards[k].actor), submit)
+        return self._answer(k, submit(k, self.pool.actors[k]), submit)
 
     def targets(self) -> dict[str, np.ndarray]:
         """The task targets of every env (as ``BatchEnv.targets``), from the last reset or
@@ -303,12 +281,11 @@ class _RayBatch:
         return {k: np.concatenate([sh.targets[k] for sh in self.shards]) for k in first}
 
     def pids(self) -> list[int]:
+        self._check_open()
         return [int(x["pid"]) for x in self._call(lambda k, a: a.info.remote())]
 
     def close(self) -> None:
-        for sh in self.shards:
-            with contextlib.suppress(Exception):  # already dead
-                ray.kill(sh.actor, no_restart=True)
+        self.pool.close()
         self.shards = []
 
 
@@ -343,65 +320,97 @@ def _open(
     mode: str,
     kwargs: dict[str, Any],
     configs: list[dict[str, Any]] | None,
-    num_cpus: float,
-    options: dict[str, Any] | None,
-    replay_limit: int,
-    max_replacements: int,
-    address: str | None,
-    start_timeout: float = 120.0,
+    ray_opts: dict[str, Any],
 ) -> tuple[_RayBatch, dict[str, Any]]:
+    """Check the arguments (before Ray is joined or an actor starts), probe the
+    configuration locally and start the actors. ``ray_opts``: the keyword-only options of
+    :class:`RayVectorEnv`."""
     from .. import _core
 
     task = task_of(env)
-    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-        raise ConfigError(f"num_envs = {num_envs!r} must be a positive integer")
-    if not isinstance(num_threads, int) or num_threads < 1:
-        raise ConfigError(f"num_threads = {num_threads!r} must be a positive integer (per actor)")
-    if replay_limit < 0 or max_replacements < 0:
-        raise ConfigError("replay_limit and max_replacements must be non-negative")
+    num_threads = check_int("num_threads (per actor)", num_threads, 1, 1024)
+    ray_opts = dict(ray_opts)
+    ray_opts["replay_limit"] = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
     over = to_json(build_overrides(**kwargs))
     per_env = None
     if configs is not None:
-        if len(configs) != num_envs:
-            raise ConfigError(f"configs has {len(configs)} entries, expected {num_envs}")
+        if not isinstance(configs, (list, tuple)) or len(configs) != num_envs:
+            raise ConfigError(f"configs must be a list of {num_envs} dicts, got {configs!r:.60}")
         per_env = [to_json(build_overrides(**{**kwargs, **c})) for c in configs]
         for j in sorted(set(per_env)):
             _core.Env(task, j)  # aifm's errors here, not an actor's death
     # the spaces and names come from a local probe (which also validates the configuration
     # here, with the usual errors, before any actor starts)
     info = describe(task, over)
+    o = ray_opts
     batch = _RayBatch(
-        task, num_envs, num_actors, over, per_env, num_threads, mode, num_cpus, options,
-        replay_limit, max_replacements, address, start_timeout,
+        task, num_envs, num_actors, over, per_env, num_threads, mode, o["num_cpus"],
+        o["actor_options"], o["replay_limit"], o["max_replacements"], o["address"],
+        o["start_timeout"],
     )  # fmt: skip
     return batch, info
 
 
-class RayVectorEnv(AifmVectorEnv):
+class _OnRay:
+    """What both Ray facades add to the local classes they extend (``_batch``: a
+    :class:`_RayBatch`)."""
+
+    _batch: _RayBatch
+
+    @property
+    def num_actors(self) -> int:
+        """Number of actors (shards)."""
+        return len(self._batch.shards)
+
+    @property
+    def shard_sizes(self) -> list[int]:
+        """Envs per actor, in env order."""
+        return [sh.n for sh in self._batch.shards]
+
+    @property
+    def replaced(self) -> int:
+        """Dead actors replaced so far."""
+        return self._batch.pool.replaced
+
+    def actor_pids(self) -> list[int]:
+        """Process ids of the actors (on their nodes), in shard order."""
+        return self._batch.pids()
+
+    def __getstate__(self) -> dict[str, Any]:
+        raise TypeError(
+            f"cannot pickle a {type(self).__name__}: its envs live in Ray actors owned by this "
+            "process; make the env in the process that uses it (e.g. pass its arguments)"
+        )
+
+
+class RayVectorEnv(_OnRay, AifmVectorEnv):
     """A Gymnasium ``VectorEnv`` of ``num_envs`` aifm envs hosted by Ray actors.
 
     Args:
         env: env id (``"AIFM/Heading-v0"``) or task name.
-        num_envs: number of envs.
-        num_actors: actors (shards); default one per ``num_cpus`` CPUs of the cluster, at
-            most ``num_envs``.
-        num_threads: threads of each actor's Rust batch.
+        num_envs: number of envs, 1..=2**20 (numpy integers accepted).
+        num_actors: actors (shards), 1..=``num_envs``; default one per ``num_cpus`` CPUs of
+            the cluster, at most ``num_envs``.
+        num_threads: threads of each actor's Rust batch, 1..=1024 (and at most the node's
+            limit, 4 × its cores); capped at the actor's number of envs.
         autoreset_mode: ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
         render_mode: None or ``"rgb_array"``.
         configs: per-env configuration dicts (as for :class:`aifm.vector.AifmVectorEnv`).
-        num_cpus: CPUs reserved per actor (Ray resource).
+        num_cpus: CPUs reserved per actor (a Ray resource, not a thread limit; > 0).
         actor_options: more ``ray.remote`` options of the actors (``resources``,
             ``scheduling_strategy``, ``runtime_env``...).
         replay_limit: longest shard history [env steps] kept for replacing a dead actor.
         max_replacements: dead actors replaced over the env's life before
             :class:`ActorLost` is raised.
         address: Ray address to connect to if not connected (None: ``RAY_ADDRESS`` or a new
-            local instance).
-        start_timeout: longest wait for the actors to be placed and started [s].
+            local instance); ignored when this process is already connected.
+        start_timeout: longest wait for the actors to be placed and started [s] (> 0).
         **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
 
     Same observations, rewards, flags and infos as :class:`aifm.vector.AifmVectorEnv`;
     ``replaced`` counts replaced actors, ``actor_pids()`` lists the actors' process ids.
+    Bad arguments raise :class:`aifm.ConfigError` before any actor starts. Not picklable
+    (the actors belong to this process).
     """
 
     def __init__(
@@ -424,30 +433,13 @@ class RayVectorEnv(AifmVectorEnv):
     ) -> None:
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
         autoreset_mode = resolve_modes(autoreset_mode, render_mode)
-        self._batch, info = _open(
-            env, num_envs, num_actors, num_threads, _MODES[autoreset_mode], kwargs, configs,
-            num_cpus, actor_options, replay_limit, max_replacements, address, start_timeout,
-        )  # fmt: skip
+        num_envs = check_num_envs(num_envs)
+        ray_opts = dict(num_cpus=num_cpus, actor_options=actor_options, address=address,
+                        replay_limit=replay_limit, max_replacements=max_replacements,
+                        start_timeout=start_timeout)  # fmt: skip
+        self._batch, info = _open(env, num_envs, num_actors, num_threads,
+                                  _MODES[autoreset_mode], kwargs, configs, ray_opts)  # fmt: skip
         self._adopt(info, num_envs, autoreset_mode, render_mode, kwargs)
-
-    @property
-    def num_actors(self) -> int:
-        """Number of actors (shards)."""
-        return len(self._batch.shards)
-
-    @property
-    def shard_sizes(self) -> list[int]:
-        """Envs per actor, in env order."""
-        return [sh.n for sh in self._batch.shards]
-
-    @property
-    def replaced(self) -> int:
-        """Dead actors replaced so far."""
-        return self._batch.replaced
-
-    def actor_pids(self) -> list[int]:
-        """Process ids of the actors (on their nodes), in shard order."""
-        return self._batch.pids()
 
     def close_extras(self, **kwargs: Any) -> None:
         self._renderer = None
@@ -466,17 +458,21 @@ def _ray_vec_env() -> type:
     from ..env import AifmEnv
     from ..sb3 import AifmVecEnv
 
-    class RayVecEnv(AifmVecEnv):
+    class RayVecEnv(_OnRay, AifmVecEnv):
         """SB3 ``VecEnv`` over Ray actors (the semantics of :class:`aifm.sb3.AifmVecEnv`).
 
         Args:
             env: env id or task name.
-            n_envs: number of envs.
+            n_envs: number of envs, 1..=2**20.
             num_actors, num_threads, num_cpus, actor_options, replay_limit,
                 max_replacements, address, start_timeout: as for :class:`RayVectorEnv`.
             seed: env ``i`` is seeded with ``seed + i`` at the first reset.
             env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
             render_mode: None or ``"rgb_array"``.
+
+        ``num_actors``, ``shard_sizes``, ``replaced`` and ``actor_pids()`` as for
+        :class:`RayVectorEnv`. Bad arguments raise :class:`aifm.ConfigError` before any actor
+        starts; after :meth:`close`, ``reset`` and ``step`` raise it.
         """
 
         def __init__(
@@ -496,25 +492,19 @@ def _ray_vec_env() -> type:
             address: str | None = None,
             start_timeout: float = 120.0,
         ) -> None:
+            n_envs = check_num_envs(n_envs, "n_envs")
+            check_seeds(seed, n_envs)  # bad seeds fail here, before any actor starts
             kwargs = dict(env_kwargs or {})
             self._proto = AifmEnv(task_of(env), render_mode=render_mode, **kwargs)
-            self._batch, info = _open(
-                env, n_envs, num_actors, num_threads, "same_step", kwargs, None, num_cpus,
-                actor_options, replay_limit, max_replacements, address, start_timeout,
-            )  # fmt: skip
+            ray_opts = dict(num_cpus=num_cpus, actor_options=actor_options, address=address,
+                            replay_limit=replay_limit, max_replacements=max_replacements,
+                            start_timeout=start_timeout)  # fmt: skip
+            self._batch, info = _open(env, n_envs, num_actors, num_threads, "same_step",
+                                      kwargs, None, ray_opts)  # fmt: skip
             self._adopt(info["task"], n_envs, render_mode, seed)
 
-        @property
-        def replaced(self) -> int:
-            """Dead actors replaced so far."""
-            return self._batch.replaced
-
-        def actor_pids(self) -> list[int]:
-            """Process ids of the actors, in shard order."""
-            return self._batch.pids()
-
         def close(self) -> None:
-            self._renderer = None
+            super().close()
             self._batch.close()
 
     RayVecEnv.__module__ = "aifm.ray"
