@@ -1,14 +1,19 @@
 """aifm.ray as a user meets it (a review of the Ray integration): bad arguments are one clear
-aifm error before any actor starts, closed pools and envs say so, an interrupted call never
-leads to a replay with other numbers, pickling is refused clearly, and an evaluation of a
-controller on another env than its own is refused."""
+aifm error before any actor starts, closed pools and envs say so, a wrong address fails fast
+(and leaves no run folder), an interrupted call never leads to a replay with other numbers,
+pickling is refused clearly, and an evaluation of a controller on another env than its own is
+refused."""
 
 from __future__ import annotations
 
 import os
 import pickle
+import socket
+import subprocess
+import sys
 import time
 import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -111,6 +116,35 @@ def test_an_actor_that_cannot_start_is_one_clear_error() -> None:
     with pytest.raises(ActorLost, match="died while starting"):
         pool.start([()])
     assert free_cpus() == 2.0
+
+
+def closed_port() -> int:
+    """A local TCP port where nothing listens."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def run_python(*args: str) -> subprocess.CompletedProcess[str]:
+    """A fresh process (not connected to this module's Ray); the timeout guards a hang."""
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=120,
+                          check=False, env=dict(os.environ, RAY_ADDRESS=""))  # fmt: skip
+
+
+def test_a_wrong_address_fails_fast_instead_of_retrying_for_minutes() -> None:
+    r = run_python("-c", f"from aifm.ray import init\ninit('127.0.0.1:{closed_port()}')\n")
+    assert r.returncode != 0
+    assert "ConfigError: cannot connect to Ray at" in r.stderr
+    assert "nothing answers there" in r.stderr
+
+
+def test_aifm_rllib_that_cannot_start_leaves_no_run_folder(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    address = f"127.0.0.1:{closed_port()}"
+    r = run_python("-m", "aifm", "rllib", "--ray", address, "--out", str(out),
+                   "--iterations", "1", "--eval-episodes", "0", "--no-progress")  # fmt: skip
+    assert r.returncode != 0 and "nothing answers there" in r.stderr
+    assert not out.exists()  # was a folder with config.yml: a retry needed --force
 
 
 def test_closed_envs_and_pools_say_so() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import socket
 import warnings
 from typing import Any
 
@@ -27,6 +28,9 @@ __all__ = [
     "wait_started",
 ]
 
+#: How long :func:`init` waits for a TCP answer from a ``host:port`` address [s].
+CONNECT_TIMEOUT = 5.0
+
 
 class ActorLost(AifmError):
     """A Ray actor died and could not be replaced (replacements exhausted, or the history to
@@ -40,19 +44,38 @@ def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:
     Already connected: nothing changes. Otherwise ``address`` (``"auto"``, ``"ray://..."``,
     ``"host:port"``; None or ``"local"``: Ray's default — the cluster of ``RAY_ADDRESS``, else
     one started with ``ray start`` on this machine, else a new local instance, without the
-    dashboard) and ``kwargs`` go to ``ray.init``."""
+    dashboard) and ``kwargs`` go to ``ray.init``. A ``host:port`` where nothing answers
+    raises :class:`ConfigError` within :data:`CONNECT_TIMEOUT` seconds (Ray itself would retry
+    for many minutes)."""
     if not ray.is_initialized():
         opts: dict[str, Any] = {"log_to_driver": True}
         if address in (None, "", "local"):
             address = None  # Ray's default: RAY_ADDRESS, a `ray start` cluster here, or new
             if not os.environ.get("RAY_ADDRESS"):
                 opts["include_dashboard"] = False
+        else:
+            _check_answers(str(address))
         opts.update(kwargs)
         try:
             ray.init(address=address, **opts)
         except (ConnectionError, ValueError, RuntimeError) as e:
             raise ConfigError(f"cannot connect to Ray at {address!r}: {e}") from e
     return dict(ray.cluster_resources())
+
+
+def _check_answers(address: str) -> None:
+    """Refuse a ``host:port`` address (a GCS) where no TCP connection can be made."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or "://" in address or not port.isdigit():
+        return  # "auto", "ray://...", or a form Ray itself rejects with its own message
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
+            pass
+    except OSError as e:
+        raise ConfigError(
+            f"cannot connect to Ray at {address!r}: nothing answers there ({e}); check the "
+            "address, or start the head node with `ray start --head --port PORT`"
+        ) from None
 
 
 def shutdown() -> None:

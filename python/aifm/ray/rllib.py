@@ -336,16 +336,18 @@ def train(
         raise ConfigError(f"eval_episodes = {eval_episodes!r} must be a non-negative integer")
     cfg = build_config(env_id, entry, seed, env_config)
     outp = Path(out) if out is not None else Path("runs") / "rllib_ppo" / env_id.replace("/", "-")
-    if outp.exists() and any(outp.iterdir()):
-        if not force:
-            raise ConfigError(f"{outp} exists and is not empty (use force=True / --force)")
-        shutil.rmtree(outp)
-    outp.mkdir(parents=True, exist_ok=True)
-    resolved = {**entry, "stop": stop, "seed": cfg.seed, "env_id": env_id}
-    (outp / "config.yml").write_text(yaml.safe_dump({"framework": "rllib", **resolved}))
+    if outp.exists() and any(outp.iterdir()) and not force:
+        raise ConfigError(f"{outp} exists and is not empty (use force=True / --force)")
+    # Ray and the algorithm first: a set-up that fails (a wrong address, no room for the env
+    # runners) leaves no half-written run folder, and --force keeps the old run until then
     init(address)
     algo = cfg.build_algo()
     try:
+        if outp.exists() and any(outp.iterdir()):
+            shutil.rmtree(outp)
+        outp.mkdir(parents=True, exist_ok=True)
+        resolved = {**entry, "stop": stop, "seed": cfg.seed, "env_id": env_id}
+        (outp / "config.yml").write_text(yaml.safe_dump({"framework": "rllib", **resolved}))
         summary = _train_and_evaluate(algo, env_id, entry, env_config, stop, outp, eval_episodes,
                                       progress)  # fmt: skip
     finally:
