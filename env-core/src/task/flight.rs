@@ -4,7 +4,9 @@
 //! The common observation block and envelope are [`super::FLIGHT_OBS`], [`super::flight_obs`]
 //! and [`super::flight_envelope_exceeded`].
 
-use super::{flight_envelope_exceeded, flight_obs, Running, Snapshot, TaskStep};
+use super::{
+    action_change, flight_envelope_exceeded, flight_obs, Mean, Running, Snapshot, TaskStep,
+};
 use crate::error::{check, ConfigError};
 
 /// Check a free-flight task's termination band on |altitude error| [m] (`field` names it).
@@ -48,8 +50,8 @@ pub struct FlightState {
     altitude_band: f64,
     /// Altitude error over the episode.
     alt: Running,
-    /// (sum over the steps of the mean |Δaction| of the two channels, steps).
-    action_change: (f64, f64),
+    /// [`action_change`] over the steps.
+    action_change: Mean,
     crashed: bool,
 }
 
@@ -62,7 +64,7 @@ impl FlightState {
             episode_s,
             altitude_band,
             alt: Running::default(),
-            action_change: (0.0, 0.0),
+            action_change: Mean::default(),
             crashed: false,
         }
     }
@@ -87,8 +89,7 @@ impl FlightState {
     pub fn step(&mut self, s: &Snapshot, action: [f64; 2], prev: [f64; 2]) -> (f64, TaskStep) {
         let dh = self.altitude_error(s);
         self.alt.push(dh);
-        let da = (action[0] - prev[0]).abs() + (action[1] - prev[1]).abs();
-        self.action_change = (self.action_change.0 + 0.5 * da, self.action_change.1 + 1.0);
+        self.action_change.push(action_change(action, prev));
         let terminated = flight_envelope_exceeded(s, self.target_altitude, self.altitude_band);
         self.crashed |= terminated;
         (dh, TaskStep { terminated })
@@ -105,9 +106,8 @@ impl FlightState {
         metrics: &mut [f64],
     ) -> bool {
         self.crashed |= diverged;
-        let (sum, n) = self.action_change;
         let common = [
-            if n > 0.0 { sum / n } else { 0.0 },
+            self.action_change.mean_or(0.0),
             s.energy,
             if self.crashed { 1.0 } else { 0.0 },
             s.time,

@@ -16,7 +16,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::flight::{check_altitude_band, concat, FlightState, FLIGHT_METRICS};
-use super::{closeness, smoothness, wrap_angle, ObsField, Snapshot, TaskStep, FLIGHT_OBS};
+use super::{closeness, smoothness, wrap_angle, Mean, ObsField, Snapshot, TaskStep, FLIGHT_OBS};
 use crate::error::{check, ConfigError};
 
 /// Settings of the heading task.
@@ -130,7 +130,7 @@ pub struct HeadingTask {
     /// First step of the stretch inside the band that lasts to the episode end [s] (NaN while
     /// outside): so settling time ≥ rise time.
     settle_time: f64,
-    tail: (f64, f64),
+    tail: Mean,
 }
 
 impl HeadingTask {
@@ -149,7 +149,7 @@ impl HeadingTask {
             overshoot: 0.0,
             rise_time: f64::NAN,
             settle_time: f64::NAN,
-            tail: (0.0, 0.0),
+            tail: Mean::default(),
         }
     }
 
@@ -212,7 +212,7 @@ impl HeadingTask {
             self.settle_time = s.time;
         }
         if s.time > self.flight.episode_s - 1.0 - 1e-9 {
-            self.tail = (self.tail.0 + e.abs(), self.tail.1 + 1.0);
+            self.tail.push(e.abs());
         }
         step
     }
@@ -249,7 +249,7 @@ impl HeadingTask {
     /// Success and metrics at the episode end.
     pub fn finish(&mut self, s: &Snapshot, diverged: bool, metrics: &mut [f64]) -> bool {
         let e = self.heading_error(s);
-        let tail = if self.tail.1 > 0.0 { self.tail.0 / self.tail.1 } else { e.abs() };
+        let tail = self.tail.mean_or(e.abs());
         let own = [
             e.to_degrees(),
             // never settled / never inside: the episode's length

@@ -147,6 +147,18 @@ pub struct Snapshot {
     pub mean: CycleMean,
 }
 
+impl Snapshot {
+    /// Gearbox offset over the actuator travel, > 0 toward the right wing (0 with no travel).
+    #[inline]
+    pub fn offset_fraction(&self) -> f64 {
+        if self.travel > 0.0 {
+            self.offset / self.travel
+        } else {
+            0.0
+        }
+    }
+}
+
 /// What a task says after a step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TaskStep {
@@ -183,6 +195,36 @@ impl Running {
     }
 }
 
+/// Running mean of the samples pushed (tail errors, action change).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Mean {
+    sum: f64,
+    n: f64,
+}
+
+impl Mean {
+    /// Add a sample.
+    pub fn push(&mut self, x: f64) {
+        self.sum += x;
+        self.n += 1.0;
+    }
+    /// The mean, or `empty` when no sample was pushed.
+    pub fn mean_or(&self, empty: f64) -> f64 {
+        if self.n > 0.0 {
+            self.sum / self.n
+        } else {
+            empty
+        }
+    }
+}
+
+/// Action change of a step: mean |Δa| of the two channels (the `mean_abs_action_change`
+/// metric averages it over the episode).
+#[inline]
+pub fn action_change(action: [f64; 2], prev: [f64; 2]) -> f64 {
+    0.5 * ((action[0] - prev[0]).abs() + (action[1] - prev[1]).abs())
+}
+
 /// gym-jsbsim style bounded shaping: `s / (s + |e|)` ∈ (0, 1], 1 at zero error, ½ at |e| = s.
 #[inline]
 pub fn closeness(error: f64, scale: f64) -> f64 {
@@ -208,6 +250,59 @@ pub fn wrap_angle(a: f64) -> f64 {
         w
     }
 }
+
+// Observation entries every task has, whatever its table: the gearbox offset, the flap
+// phase and the previous action.
+
+/// Gearbox offset over the travel ([`Snapshot::offset_fraction`]).
+pub(crate) const OFFSET_OBS: ObsField = ObsField {
+    name: "offset",
+    unit: "-",
+    low: -1.0,
+    high: 1.0,
+    sigma: 0.0,
+    description: "gearbox offset c / travel, > 0 toward the right wing",
+};
+
+/// Flap phase: sine of the crank angle.
+pub(crate) const FLAP_SIN_OBS: ObsField = ObsField {
+    name: "flap_sin",
+    unit: "-",
+    low: -1.0,
+    high: 1.0,
+    sigma: 0.0,
+    description: "sin q1 (q1 = 90°: top of the stroke)",
+};
+
+/// Flap phase: cosine of the crank angle.
+pub(crate) const FLAP_COS_OBS: ObsField = ObsField {
+    name: "flap_cos",
+    unit: "-",
+    low: -1.0,
+    high: 1.0,
+    sigma: 0.0,
+    description: "cos q1",
+};
+
+/// The previous offset action.
+pub(crate) const PREV_OFFSET_OBS: ObsField = ObsField {
+    name: "prev_offset_action",
+    unit: "-",
+    low: -1.0,
+    high: 1.0,
+    sigma: 0.0,
+    description: "previous action[0]",
+};
+
+/// The previous throttle action.
+pub(crate) const PREV_THROTTLE_OBS: ObsField = ObsField {
+    name: "prev_throttle_action",
+    unit: "-",
+    low: -1.0,
+    high: 1.0,
+    sigma: 0.0,
+    description: "previous action[1]",
+};
 
 /// The common free-flight observation (entries 0..20), shared by cruise and heading.
 pub const FLIGHT_OBS: [ObsField; 20] = [
@@ -299,14 +394,7 @@ pub const FLIGHT_OBS: [ObsField; 20] = [
         sigma: 0.1,
         description: "air-relative velocity, body z (up +)",
     },
-    ObsField {
-        name: "offset",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "gearbox offset c / travel, > 0 toward the right wing",
-    },
+    OFFSET_OBS,
     ObsField {
         name: "frequency",
         unit: "Hz",
@@ -315,38 +403,10 @@ pub const FLIGHT_OBS: [ObsField; 20] = [
         sigma: 0.02,
         description: "flapping frequency q̇1/2π",
     },
-    ObsField {
-        name: "flap_sin",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "sin q1 (q1 = 90°: top of the stroke)",
-    },
-    ObsField {
-        name: "flap_cos",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "cos q1",
-    },
-    ObsField {
-        name: "prev_offset_action",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "previous action[0]",
-    },
-    ObsField {
-        name: "prev_throttle_action",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "previous action[1]",
-    },
+    FLAP_SIN_OBS,
+    FLAP_COS_OBS,
+    PREV_OFFSET_OBS,
+    PREV_THROTTLE_OBS,
     ObsField {
         name: "mean_climb_rate",
         unit: "m/s",
@@ -394,7 +454,7 @@ pub fn flight_obs(
         s.air_velocity_b[0],
         s.air_velocity_b[1],
         s.air_velocity_b[2],
-        if s.travel > 0.0 { s.offset / s.travel } else { 0.0 },
+        s.offset_fraction(),
         s.crank_rate / std::f64::consts::TAU,
         sq,
         cq,

@@ -15,7 +15,10 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{closeness, smoothness, ObsField, Running, Snapshot, TaskStep};
+use super::{
+    action_change, closeness, smoothness, Mean, ObsField, Running, Snapshot, TaskStep,
+    FLAP_COS_OBS, FLAP_SIN_OBS, OFFSET_OBS, PREV_OFFSET_OBS, PREV_THROTTLE_OBS,
+};
 use crate::error::{check, ConfigError};
 
 /// Settings of the tethered task.
@@ -116,46 +119,11 @@ pub const OBS: [ObsField; 12] = [
         sigma: 0.0,
         description: "commanded yaw moment",
     },
-    ObsField {
-        name: "offset",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "gearbox offset c / travel",
-    },
-    ObsField {
-        name: "flap_sin",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "sin q1",
-    },
-    ObsField {
-        name: "flap_cos",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "cos q1",
-    },
-    ObsField {
-        name: "prev_offset_action",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "previous action[0]",
-    },
-    ObsField {
-        name: "prev_throttle_action",
-        unit: "-",
-        low: -1.0,
-        high: 1.0,
-        sigma: 0.0,
-        description: "previous action[1]",
-    },
+    OFFSET_OBS,
+    FLAP_SIN_OBS,
+    FLAP_COS_OBS,
+    PREV_OFFSET_OBS,
+    PREV_THROTTLE_OBS,
     ObsField {
         name: "current",
         unit: "A",
@@ -192,9 +160,9 @@ pub struct TetheredTask {
     episode_s: f64,
     err_f: Running,
     err_m: Running,
-    tail_f: (f64, f64),
-    tail_m: (f64, f64),
-    action_change: (f64, f64),
+    tail_f: Mean,
+    tail_m: Mean,
+    action_change: Mean,
 }
 
 impl TetheredTask {
@@ -209,9 +177,9 @@ impl TetheredTask {
             episode_s,
             err_f: Running::default(),
             err_m: Running::default(),
-            tail_f: (0.0, 0.0),
-            tail_m: (0.0, 0.0),
-            action_change: (0.0, 0.0),
+            tail_f: Mean::default(),
+            tail_m: Mean::default(),
+            action_change: Mean::default(),
         }
     }
 
@@ -241,9 +209,9 @@ impl TetheredTask {
         }
         self.err_f = Running::default();
         self.err_m = Running::default();
-        self.tail_f = (0.0, 0.0);
-        self.tail_m = (0.0, 0.0);
-        self.action_change = (0.0, 0.0);
+        self.tail_f = Mean::default();
+        self.tail_m = Mean::default();
+        self.action_change = Mean::default();
     }
 
     /// Current targets (frequency [Hz], yaw moment [N m]) at time `t`.
@@ -266,7 +234,7 @@ impl TetheredTask {
             s.mean.yaw_moment * 1e3,
             f_t,
             m_t * 1e3,
-            if s.travel > 0.0 { s.offset / s.travel } else { 0.0 },
+            s.offset_fraction(),
             sq,
             cq,
             prev[0],
@@ -292,28 +260,26 @@ impl TetheredTask {
         self.err_f.push(ef);
         self.err_m.push(em);
         if s.time > self.episode_s - 2.0 - 1e-9 {
-            self.tail_f = (self.tail_f.0 + ef.abs(), self.tail_f.1 + 1.0);
-            self.tail_m = (self.tail_m.0 + em.abs(), self.tail_m.1 + 1.0);
+            self.tail_f.push(ef.abs());
+            self.tail_m.push(em.abs());
         }
-        let da = (action[0] - prev[0]).abs() + (action[1] - prev[1]).abs();
-        self.action_change = (self.action_change.0 + 0.5 * da, self.action_change.1 + 1.0);
+        self.action_change.push(action_change(action, prev));
         TaskStep { terminated: false }
     }
 
     /// Success and metrics at the episode end.
     pub fn finish(&self, s: &Snapshot, metrics: &mut [f64]) -> bool {
         let (f_t, m_t) = self.targets(s.time);
-        let mean = |p: (f64, f64)| if p.1 > 0.0 { p.0 / p.1 } else { f64::INFINITY };
         let v = [
             self.err_f.rms(),
             self.err_m.rms(),
             s.mean.frequency - f_t,
             s.mean.yaw_moment - m_t,
-            mean(self.action_change),
+            self.action_change.mean_or(f64::INFINITY),
             s.energy,
             s.time,
         ];
         metrics[..v.len()].copy_from_slice(&v);
-        mean(self.tail_f) < 0.2 && mean(self.tail_m) < 3e-4
+        self.tail_f.mean_or(f64::INFINITY) < 0.2 && self.tail_m.mean_or(f64::INFINITY) < 3e-4
     }
 }
