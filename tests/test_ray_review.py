@@ -248,3 +248,33 @@ def test_evaluating_a_controller_on_another_env_is_refused() -> None:
             pool.run(heading_pid, "AIFM/Cruise-v0", [1], SHORT)
         eps = pool.run(heading_pid, "heading", [1], SHORT)  # a task name is the same env
         assert [e.length for e in eps] == [25]
+
+
+def test_after_ray_shutdown_envs_and_pools_say_so_and_start_no_new_ray() -> None:
+    # last in this module: it shuts Ray down and starts it again for the fixture's teardown
+    import aifm.ray
+
+    venv = RayVectorEnv("heading", 2, 1)
+    venv.reset(seed=0)
+    pool = DistributedEvaluator(1)
+    aifm.ray.shutdown()
+    try:
+        # each was a bare Exception ("Can't find actor ...") after a new local Ray instance
+        # had been started in the background by the first call
+        for call in (
+            lambda: venv.step(np.zeros((2, 2), dtype=np.float32)),
+            lambda: venv.reset(seed=0),
+            lambda: venv.state(0),
+            lambda: pool.run("pid", "AIFM/Heading-v0", [1], SHORT),
+        ):
+            with pytest.raises(ConfigError, match="Ray was shut down"):
+                call()
+        assert not ray.is_initialized()
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+        with pytest.raises(ConfigError, match="Ray was shut down"):  # another Ray instance
+            venv.step(np.zeros((2, 2), dtype=np.float32))
+    finally:
+        venv.close()
+        pool.close()
+        if not ray.is_initialized():
+            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)

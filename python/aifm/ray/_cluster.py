@@ -166,6 +166,17 @@ def actor_options(num_cpus: float, extra: dict[str, Any] | None) -> dict[str, An
     return opts
 
 
+def _session() -> str | None:
+    """This process's Ray session: the id of the node its driver runs on (new for every
+    Ray instance), None when not connected."""
+    if not ray.is_initialized():
+        return None
+    try:
+        return str(ray.get_runtime_context().get_node_id())
+    except Exception:  # pragma: no cover - a client without node ids: connected is enough
+        return "connected"
+
+
 def check_seconds(name: str, value: Any) -> float:
     """A positive, finite duration [s] (numpy numbers accepted, bools not), else ConfigError."""
     v = check_real(name, value, "s")
@@ -209,6 +220,19 @@ class ActorPool:
             raise ConfigError(f"actor_options: {e}") from e
         self.replaced = 0
         self.actors: list[Any] = []
+        self._session = _session()
+
+    def check_usable(self, what: str) -> None:
+        """Refuse a closed pool, or one whose Ray session is gone (``ray.shutdown()``, maybe
+        followed by another ``ray.init()``): its handles would start a new local Ray
+        instance and fail with a bare ``Exception``. ``what`` names the owner."""
+        if not self.actors:
+            raise ConfigError(f"this {what} is closed (its actors are gone): make a new one")
+        if _session() != self._session:
+            raise ConfigError(
+                f"Ray was shut down after this {what} was made (aifm.ray.shutdown or "
+                "ray.shutdown): its actors are gone; make a new one"
+            )
 
     def default_size(self) -> int:
         """One actor per ``num_cpus`` CPUs of the cluster (at least one)."""

@@ -170,8 +170,7 @@ class DistributedEvaluator:
         return self.pool.replaced
 
     def _check_open(self) -> None:
-        if not self.pool.actors:
-            raise ConfigError("this DistributedEvaluator is closed: make a new one")
+        self.pool.check_usable("DistributedEvaluator")
 
     def actor_pids(self) -> list[int]:
         """Process ids of the actors (on their nodes)."""

@@ -260,8 +260,7 @@ class _RayBatch:
         return out
 
     def _check_open(self) -> None:
-        if not self.shards:
-            raise ConfigError("this Ray vector env is closed (its actors are gone): make a new one")
+        self.pool.check_usable("Ray vector env")
 
     def state(self, i: int) -> dict[str, Any]:
         self._check_open()  # (the vector envs check the index)
