@@ -142,6 +142,18 @@ pub struct CycleMeans {
     pub speed_ripple: f64,
 }
 
+impl CycleMeans {
+    /// Mean lift of both wings [N].
+    pub fn lift_n(&self) -> f64 {
+        self.lift_right_n + self.lift_left_n
+    }
+
+    /// Mean thrust of both wings [N].
+    pub fn thrust_n(&self) -> f64 {
+        self.thrust_right_n + self.thrust_left_n
+    }
+}
+
 /// Number of integrated outputs appended to the state.
 const NOUT: usize = 13;
 /// State length: q1, q̇1, c, then the output integrals.

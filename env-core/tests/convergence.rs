@@ -31,12 +31,10 @@ struct Deviation {
 
 impl Deviation {
     fn of(m: &CycleMeans, r: &CycleMeans) -> Self {
-        let lift = |m: &CycleMeans| m.lift_right_n + m.lift_left_n;
-        let thrust = |m: &CycleMeans| m.thrust_right_n + m.thrust_left_n;
         let moment = |a: f64, b: f64| if b == 0.0 { f64::NAN } else { a / b - 1.0 };
         Self {
-            lift: lift(m) / lift(r) - 1.0,
-            thrust: thrust(m) - thrust(r),
+            lift: m.lift_n() / r.lift_n() - 1.0,
+            thrust: m.thrust_n() - r.thrust_n(),
             yaw: moment(m.yaw_moment_nm, r.yaw_moment_nm),
             roll: moment(m.roll_moment_nm, r.roll_moment_nm),
             freq: m.frequency_hz / r.frequency_hz - 1.0,
@@ -78,9 +76,9 @@ fn pct(x: f64) -> String {
 fn print_row(label: &str, m: &CycleMeans, d: &Deviation) {
     println!(
         "{label:<24} | {:.5} {:+8.4} % | {:7.4} {:+7.4} | {:+.4e} {:>9} | {:+.4e} {:>9} | {:.4} {:+.4} % | {}",
-        m.lift_right_n + m.lift_left_n,
+        m.lift_n(),
         100.0 * d.lift,
-        (m.thrust_right_n + m.thrust_left_n) * 1e3,
+        m.thrust_n() * 1e3,
         d.thrust * 1e3,
         m.yaw_moment_nm,
         pct(d.yaw),

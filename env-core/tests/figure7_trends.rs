@@ -14,14 +14,6 @@ use common::*;
 
 const OFFSETS: [f64; 5] = [-5.0, -2.5, 0.0, 2.5, 5.0];
 
-fn total_lift(m: &CycleMeans) -> f64 {
-    m.lift_right_n + m.lift_left_n
-}
-
-fn total_thrust(m: &CycleMeans) -> f64 {
-    m.thrust_right_n + m.thrust_left_n
-}
-
 /// Crank angle [deg, 90..450] of the largest and smallest value of `f` over the sampled cycle.
 fn arg_extremes(samples: &[TetheredSample], f: impl Fn(&TetheredSample) -> f64) -> (f64, f64) {
     let deg = |s: &TetheredSample| (s.q1 - samples[0].q1).to_degrees() + 90.0;
@@ -58,7 +50,7 @@ fn check_common_trends(label: &str, runs: &[(f64, CycleMeans, Vec<TetheredSample
             assert_eq!(m.amplitude_right_deg, m.amplitude_left_deg);
         }
         // net positive thrust in all configurations
-        assert!(total_thrust(m) > 5e-3, "{label} c={c}: thrust {}", total_thrust(m));
+        assert!(m.thrust_n() > 5e-3, "{label} c={c}: thrust {}", m.thrust_n());
         // no stall anywhere (the "rate" twist keeps the flow attached)
         assert!(m.separated_fraction < 1e-12, "{label} c={c}: separated {}", m.separated_fraction);
         // yaw: more thrust on the larger-amplitude wing; c > 0 turns the nose left (M_z > 0)
@@ -100,11 +92,11 @@ fn constant_speed_trends() {
     let m0 = &runs[2].1;
     for (c, m, _) in &runs {
         // total lift the same for all c ("marginally consistent"): −0.9 % at ±5
-        let dl = total_lift(m) / total_lift(m0) - 1.0;
+        let dl = m.lift_n() / m0.lift_n() - 1.0;
         assert!(dl.abs() < 0.015, "c={c}: total lift changes by {:.2} %", 100.0 * dl);
         if c.abs() == 5.0 {
             // total thrust at ±5 higher than at 0: +44 %
-            let dt = total_thrust(m) / total_thrust(m0) - 1.0;
+            let dt = m.thrust_n() / m0.thrust_n() - 1.0;
             assert!((0.30..0.60).contains(&dt), "c={c}: thrust gain {:.1} %", 100.0 * dt);
             // roll sign of seed Table III: c = +5 → M_x < 0 (more lift further out on the right)
             assert_eq!(m.roll_moment_nm < 0.0, *c > 0.0, "c={c}: M_x {}", m.roll_moment_nm);
@@ -152,10 +144,10 @@ fn motor_driven_trends() {
         assert_eq!(m.roll_moment_nm > 0.0, *c > 0.0, "c={c}: M_x {}", m.roll_moment_nm);
         // total lift at the same throttle: −2.1 % at ±5, −0.5 % at ±2.5. NOTE: the 1.5 % of
         // the constant-speed case is NOT met with the motor (see the test report).
-        let dl = total_lift(m) / total_lift(m0) - 1.0;
+        let dl = m.lift_n() / m0.lift_n() - 1.0;
         assert!(dl.abs() < 0.025, "c={c}: total lift changes by {:.2} %", 100.0 * dl);
         // total thrust: +27 % at ±5 at the same throttle
-        let dt = total_thrust(m) / total_thrust(m0) - 1.0;
+        let dt = m.thrust_n() / m0.thrust_n() - 1.0;
         if c.abs() == 5.0 {
             assert!((0.20..0.60).contains(&dt), "c={c}: thrust gain {:.1} %", 100.0 * dt);
             let df = m.frequency_hz / m0.frequency_hz - 1.0;
@@ -178,9 +170,9 @@ fn motor_driven_trends() {
         assert!(u > THROTTLE * 1.005, "c={c}: trimmed throttle {u}");
         assert!(m.power_w > 1.05 * m0.power_w, "c={c}: power {} vs {}", m.power_w, m0.power_w);
         assert!(m.crank_torque_peak_nm > m0.crank_torque_peak_nm * 1.05);
-        let dt = total_thrust(&m) / total_thrust(m0) - 1.0;
+        let dt = m.thrust_n() / m0.thrust_n() - 1.0;
         assert!((0.30..0.60).contains(&dt), "c={c}: equal-f thrust gain {:.1} %", 100.0 * dt);
-        let dl = total_lift(&m) / total_lift(m0) - 1.0;
+        let dl = m.lift_n() / m0.lift_n() - 1.0;
         assert!(dl.abs() < 0.025, "c={c}: equal-f total lift changes by {:.2} %", 100.0 * dl);
         assert_eq!(m.yaw_moment_nm > 0.0, c > 0.0);
     }

@@ -189,8 +189,8 @@ fn single_crank_pin_gives_a_small_negative_roll_moment_at_zero_offset() {
         assert!(m.roll_moment_nm < -1e-5 && m.roll_moment_nm > -1e-4, "{}", m.roll_moment_nm);
         assert_rel("single c=0 M_x", m.roll_moment_nm, -2.85e-5, 0.10);
         // lift and thrust within 0.4 mN of the mirror gearbox (physics.md §4.1 variants)
-        assert_abs("single c=0 L_tot", m.lift_right_n + m.lift_left_n, 0.1471, 0.4e-3);
-        assert_abs("single c=0 T_tot", m.thrust_right_n + m.thrust_left_n, 9.0e-3, 0.4e-3);
+        assert_abs("single c=0 L_tot", m.lift_n(), 0.1471, 0.4e-3);
+        assert_abs("single c=0 T_tot", m.thrust_n(), 9.0e-3, 0.4e-3);
     }
     assert_rel("single c=0 M_z, couples off", m0.yaw_moment_nm, -4.78e-6, 0.10);
     // the reversals stay at 90°/270° for both wings: still in phase

@@ -70,17 +70,12 @@ fn check_constant_speed_row(m: &CycleMeans, r: &AeroRow, label: &str) {
     let c = r.c_mm;
     assert_rel(&format!("{label} c={c} L_R"), m.lift_right_n, r.lift[0], 0.01);
     assert_rel(&format!("{label} c={c} L_L"), m.lift_left_n, r.lift[1], 0.01);
-    assert_rel(
-        &format!("{label} c={c} L_tot"),
-        m.lift_right_n + m.lift_left_n,
-        r.lift[0] + r.lift[1],
-        0.01,
-    );
+    assert_rel(&format!("{label} c={c} L_tot"), m.lift_n(), r.lift[0] + r.lift[1], 0.01);
     assert_abs(&format!("{label} c={c} T_R"), m.thrust_right_n, r.thrust_mn[0] * 1e-3, 0.2e-3);
     assert_abs(&format!("{label} c={c} T_L"), m.thrust_left_n, r.thrust_mn[1] * 1e-3, 0.2e-3);
     assert_abs(
         &format!("{label} c={c} T_tot"),
-        m.thrust_right_n + m.thrust_left_n,
+        m.thrust_n(),
         (r.thrust_mn[0] + r.thrust_mn[1]) * 1e-3,
         0.2e-3,
     );
@@ -153,8 +148,8 @@ fn bench_at_zero_airspeed_matches_physics_md_table_4_3() {
         println!("{}", row("U=0 couples on", &m));
         println!("{}", row("U=0 couples off", &m0));
         for (label, m) in [("couples on", &m), ("couples off", &m0)] {
-            let f_x = m.thrust_right_n + m.thrust_left_n;
-            let f_z = m.lift_right_n + m.lift_left_n;
+            let f_x = m.thrust_n();
+            let f_z = m.lift_n();
             assert_rel(&format!("U=0 {label} c={c} F_x"), f_x, fx * 1e-3, 0.01);
             // a rigid symmetric-stroke wing gives ≈ 0 mean vertical force at U = 0
             assert_abs(&format!("U=0 {label} c={c} F_z"), f_z, fz * 1e-3, 0.15e-3);
@@ -177,7 +172,7 @@ fn bench_at_zero_airspeed_matches_physics_md_table_4_3() {
     }
     let t = |c: f64| {
         let (m, _) = constant_speed(&p, 0.0, c);
-        m.thrust_right_n + m.thrust_left_n
+        m.thrust_n()
     };
     let gain = t(5.0) / t(0.0) - 1.0;
     assert!((0.60..0.72).contains(&gain), "U = 0 thrust gain at c = 5: {gain}");
@@ -222,7 +217,7 @@ fn motor_driven_roll_moment_has_the_opposite_sign_of_the_constant_speed_case() {
     assert!(m.roll_moment_nm > 0.0 && k.roll_moment_nm < 0.0);
     assert_rel("motor c=+5 M_x", m.roll_moment_nm, 7.39e-4, 0.05);
     // perf_limit.md: L = 0.1336 N at c = +5 in the same run
-    assert_rel("motor c=+5 L_tot", m.lift_right_n + m.lift_left_n, 0.1336, 0.01);
+    assert_rel("motor c=+5 L_tot", m.lift_n(), 0.1336, 0.01);
 }
 
 #[test]
@@ -236,13 +231,13 @@ fn motor_driven_at_four_hertz_matches_perf_limit() {
     println!("{} (throttle {u0:.5})", row("motor 4.00 Hz", &m0));
     println!("{} (throttle {u5:.5})", row("motor 4.00 Hz", &m5));
     assert_rel("4 Hz c=0 throttle", u0, THROTTLE, 0.005);
-    assert_rel("4 Hz c=0 L_tot", m0.lift_right_n + m0.lift_left_n, 0.1365, 0.005);
-    assert_rel("4 Hz c=5 L_tot", m5.lift_right_n + m5.lift_left_n, 0.1339, 0.005);
+    assert_rel("4 Hz c=0 L_tot", m0.lift_n(), 0.1365, 0.005);
+    assert_rel("4 Hz c=5 L_tot", m5.lift_n(), 0.1339, 0.005);
     assert_rel("4 Hz c=5 M_x", m5.roll_moment_nm, 7.2e-4, 0.05);
     assert_rel("4 Hz c=5 M_z", m5.yaw_moment_nm, 1.95e-3, 0.03);
     // physics.md §8.2: the motor-driven lift is 7–9 % below the constant-speed value
     let (k0, _) = constant_speed(&p, 5.0, 0.0);
-    let drop = (m0.lift_right_n + m0.lift_left_n) / (k0.lift_right_n + k0.lift_left_n) - 1.0;
+    let drop = (m0.lift_n()) / (k0.lift_n()) - 1.0;
     assert!((-0.09..-0.06).contains(&drop), "motor-driven lift drop {:.2} %", 100.0 * drop);
 }
 
@@ -258,12 +253,12 @@ fn skin_friction_laws_differ_by_less_than_a_tenth_of_a_millinewton() {
         pl.aero.skin_friction = SkinFriction::Laminar;
         let (mt, _) = constant_speed(&pt, 5.0, c);
         let (ml, _) = constant_speed(&pl, 5.0, c);
-        let (tt, tl) = (mt.thrust_right_n + mt.thrust_left_n, ml.thrust_right_n + ml.thrust_left_n);
+        let (tt, tl) = (mt.thrust_n(), ml.thrust_n());
         println!("c={c}: T turbulent {:.4} mN, laminar {:.4} mN", tt * 1e3, tl * 1e3);
         assert_abs(&format!("c={c} T_tot turbulent"), tt, turbulent, 0.06e-3);
         assert_abs(&format!("c={c} T_tot laminar"), tl, laminar, 0.06e-3);
         assert!(tt > tl && tt - tl < 0.1e-3, "c={c}: {tt} vs {tl}");
-        let (lt, ll) = (mt.lift_right_n + mt.lift_left_n, ml.lift_right_n + ml.lift_left_n);
+        let (lt, ll) = (mt.lift_n(), ml.lift_n());
         assert_rel(&format!("c={c} lift independent of the friction law"), ll, lt, 1e-3);
     }
 }
