@@ -240,7 +240,21 @@ def test_an_interrupted_step_never_leads_to_a_replay_with_other_numbers(
         remote.close()
 
 
-def test_evaluating_a_controller_on_another_env_is_refused() -> None:
+def test_evaluating_a_controller_on_another_env_is_refused(tmp_path: Path) -> None:
+    import aifm.ray
+    from aifm.evaluate import BaselineController
+
+    run = tmp_path / "run"  # what pack_controller reads of a run folder
+    run.mkdir()
+    (run / "config.yml").write_text("algo: ppo\nenv_id: AIFM/Heading-v0\n")
+    (run / "model.zip").write_bytes(b"not read here")
+    with pytest.raises(ConfigError, match="trained on AIFM/Heading-v0, not AIFM/Cruise-v0"):
+        aifm.ray.run_episodes(run, "AIFM/Cruise-v0", [1], SHORT, num_actors=1)
+    # a controller object of aifm.evaluate (what the local run_episodes takes): was "run
+    # folder <aifm.evaluate.BaselineController object at 0x...> does not exist"
+    with pytest.raises(ConfigError, match="controller must be 'pid', a run folder"):
+        aifm.ray.run_episodes(BaselineController("AIFM/Heading-v0", SHORT), "AIFM/Heading-v0",
+                              [1], SHORT, num_actors=1)  # fmt: skip
     heading_pid = ControllerRecipe("pid", "pid", "AIFM/Heading-v0", dict(SHORT), key="h")
     with DistributedEvaluator(1) as pool:
         # was a numpy broadcasting ValueError from inside an actor

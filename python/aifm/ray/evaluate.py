@@ -78,6 +78,12 @@ def pack_controller(
     :func:`aifm.evaluate.load_run`)."""
     if isinstance(spec, ControllerRecipe):
         return spec
+    if not isinstance(spec, (str, Path)):
+        raise ConfigError(
+            f"controller must be 'pid', a run folder or a ControllerRecipe, not a "
+            f"{type(spec).__name__}: controllers travel to the actors as recipes (pass the run "
+            "folder, or 'pid' with the env id)"
+        )
     from ..configs import read_yaml
     from ..evaluate import is_rllib_run, run_files
 
@@ -101,12 +107,19 @@ def pack_controller(
         if norm_path is not None:
             files[norm_path.name] = norm_path.read_bytes()
         model_name = model_path.name
+    if env_id is not None and not _same_env(cfg["env_id"], env_id):
+        raise ConfigError(f"run {s} was trained on {cfg['env_id']}, not {env_id}")  # as locally
     h = hashlib.sha256()
     for name in sorted(files):
         h.update(name.encode() + b"\0" + files[name])
     return ControllerRecipe(
         "run", str(cfg["algo"]), str(cfg["env_id"]), kw, files, model_name, h.hexdigest()
     )
+
+
+def _same_env(a: str, b: str) -> bool:
+    """Whether two env ids or task names name the same env."""
+    return ENV_IDS[task_of(a)] == ENV_IDS[task_of(b)]
 
 
 class DistributedEvaluator:
@@ -207,13 +220,8 @@ class DistributedEvaluator:
         if not isinstance(chunk, int) or chunk < 1:
             raise ConfigError(f"chunk = {chunk!r} must be a positive integer")
         recipe = pack_controller(controller, env_id, env_kwargs, model)
-        if ENV_IDS[task_of(recipe.env_id)] != ENV_IDS[task_of(env_id)]:
-            what = (
-                f"run {controller} was trained on"  # as aifm.evaluate.make_controller says
-                if isinstance(controller, (str, Path))
-                else f"the {recipe.name} controller is for"
-            )
-            raise ConfigError(f"{what} {recipe.env_id}, not {env_id}")
+        if not _same_env(recipe.env_id, env_id):  # (a run folder's is checked when packed)
+            raise ConfigError(f"the {recipe.name} controller is for {recipe.env_id}, not {env_id}")
         rref = ray.put(recipe)
         kw = dict(env_kwargs or {})
         starts = list(range(0, len(seeds), chunk))
@@ -295,5 +303,6 @@ def run_episodes(
     """:func:`aifm.evaluate.run_episodes` on Ray (a pool made for this call): ``controller``
     is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes, bit for bit;
     ``chunk_timeout`` [s] as in :class:`DistributedEvaluator`."""
+    recipe = pack_controller(controller, env_id, env_kwargs, model)  # errors before any actor
     with DistributedEvaluator(num_actors, address=address, chunk_timeout=chunk_timeout) as pool:
-        return pool.run(controller, env_id, seeds, env_kwargs, chunk, record, model, progress)
+        return pool.run(recipe, env_id, seeds, env_kwargs, chunk, record, model, progress)
