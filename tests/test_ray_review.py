@@ -125,14 +125,21 @@ def closed_port() -> int:
         return int(s.getsockname()[1])
 
 
-def run_python(*args: str) -> subprocess.CompletedProcess[str]:
+def run_python(*args: str, ray_address: str = "") -> subprocess.CompletedProcess[str]:
     """A fresh process (not connected to this module's Ray); the timeout guards a hang."""
+    env = dict(os.environ, RAY_ADDRESS=ray_address)
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=120,
-                          check=False, env=dict(os.environ, RAY_ADDRESS=""))  # fmt: skip
+                          check=False, env=env)  # fmt: skip
 
 
-def test_a_wrong_address_fails_fast_instead_of_retrying_for_minutes() -> None:
-    r = run_python("-c", f"from aifm.ray import init\ninit('127.0.0.1:{closed_port()}')\n")
+@pytest.mark.parametrize("how", ["argument", "ray_client", "RAY_ADDRESS"])
+def test_a_wrong_address_fails_fast_instead_of_retrying_for_minutes(how: str) -> None:
+    address = f"127.0.0.1:{closed_port()}"
+    if how == "RAY_ADDRESS":
+        r = run_python("-c", "from aifm.ray import init\ninit()\n", ray_address=address)
+    else:
+        address = address if how == "argument" else f"ray://{address}"
+        r = run_python("-c", f"from aifm.ray import init\ninit({address!r})\n")
     assert r.returncode != 0
     assert "ConfigError: cannot connect to Ray at" in r.stderr
     assert "nothing answers there" in r.stderr

@@ -44,15 +44,17 @@ def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:
     Already connected: nothing changes. Otherwise ``address`` (``"auto"``, ``"ray://..."``,
     ``"host:port"``; None or ``"local"``: Ray's default — the cluster of ``RAY_ADDRESS``, else
     one started with ``ray start`` on this machine, else a new local instance, without the
-    dashboard) and ``kwargs`` go to ``ray.init``. A ``host:port`` where nothing answers
-    raises :class:`ConfigError` within :data:`CONNECT_TIMEOUT` seconds (Ray itself would retry
-    for many minutes)."""
+    dashboard) and ``kwargs`` go to ``ray.init``. A ``host:port`` or ``ray://host:port`` (also
+    from ``RAY_ADDRESS``) where nothing answers raises :class:`ConfigError` within
+    :data:`CONNECT_TIMEOUT` seconds (Ray itself would retry for minutes)."""
     if not ray.is_initialized():
         opts: dict[str, Any] = {"log_to_driver": True}
         if address in (None, "", "local"):
             address = None  # Ray's default: RAY_ADDRESS, a `ray start` cluster here, or new
             if not os.environ.get("RAY_ADDRESS"):
                 opts["include_dashboard"] = False
+            else:
+                _check_answers(os.environ["RAY_ADDRESS"], "RAY_ADDRESS=")
         else:
             _check_answers(str(address))
         opts.update(kwargs)
@@ -63,18 +65,20 @@ def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:
     return dict(ray.cluster_resources())
 
 
-def _check_answers(address: str) -> None:
-    """Refuse a ``host:port`` address (a GCS) where no TCP connection can be made."""
-    host, sep, port = address.rpartition(":")
-    if not sep or not host or "://" in address or not port.isdigit():
-        return  # "auto", "ray://...", or a form Ray itself rejects with its own message
+def _check_answers(address: str, where: str = "") -> None:
+    """Refuse a ``host:port`` address (a GCS) or ``ray://host:port`` (a Ray Client server)
+    where no TCP connection can be made; ``where`` says where the address came from."""
+    rest = address[len("ray://") :] if address.startswith("ray://") else address
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or "://" in rest or not port.isdigit():
+        return  # "auto", or a form Ray itself rejects with its own message
     try:
         with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
             pass
     except OSError as e:
         raise ConfigError(
-            f"cannot connect to Ray at {address!r}: nothing answers there ({e}); check the "
-            "address, or start the head node with `ray start --head --port PORT`"
+            f"cannot connect to Ray at {where}{address!r}: nothing answers there ({e}); check "
+            "the address, or start the head node with `ray start --head --port PORT`"
         ) from None
 
 
