@@ -299,3 +299,15 @@ def test_after_ray_shutdown_envs_and_pools_say_so_and_start_no_new_ray() -> None
         pool.close()
         if not ray.is_initialized():
             ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+
+
+def test_rllib_takes_task_names_as_everywhere_in_aifm() -> None:
+    from aifm.ray.rllib import build_config, read_entry
+
+    # `aifm rllib --env heading` said: unknown environment 'heading': expected one of
+    # [..., 'default'] (aifm train, evaluate and the envs take task names)
+    assert read_entry("heading") == read_entry("AIFM/Heading-v0")
+    assert build_config("heading", read_entry("heading")).env == "aifm:AIFM/Heading-v0"
+    with pytest.raises(ConfigError, match="unknown environment 'AIFM/Nope-v0'") as err:
+        read_entry("AIFM/Nope-v0")
+    assert "default" not in str(err.value)  # not an environment

@@ -66,8 +66,17 @@ def _default_path() -> Path:
     return config_dir() / DEFAULT_CONFIG
 
 
+def _env_id(env: str) -> str:
+    """The env id of an env id or task name (``"heading"`` → ``"AIFM/Heading-v0"``), as
+    everywhere in aifm; else aifm's ConfigError listing both."""
+    from ..env import task_of
+
+    return ENV_IDS[task_of(env)]
+
+
 def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The entry of ``env_id`` (else ``default``) of an RLlib config file, checked."""
+    """The entry of ``env_id`` (an env id or task name; else ``default``) of an RLlib config
+    file, checked."""
     from ..configs import read_yaml
 
     p = Path(path) if path is not None else _default_path()
@@ -79,8 +88,7 @@ def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
                 f"{p}: top-level key {key!r} is not an environment id nor 'default' "
                 f"(expected {', '.join(sorted(known))})"
             )
-    if env_id not in ENV_IDS.values():
-        raise ConfigError(f"unknown environment {env_id!r}: expected one of {sorted(known)}")
+    env_id = _env_id(env_id)
     entry = data.get(env_id, data.get("default"))
     if not isinstance(entry, dict):
         raise ConfigError(f"{p} has no entry for {env_id} and no default")
@@ -116,13 +124,15 @@ def build_config(
     seed: int | None = None,
     env_config: dict[str, Any] | None = None,
 ) -> Any:
-    """The ``PPOConfig`` of an entry (see :func:`read_entry`); ``env_config`` overrides the
-    entry's env kwargs, ``seed`` its seed. Validated by RLlib; errors name the section."""
+    """The ``PPOConfig`` of an entry (see :func:`read_entry`) for ``env_id`` (an env id or
+    task name); ``env_config`` overrides the entry's env kwargs, ``seed`` its seed. Validated
+    by RLlib; errors name the section."""
     from ray.rllib.algorithms.ppo import PPOConfig
 
     from .. import _core
     from ..env import build_overrides, task_of, to_json
 
+    env_id = _env_id(env_id)
     _check_entry(entry, env_id)
     env_kw = {**entry.get("env_config", {}), **(env_config or {})}
     # aifm's own errors, naming the key, here rather than in an env runner
@@ -312,15 +322,16 @@ def train(
     progress: bool = True,
     force: bool = False,
 ) -> dict[str, Any]:
-    """Train RLlib PPO on ``env_id`` with the entry of ``config_file`` (default the shipped
-    ``training_configs/rllib_ppo.yml``) until ``timesteps`` env steps or ``iterations``
-    (default: the entry's ``stop``), then evaluate the final policy and the PID baseline on
-    ``eval_episodes`` held-out seeds (0: no evaluation). Returns a summary (also in
-    ``summary.json`` of the run folder)."""
+    """Train RLlib PPO on ``env_id`` (an env id or task name) with the entry of
+    ``config_file`` (default the shipped ``training_configs/rllib_ppo.yml``) until
+    ``timesteps`` env steps or ``iterations`` (default: the entry's ``stop``), then evaluate
+    the final policy and the PID baseline on ``eval_episodes`` held-out seeds (0: no
+    evaluation). Returns a summary (also in ``summary.json`` of the run folder)."""
     import yaml
 
     from ._cluster import init
 
+    env_id = _env_id(env_id)
     entry = read_entry(env_id, config_file)
     stop = dict(entry.get("stop", {}))
     if timesteps is not None:
