@@ -290,6 +290,7 @@ def test_after_ray_shutdown_envs_and_pools_say_so_and_start_no_new_ray() -> None
         ):
             with pytest.raises(ConfigError, match="Ray was shut down"):
                 call()
+        pool.close()  # was ray.kill: a new local Ray instance, also from __del__ at exit
         assert not ray.is_initialized()
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
         with pytest.raises(ConfigError, match="Ray was shut down"):  # another Ray instance

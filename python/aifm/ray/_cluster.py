@@ -278,8 +278,11 @@ class ActorPool:
         wait_started([self.actors[k].info.remote()], self.start_timeout, doing)
 
     def close(self) -> None:
-        for a in self.actors:
-            kill(a)
+        """Kill the actors; after ``ray.shutdown()`` they are gone already, and killing them
+        would start a new local Ray instance (also from ``__del__`` at exit)."""
+        if _session() == self._session:
+            for a in self.actors:
+                kill(a)
         self.actors = []
 
 
