@@ -104,7 +104,11 @@ def check_fits(num_actors: int, num_cpus: float) -> None:
         )
 
 
-def wait_started(refs: list[Any], timeout: float, doing: str = "starting") -> list[Any]:
+def wait_started(
+    refs: list[Any],
+    timeout: float,
+    doing: str = "starting (is the same aifm installed on every node?)",
+) -> list[Any]:
     """The answers of freshly created actors, or a clear error if they cannot be placed in
     ``timeout`` seconds (CPUs held by other actors) or die while starting (``doing``): an
     aifm error of the actor's constructor as itself, a death as :class:`ActorLost`."""
@@ -120,9 +124,7 @@ def wait_started(refs: list[Any], timeout: float, doing: str = "starting") -> li
         if not is_actor_death(e):
             raise
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ActorLost(
-            f"an actor died while {doing} (is the same aifm installed on every node?): {first}"
-        ) from e
+        raise ActorLost(f"an actor died while {doing}: {first}") from e
 
 
 def check_builds(infos: list[dict[str, Any]]) -> None:

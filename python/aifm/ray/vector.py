@@ -121,17 +121,18 @@ class _RayBatch:
         per_env: list[str] | None,
         num_threads: int,
         mode: str,
+        *,
         num_cpus: float,
-        options: dict[str, Any] | None,
+        actor_options: dict[str, Any] | None,
         replay_limit: int,
         max_replacements: int,
         address: str | None,
-        start_timeout: float = 120.0,
+        start_timeout: float,
     ) -> None:
         if num_actors is not None:
             num_actors = check_int("num_actors", num_actors, 1, num_envs)
-        self.pool = ActorPool(BatchWorker, num_cpus, options, max_replacements, start_timeout,
-                              address)  # fmt: skip
+        self.pool = ActorPool(BatchWorker, num_cpus, actor_options, max_replacements,
+                              start_timeout, address)  # fmt: skip
         if num_actors is None:
             num_actors = min(num_envs, self.pool.default_size())
         self._args = (task, config_json, per_env, num_threads, mode)
@@ -328,8 +329,7 @@ def _open(
 
     task = task_of(env)
     num_threads = check_int("num_threads (per actor)", num_threads, 1, 1024)
-    ray_opts = dict(ray_opts)
-    ray_opts["replay_limit"] = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
+    replay_limit = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
     over = to_json(build_overrides(**kwargs))
     per_env = None
     if configs is not None:
@@ -341,12 +341,8 @@ def _open(
     # the spaces and names come from a local probe (which also validates the configuration
     # here, with the usual errors, before any actor starts)
     info = describe(task, over)
-    o = ray_opts
-    batch = _RayBatch(
-        task, num_envs, num_actors, over, per_env, num_threads, mode, o["num_cpus"],
-        o["actor_options"], o["replay_limit"], o["max_replacements"], o["address"],
-        o["start_timeout"],
-    )  # fmt: skip
+    batch = _RayBatch(task, num_envs, num_actors, over, per_env, num_threads, mode,
+                      **{**ray_opts, "replay_limit": replay_limit})  # fmt: skip
     return batch, info
 
 
@@ -390,8 +386,8 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
         num_envs: number of envs, 1..=2**20 (numpy integers accepted).
         num_actors: actors (shards), 1..=``num_envs``; default one per ``num_cpus`` CPUs of
             the cluster, at most ``num_envs``.
-        num_threads: threads of each actor's Rust batch, 1..=1024 (and at most the node's
-            limit, 4 × its cores); capped at the actor's number of envs.
+        num_threads: threads of each actor's Rust batch, 1..=1024; capped at the actor's
+            number of envs.
         autoreset_mode: ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
         render_mode: None or ``"rgb_array"``.
         configs: per-env configuration dicts (as for :class:`aifm.vector.AifmVectorEnv`).
