@@ -312,3 +312,17 @@ def test_rllib_takes_task_names_as_everywhere_in_aifm() -> None:
     with pytest.raises(ConfigError, match="unknown environment 'AIFM/Nope-v0'") as err:
         read_entry("AIFM/Nope-v0")
     assert "default" not in str(err.value)  # not an environment
+
+
+def test_evaluate_cli_refuses_ray_actors_without_ray(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from aifm.cli import main
+
+    # was a local evaluation, the --ray-actors silently ignored
+    out = str(tmp_path / "ev")
+    argv = ["evaluate", "--controller", "pid", "--env", "AIFM/Heading-v0", "--episodes", "1",
+            "--no-plots", "--no-video", "--out", out, "--ray-actors", "2"]  # fmt: skip
+    assert main(argv) == 2
+    assert "--ray-actors needs --ray" in capsys.readouterr().err
+    assert not (tmp_path / "ev").exists()

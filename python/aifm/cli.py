@@ -314,8 +314,11 @@ def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def _cmd_evaluate(a: argparse.Namespace) -> int:
+    from ._errors import ConfigError
     from .evaluate import evaluate
 
+    if a.ray_actors is not None and a.ray is None:
+        raise ConfigError("--ray-actors needs --ray [ADDRESS] (without it the episodes run here)")
     evaluate(
         run_dir=a.run_dir,
         controller=a.controller,
