@@ -246,3 +246,16 @@ def test_sim_tethered_figure7(tmp_path: Path) -> None:
     assert crank[0] == pytest.approx(90.0) and crank[-1] == pytest.approx(450.0)
     r = _cli("sim", "tethered", "--frequency", "4", "--throttle", "0.5")
     assert r.returncode == 2 and "not allowed with" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("seeds", "message"),
+    [([1.5], r"seeds\[0\] = 1.5 must be an integer"), ([0, -1], r"seeds\[1\] = -1 must be in"),
+     ([True], r"seeds\[0\] = True"), ("12", "sequence of integers"), ([], "no episodes")],
+)  # fmt: skip
+def test_evaluation_seeds_must_be_integers(seeds: object, message: str) -> None:
+    """A float seed was truncated (1.5 ran seed 1) and a bool ran seed 1."""
+    with pytest.raises(ConfigError, match=message):
+        run_episodes(BaselineController("heading"), "AIFM/Heading-v0", seeds)  # type: ignore[arg-type]
+    eps = run_episodes(BaselineController("heading"), "AIFM/Heading-v0", np.arange(2), SHORT)
+    assert [e.seed for e in eps] == [0, 1] and all(type(e.seed) is int for e in eps)

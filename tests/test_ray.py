@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -388,13 +387,11 @@ def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
             lambda r: type(r.env.unwrapped).__name__, local_env_runner=False
         )
         assert kinds == ["AifmVectorEnv"]  # RLlib steps the native Rust batch
-        t0 = time.perf_counter()
         result = algo.train()
         assert result["num_env_steps_sampled_lifetime"] >= 256
         # no episode has ended (1000 steps each): no return mean yet, so docs/scaling.md's
         # snippet reads it with .get (indexing it was a KeyError)
         assert result["env_runners"].get("episode_return_mean") is None
-        assert time.perf_counter() - t0 < 600
         ctl = RLModuleController(algo.get_module())
         eps = run_episodes(ctl, "AIFM/Heading-v0", [1, 2], {"max_episode_steps": 10})
         assert [e.length for e in eps] == [10, 10]

@@ -45,6 +45,7 @@ def test_ppo_and_sac_train_under_vecmonitor_and_vecnormalize(tmp_path) -> None:
     monitor = tmp_path / "monitor.csv"
     sac_env = VecMonitor(AifmVecEnv("AIFM/Tethered-v0", n_envs=2, seed=1), str(monitor))
     assert '"env_id": "AIFM/Tethered-v0"' in monitor.read_text().splitlines()[0]
+    assert [s.id for s in sac_env.get_attr("spec")] == ["AIFM/Tethered-v0"] * 2
     sac = SAC("MlpPolicy", sac_env, learning_starts=200, batch_size=64, seed=0, device="cpu")
     sac.learn(total_timesteps=600)
     assert sac.num_timesteps >= 600

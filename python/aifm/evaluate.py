@@ -27,7 +27,7 @@ import json
 import math
 import pickle
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -212,6 +212,19 @@ def progress_reporter(
     return None, lambda done: None
 
 
+def check_eval_seeds(seeds: Any) -> list[int]:
+    """Evaluation seeds as Python ints: a non-empty sequence of integers (Python or numpy,
+    not bool) in 0..=2**64-1, else :class:`ConfigError` naming the first bad one."""
+    from .env import SEED_MAX, check_int
+
+    if isinstance(seeds, (str, bytes, dict)) or not isinstance(seeds, Iterable):
+        raise ConfigError(f"seeds = {seeds!r} must be a sequence of integers")
+    out = [check_int(f"seeds[{i}]", s, 0, SEED_MAX) for i, s in enumerate(list(seeds))]
+    if not out:
+        raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
+    return out
+
+
 def run_episodes(
     controller: Controller,
     env_id: str,
@@ -234,11 +247,7 @@ def run_episodes(
     from .vector import AifmVectorEnv
 
     task = task_of(env_id)
-    seeds = [int(s) for s in seeds]
-    if not seeds:
-        raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
-    if any(s < 0 for s in seeds):
-        raise ConfigError("evaluation seeds must be non-negative")
+    seeds = check_eval_seeds(seeds)
     batch = max(1, min(int(batch), len(seeds)))
     kwargs = dict(env_kwargs or {})
     episodes: list[Episode] = []

@@ -80,6 +80,7 @@ class AifmVecEnv(VecEnv):
         self.metadata = dict(self._proto.metadata)
         # the registered spec: SB3's VecMonitor writes its id into monitor.csv's header
         self.spec = gym.spec(ENV_IDS[task])
+        self._proto.spec = self.spec  # get_attr("spec") answers the same
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface

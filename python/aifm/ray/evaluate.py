@@ -28,7 +28,7 @@ import ray
 
 from .._errors import ConfigError
 from ..env import ENV_IDS, check_int, task_of
-from ..evaluate import _BASELINE_NAMES, Episode, progress_reporter
+from ..evaluate import _BASELINE_NAMES, Episode, check_eval_seeds, progress_reporter
 from ._cluster import ActorPool, check_seconds, get, is_actor_death
 from .actors import EvalWorker
 
@@ -210,11 +210,7 @@ class DistributedEvaluator:
         most 128); ``progress`` shows a bar (True) or is called with (episodes done,
         total)."""
         self._check_open()
-        seeds = [int(s) for s in seeds]
-        if not seeds:
-            raise ConfigError("no episodes to evaluate (episodes must be ≥ 1)")
-        if any(s < 0 for s in seeds):
-            raise ConfigError("evaluation seeds must be non-negative")
+        seeds = check_eval_seeds(seeds)
         if chunk is None:
             chunk = max(1, min(128, math.ceil(len(seeds) / (2 * self.num_actors))))
         if not isinstance(chunk, int) or chunk < 1:
