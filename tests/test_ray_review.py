@@ -326,3 +326,17 @@ def test_evaluate_cli_refuses_ray_actors_without_ray(
     assert main(argv) == 2
     assert "--ray-actors needs --ray" in capsys.readouterr().err
     assert not (tmp_path / "ev").exists()
+
+
+def test_evaluate_cli_refuses_num_threads_with_ray(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from aifm.cli import main
+
+    # the actors stepped on one thread each, the --num-threads silently ignored
+    out = str(tmp_path / "ev")
+    argv = ["evaluate", "--controller", "pid", "--env", "AIFM/Heading-v0", "--episodes", "1",
+            "--no-plots", "--no-video", "--out", out, "--ray", "--num-threads", "4"]  # fmt: skip
+    assert main(argv) == 2
+    assert "--num-threads sets the threads of a local evaluation" in capsys.readouterr().err
+    assert not (tmp_path / "ev").exists()

@@ -189,7 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-plots", action="store_true", help="no PNG plots")
     e.add_argument("--no-video", action="store_true", help="no GIF")
     e.add_argument(
-        "--num-threads", type=_nonneg_int, default=0, help="env worker threads (0: all cores)"
+        "--num-threads",
+        type=_nonneg_int,
+        default=0,
+        help="env worker threads of a local evaluation (0: all cores); not with --ray (each "
+        "actor steps on one thread; --ray-actors sets how many)",
     )
     e.add_argument(
         "--ray",
@@ -319,6 +323,11 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
     if a.ray_actors is not None and a.ray is None:
         raise ConfigError("--ray-actors needs --ray [ADDRESS] (without it the episodes run here)")
+    if a.num_threads and a.ray is not None:
+        raise ConfigError(
+            "--num-threads sets the threads of a local evaluation; with --ray each actor steps "
+            "on one thread: set the number of actors with --ray-actors"
+        )
     evaluate(
         run_dir=a.run_dir,
         controller=a.controller,
