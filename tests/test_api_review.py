@@ -144,6 +144,19 @@ def test_bad_seed_is_a_config_error_and_changes_nothing(seed: Any) -> None:
     env.reset(seed=2**64 - 1)  # the largest seed works
 
 
+def test_default_threads_follow_the_work_per_thread() -> None:
+    """0 (the default) used every core: 16 heading envs on two threads stepped at 0.61× the
+    speed of one (a pool hand-off costs more than 8 envs of work)."""
+    two = min(2, os.cpu_count() or 1)
+    for task, n, threads in [("heading", 16, 1), ("heading", 64, two), ("cruise", 31, 1),
+                             ("tethered", 64, 1), ("tethered", 256, two)]:  # fmt: skip
+        venv = AifmVectorEnv(task, num_envs=n)
+        assert venv.num_threads == threads, (task, n)
+        venv.close()
+        assert AifmVecEnv(task, n_envs=n).num_threads == threads
+    assert AifmVectorEnv("heading", num_envs=16, num_threads=2).num_threads == 2  # as asked
+
+
 def test_vector_int_arguments_are_checked_up_front() -> None:
     with pytest.raises(aifm.ConfigError, match=r"num_threads = -1 must be in 0\.\.="):
         AifmVectorEnv("cruise", num_envs=2, num_threads=-1)

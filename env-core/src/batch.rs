@@ -17,11 +17,32 @@
 //! * With `threads == 1` there is no pool: reset and step run on the calling thread (a pool
 //!   hand-off costs two cross-thread wake-ups per call, tens of µs, which dominates at small N).
 //!   The per-env work is the same function on both paths, so results do not depend on it.
+//! * `threads == 0` chooses the count ([`auto_threads`]): one thread per ≈ 0.2 ms of stepping
+//!   (32 free-flight or 128 tethered envs), at most one per core, since a thread with less work
+//!   than that costs more in hand-offs than it saves.
 
 use rayon::prelude::*;
 
 use crate::env::{Env, EnvConfig, EnvError, ResetOptions, StepOutcome, ACTION_DIM};
-use crate::task::{MAX_METRICS, MAX_TERMS};
+use crate::task::{TaskKind, MAX_METRICS, MAX_TERMS};
+
+/// Envs one pool thread needs before it pays for its hand-offs: about 0.2 ms of stepping per
+/// call. Measured on this project's 2-core machine (heading task, native vector env, quiet):
+/// two threads are 0.61× one at 16 envs, 1.00× at 48, 1.13× at 64, 1.55× at 256; tethered
+/// (≈ 4× cheaper per env) 0.94× at 64, 1.00× at 128, 1.40× at 512.
+pub fn envs_per_thread(task: TaskKind) -> usize {
+    match task {
+        TaskKind::Tethered => 128,
+        TaskKind::Cruise | TaskKind::Heading => 32,
+    }
+}
+
+/// The thread count `threads == 0` resolves to for `n` envs of `task`: `n /`
+/// [`envs_per_thread`], at least 1 and at most the number of cores.
+pub fn auto_threads(task: TaskKind, n: usize) -> usize {
+    let cores = std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1);
+    (n / envs_per_thread(task)).clamp(1, cores)
+}
 
 /// What happens to an environment whose episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,7 +262,7 @@ impl std::fmt::Debug for BatchEnv {
 
 impl BatchEnv {
     /// One env per configuration (all of the same task), stepped on `threads` threads
-    /// (0 = all cores).
+    /// (0 = [`auto_threads`]).
     pub fn new(
         configs: Vec<EnvConfig>,
         threads: usize,
@@ -263,11 +284,7 @@ impl BatchEnv {
                 ),
             }));
         }
-        let threads = if threads == 0 {
-            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
-        } else {
-            threads
-        };
+        let threads = if threads == 0 { auto_threads(task, configs.len()) } else { threads };
         let pool = if threads == 1 {
             None
         } else {

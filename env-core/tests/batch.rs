@@ -176,3 +176,23 @@ fn bad_input_changes_nothing(threads: usize) {
     assert_eq!(b.env(1).elapsed_steps(), 0);
     assert_eq!(b.env(0).elapsed_steps(), 1);
 }
+
+#[test]
+fn zero_threads_chooses_one_per_envs_per_thread_at_most_one_per_core() {
+    use aifm_core::batch::{auto_threads, envs_per_thread};
+    let cores = std::thread::available_parallelism().map(|c| c.get()).unwrap_or(1);
+    for task in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
+        let k = envs_per_thread(task);
+        assert_eq!(auto_threads(task, 1), 1);
+        assert_eq!(auto_threads(task, k - 1), 1, "{task:?}: too little work for a pool");
+        assert_eq!(auto_threads(task, 2 * k), 2.min(cores));
+        assert_eq!(auto_threads(task, 1 << 20), cores);
+    }
+    assert!(envs_per_thread(TaskKind::Tethered) > envs_per_thread(TaskKind::Heading));
+    let b =
+        BatchEnv::new(vec![config(TaskKind::Heading, 5); 16], 0, AutoresetMode::NextStep).unwrap();
+    assert_eq!(b.threads(), 1);
+    let b =
+        BatchEnv::new(vec![config(TaskKind::Heading, 5); 64], 0, AutoresetMode::NextStep).unwrap();
+    assert_eq!(b.threads(), 2.min(cores));
+}

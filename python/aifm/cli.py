@@ -122,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_nonneg_int,
         default=0,
         help="env workers: threads (inproc), server processes (shm) or actors (ray); 0: one "
-        "per core",
+        "per core (inproc: one per 32 envs, 128 tethered, at most one per core)",
     )
     t.add_argument(
         "--torch-threads",
@@ -192,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--num-threads",
         type=_nonneg_int,
         default=0,
-        help="env worker threads of a local evaluation (0: all cores); not with --ray (each "
+        help="env worker threads of a local evaluation (0: one per 32 envs, at most one per core); "
+        "not with --ray (each "
         "actor steps on one thread; --ray-actors sets how many)",
     )
     e.add_argument(

@@ -239,7 +239,8 @@ def run_episodes(
 
     ``record`` lists indices (into ``seeds``) whose action sequences are kept in
     :attr:`Episode.actions` (for :func:`replay`). Env stepping uses ``num_threads`` threads
-    (0 = all cores); results do not depend on it. ``progress``: a bar (True) or a callable
+    (0: chosen by the core, see :func:`aifm.vector.check_num_threads`); results do not
+    depend on it. ``progress``: a bar (True) or a callable
     ``(episodes done, total)``."""
     from gymnasium.vector import AutoresetMode
 

@@ -36,8 +36,8 @@ class AifmVecEnv(VecEnv):
     Args:
         env: an env id (``"AIFM/Heading-v0"``) or a task name.
         n_envs: number of environments, 1..=2**20 (numpy integers accepted).
-        num_threads: worker threads, 0..=4 × ``os.cpu_count()`` (0 = one per core), capped at
-            ``n_envs``.
+        num_threads: worker threads, 0..=4 × ``os.cpu_count()``, capped at ``n_envs``; 0
+            (default): one per 32 free-flight or 128 tethered envs, at most one per core.
         seed: if given (0..=2**64 - n_envs), env ``i`` is seeded with ``seed + i`` at the
             first reset.
         env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
@@ -182,6 +182,12 @@ class AifmVecEnv(VecEnv):
     def state(self, i: int) -> dict[str, Any]:
         """The true state of env ``i`` in 0..n_envs-1 (see :meth:`aifm.AifmEnv.state`)."""
         return self._batch.state(check_int("env index i", i, 0, self.num_envs - 1))
+
+    @property
+    def num_threads(self) -> int:
+        """Threads stepping the batch (of each server or actor for the shm and Ray
+        subclasses), as :attr:`aifm.vector.AifmVectorEnv.num_threads`."""
+        return int(self._batch.num_threads)
 
     @property
     def config(self) -> dict[str, Any]:

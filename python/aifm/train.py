@@ -503,7 +503,9 @@ def train(
         eval_episodes: episodes per evaluation (validation seeds ``VALIDATION_SEED + k``).
         checkpoint_freq: environment steps between checkpoints (0: none).
         num_threads: env workers — threads (inproc), server processes (shm) or actors (ray);
-            0: one per core (at most one per env). torch_threads: torch's CPU threads.
+            0: one per core (at most one per env) for shm and ray; for inproc one thread per
+            32 free-flight or 128 tethered envs, at most one per core (fewer envs per thread
+            cost more in hand-offs than they save). torch_threads: torch's CPU threads.
         progress_bar: show SB3's progress bar (tqdm + rich).
         verbose: 0 silent, 1 evaluations and summary, 2 also SB3's log tables.
         command: the command line to record (default: the equivalent ``aifm train``).

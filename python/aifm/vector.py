@@ -68,11 +68,12 @@ def check_num_envs(num_envs: Any, name: str = "num_envs") -> int:
 
 
 def check_num_threads(num_threads: Any, num_envs: int) -> int:
-    """``num_threads`` checked (an integer in 0..=:func:`max_threads`; 0 = one per core) and
-    capped at ``num_envs``: a thread beyond one per env would have nothing to step."""
+    """``num_threads`` checked (an integer in 0..=:func:`max_threads`) and capped at
+    ``num_envs``: a thread beyond one per env would have nothing to step. 0 stays 0: the core
+    then chooses one thread per 32 free-flight or 128 tethered envs (about 0.2 ms of stepping
+    each; fewer envs per thread cost more in hand-offs than they save), at most one per
+    core."""
     n = check_int("num_threads", num_threads, 0, max_threads())
-    if n == 0:
-        n = os.cpu_count() or 1
     return min(n, num_envs)
 
 
@@ -140,8 +141,10 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         task: a task name (``"tethered"``, ``"cruise"``, ``"heading"``) or an env id
             (``"AIFM/Heading-v0"``).
         num_envs: number of environments, 1..=2**20 (numpy integers accepted).
-        num_threads: worker threads, 0..=4 × ``os.cpu_count()`` (0 = one per core); capped at
-            ``num_envs`` (a thread per env is the most that can be busy), see ``num_threads``.
+        num_threads: worker threads, 0..=4 × ``os.cpu_count()``, capped at ``num_envs`` (a
+            thread per env is the most that can be busy); 0 (default): one per 32 free-flight
+            or 128 tethered envs, at most one per core (see :func:`check_num_threads`).
+            Results do not depend on it.
         autoreset_mode: Gymnasium's ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
         configs: optional list of per-env configuration dicts (same keys as the kwargs).
         **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
@@ -228,8 +231,9 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     @property
     def num_threads(self) -> int:
-        """Threads stepping the batch: the ``num_threads`` asked for (0: the number of cores),
-        at most ``num_envs``."""
+        """Threads stepping the batch: the ``num_threads`` asked for, at most ``num_envs``; for
+        0 the count the core chose (one per 32 free-flight or 128 tethered envs, at most one
+        per core)."""
         return self._batch.num_threads
 
     def _check_open(self) -> None:

@@ -37,7 +37,9 @@ fn mode_of(py: Python<'_>, s: &str) -> PyResult<AutoresetMode> {
 impl BatchEnv {
     /// `BatchEnv(task, num_envs, config_json=None, configs_json=None, num_threads=0,
     /// autoreset_mode="same_step")`: one configuration for all envs (`config_json`) or one per
-    /// env (`configs_json`, a list of JSON strings); `num_threads = 0` uses every core.
+    /// env (`configs_json`, a list of JSON strings); `num_threads = 0` lets the core choose
+    /// (`aifm_core::batch::auto_threads`: one thread per 32 free-flight or 128 tethered envs,
+    /// at most one per core).
     #[new]
     #[pyo3(signature = (task, num_envs, config_json=None, configs_json=None, num_threads=0, autoreset_mode="same_step"))]
     fn new(
