@@ -54,7 +54,7 @@ bench: develop ## core criterion benchmarks, every env-stepping path, shared mem
 
 TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v0
 
-train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~4 min on 2 cores), then its report vs the PID
+train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~3 min on 2 cores), then its report vs the PID
 	$(VPY) -m aifm train --algo ppo --env AIFM/Heading-v0 --out $(TRAIN_RUN) --force
 	$(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
 

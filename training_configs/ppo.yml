@@ -27,7 +27,9 @@ default: &ppo-defaults
 
 # Tuned 2026-12-13 (commit c78d116, seed 0, 2 shared cores): 100 % success on 100 held-out
 # seeds (PID 100 %) after 1.0 M steps; validation success first 100 % at 650 k steps;
-# 200 s wall time (5.0 k steps/s), 25 % of it stepping the env.
+# 200 s wall time (5.0 k steps/s), 25 % of it stepping the env; re-measured 2026-12-13 on a
+# quiet machine with the env on one thread (the default for 16 envs since 8a5a496): 156 s
+# (6.4 k steps/s), 10 % stepping, the same model bit for bit (100 %, return 827 +- 68).
 AIFM/Heading-v0:
   <<: *ppo-defaults
 
