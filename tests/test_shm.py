@@ -705,3 +705,21 @@ def test_plan_shards_splits_contiguously() -> None:
     assert plan_shards(1, 3) == [[(0, 0, 1)]]
     with pytest.raises(aifm.ConfigError):
         plan_shards(0, 1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"threads": -1}, r"threads \(per shard\) = -1"), ({"threads": 2000}, "0..=1024"),
+     ({"spin_us": -5}, "spin_us = -5"), ({"wait": "busy"}, "wait = 'busy'")],
+)  # fmt: skip
+def test_server_options_are_checked_before_any_server_starts(kwargs: dict, match: str) -> None:
+    """A server refusing its command line only said 'failed to start (exit code 2)'."""
+    from aifm.shm import Launcher
+
+    with pytest.raises(ConfigError, match=match):
+        Launcher("r0", plan_shards(2, 1), env="heading", **kwargs)
+    r = subprocess.run(
+        [PY, "-m", "aifm", "serve", "--num-envs", "2", "--threads", "-1"],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert r.returncode == 2 and "threads (per shard) = -1" in r.stderr, r.stderr

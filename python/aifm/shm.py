@@ -46,7 +46,7 @@ from gymnasium.vector import AutoresetMode
 
 from . import _core
 from ._errors import AifmError, ConfigError
-from .env import build_overrides, task_of, to_json
+from .env import build_overrides, check_int, task_of, to_json
 from .vector import _MODES, AifmVectorEnv, resolve_modes
 
 __all__ = [  # noqa: F822 - ShmVecEnv is provided by __getattr__ (needs stable-baselines3)
@@ -181,6 +181,11 @@ class Launcher:
         quiet: bool = True,
         log_to_file: bool = True,
     ) -> None:
+        # checked here: a server refusing its command line only says "exit code 2"
+        threads = check_int("threads (per shard)", threads, 0, 1024)
+        spin_us = check_int("spin_us", spin_us, 0, 10_000_000)
+        if wait not in ("hybrid", "event", "poll"):
+            raise ConfigError(f"wait = {wait!r} must be 'hybrid', 'event' or 'poll'")
         self.run_id = run_id
         self.plan = plan
         self.num_shards = sum(len(p) for p in plan)
@@ -664,11 +669,15 @@ def __getattr__(name: str) -> Any:
 
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``serve`` to ``parser`` (for ``aifm serve``)."""
-    parser.add_argument("--env", default="AIFM/Heading-v0", help="env id or task name")
+    parser.add_argument(
+        "--env", default="AIFM/Heading-v0", help="env id or task name (default AIFM/Heading-v0)"
+    )
     parser.add_argument("--num-envs", type=int, required=True, help="envs of the run")
-    parser.add_argument("--workers", type=int, default=1, help="server processes")
-    parser.add_argument("--shards-per-worker", type=int, default=1)
-    parser.add_argument("--threads", type=int, default=1, help="threads per shard")
+    parser.add_argument("--workers", type=int, default=1, help="server processes (default 1)")
+    parser.add_argument(
+        "--shards-per-worker", type=int, default=1, help="shards each server hosts (default 1)"
+    )
+    parser.add_argument("--threads", type=int, default=1, help="threads per shard (default 1)")
     parser.add_argument("--run-id", default=None, help="run id (default: a fresh one)")
     parser.add_argument(
         "--config",
@@ -679,10 +688,18 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
         "--autoreset",
         default="next_step",
         choices=["next_step", "same_step", "disabled"],
-        help="autoreset mode at start (a client's MAKE may change it)",
+        help="autoreset mode at start (default next_step; a client's MAKE may change it)",
     )
-    parser.add_argument("--wait", default="hybrid", choices=["hybrid", "event", "poll"])
-    parser.add_argument("--spin-us", type=int, default=100, help="server spin budget [µs]")
+    parser.add_argument(
+        "--wait",
+        default="hybrid",
+        choices=["hybrid", "event", "poll"],
+        help="how servers wait for actions: spin up to --spin-us, then block (hybrid, "
+        "default); block at once (event); spin (poll, for pinned cores only)",
+    )
+    parser.add_argument(
+        "--spin-us", type=int, default=100, help="server spin budget [µs] (default 100)"
+    )
     parser.add_argument(
         "--restart", action="store_true", help="restart workers that die (clients must reset)"
     )
