@@ -5,8 +5,8 @@
 //!
 //! A counting global allocator counts the allocations of the thread under test (exact: other
 //! threads, such as idle pool workers or the test harness, do not disturb it) and, for the
-//! two-thread batch whose envs step on pool workers, of the whole process (bounded: rayon's
-//! work-stealing deques now and then resize their buffers).
+//! two-thread batch whose envs step on pool workers, of the whole process (bounded below one
+//! allocation per step: rayon's work-stealing deques now and then resize their buffers).
 
 // A counting `GlobalAlloc` needs `unsafe`; this test binary is the only place in the workspace
 // that allows it, and it only forwards to the system allocator.
@@ -172,9 +172,10 @@ fn reset_and_step_do_not_allocate() {
                     assert_eq!(n, 0, "{what}: batch step ({mode:?}) allocated {n} times");
                 } else {
                     // rayon's deques (not aifm) now and then resize (observed: 0–6 in these
-                    // 24 steps); one per env step (120) would be ours
+                    // 24 steps); one per step (24) or per env step (120) would be ours, so the
+                    // bound is strictly below one per step
                     assert!(
-                        n <= counted.len(),
+                        n < counted.len(),
                         "{what}: batch step ({threads} threads, {mode:?}) allocated {n} times \
                          in {} steps",
                         counted.len()
