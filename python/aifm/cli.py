@@ -192,9 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--num-threads",
         type=_nonneg_int,
         default=0,
-        help="env worker threads of a local evaluation (0: one per 32 envs, at most one per core); "
-        "not with --ray (each "
-        "actor steps on one thread; --ray-actors sets how many)",
+        help="env worker threads of a local evaluation (0: one per 32 envs, 128 tethered, at "
+        "most one per core); not with --ray (each actor steps on one thread; --ray-actors sets "
+        "how many)",
     )
     e.add_argument(
         "--ray",

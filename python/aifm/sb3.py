@@ -185,8 +185,9 @@ class AifmVecEnv(VecEnv):
 
     @property
     def num_threads(self) -> int:
-        """Threads stepping the batch (of each server or actor for the shm and Ray
-        subclasses), as :attr:`aifm.vector.AifmVectorEnv.num_threads`."""
+        """Threads stepping the batch, as :attr:`aifm.vector.AifmVectorEnv.num_threads`
+        (``ShmVecEnv``: the total over the attached shards; ``RayVecEnv``: the first actor's,
+        each actor's being capped at its number of envs)."""
         return int(self._batch.num_threads)
 
     @property

@@ -233,7 +233,8 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def num_threads(self) -> int:
         """Threads stepping the batch: the ``num_threads`` asked for, at most ``num_envs``; for
         0 the count the core chose (one per 32 free-flight or 128 tethered envs, at most one
-        per core)."""
+        per core). ``ShmVectorEnv``: the total over the attached shards; ``RayVectorEnv``: the
+        first actor's."""
         return self._batch.num_threads
 
     def _check_open(self) -> None:

@@ -49,7 +49,7 @@ class BatchWorker:
 
     Arguments as for ``aifm._core.BatchEnv`` (configuration as JSON, per-env JSON list,
     ``num_threads``, autoreset mode name); ``log`` is a history to replay first. An error of
-    the batch's constructor (e.g. more threads than the node allows) is raised by
+    the batch's constructor (e.g. a thread pool the node cannot start) is raised by
     :meth:`info`, so the driver gets aifm's error rather than an actor death."""
 
     def __init__(
