@@ -259,3 +259,18 @@ def test_evaluation_seeds_must_be_integers(seeds: object, message: str) -> None:
         run_episodes(BaselineController("heading"), "AIFM/Heading-v0", seeds)  # type: ignore[arg-type]
     eps = run_episodes(BaselineController("heading"), "AIFM/Heading-v0", np.arange(2), SHORT)
     assert [e.seed for e in eps] == [0, 1] and all(type(e.seed) is int for e in eps)
+
+
+def test_ray_run_episodes_checks_seeds_before_any_actor(monkeypatch: pytest.MonkeyPatch) -> None:
+    """aifm.ray.run_episodes started its pool of actors (seconds) before a bad seed list was
+    refused; it checks the seeds first, as the controller."""
+    pytest.importorskip("ray")
+    import aifm.ray.evaluate as ray_eval
+
+    def no_pool(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a pool was started")
+
+    monkeypatch.setattr(ray_eval, "DistributedEvaluator", no_pool)
+    for seeds, message in [([1.5], r"seeds\[0\] = 1.5 must be an integer"), ([], "no episodes")]:
+        with pytest.raises(ConfigError, match=message):
+            ray_eval.run_episodes("pid", "AIFM/Heading-v0", seeds, SHORT)  # type: ignore[arg-type]

@@ -269,6 +269,9 @@ def test_evaluating_a_controller_on_another_env_is_refused(tmp_path: Path) -> No
             pool.run(heading_pid, "AIFM/Cruise-v0", [1], SHORT)
         eps = pool.run(heading_pid, "heading", [1], SHORT)  # a task name is the same env
         assert [e.length for e in eps] == [25]
+        with pytest.raises(ConfigError, match="chunk = True must be an integer"):
+            pool.run(heading_pid, "heading", [1], SHORT, chunk=True)  # was a chunk of 1
+        assert pool.run(heading_pid, "heading", [1], SHORT, chunk=np.int64(1)) == eps
 
 
 def test_after_ray_shutdown_envs_and_pools_say_so_and_start_no_new_ray() -> None:

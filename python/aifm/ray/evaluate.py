@@ -213,8 +213,7 @@ class DistributedEvaluator:
         seeds = check_eval_seeds(seeds)
         if chunk is None:
             chunk = max(1, min(128, math.ceil(len(seeds) / (2 * self.num_actors))))
-        if not isinstance(chunk, int) or chunk < 1:
-            raise ConfigError(f"chunk = {chunk!r} must be a positive integer")
+        chunk = check_int("chunk", chunk, 1, 1 << 20)
         recipe = pack_controller(controller, env_id, env_kwargs, model)
         if not _same_env(recipe.env_id, env_id):  # (a run folder's is checked when packed)
             raise ConfigError(f"the {recipe.name} controller is for {recipe.env_id}, not {env_id}")
@@ -299,6 +298,7 @@ def run_episodes(
     """:func:`aifm.evaluate.run_episodes` on Ray (a pool made for this call): ``controller``
     is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes, bit for bit;
     ``chunk_timeout`` [s] as in :class:`DistributedEvaluator`."""
-    recipe = pack_controller(controller, env_id, env_kwargs, model)  # errors before any actor
+    seeds = check_eval_seeds(seeds)  # these errors before any actor starts
+    recipe = pack_controller(controller, env_id, env_kwargs, model)
     with DistributedEvaluator(num_actors, address=address, chunk_timeout=chunk_timeout) as pool:
         return pool.run(recipe, env_id, seeds, env_kwargs, chunk, record, model, progress)
