@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import aifm
 import numpy as np
@@ -274,3 +275,15 @@ def test_ray_run_episodes_checks_seeds_before_any_actor(monkeypatch: pytest.Monk
     for seeds, message in [([1.5], r"seeds\[0\] = 1.5 must be an integer"), ([], "no episodes")]:
         with pytest.raises(ConfigError, match=message):
             ray_eval.run_episodes("pid", "AIFM/Heading-v0", seeds, SHORT)  # type: ignore[arg-type]
+
+
+def test_evaluate_refuses_ray_options_it_would_ignore(tmp_path: Path) -> None:
+    """evaluate(ray_actors=...) without ray_address ran locally and evaluate(ray_address=...,
+    num_threads=...) stepped each actor on one thread, both silently (as the CLI refuses)."""
+    kw: dict[str, Any] = dict(controller="pid", env_id="AIFM/Heading-v0", episodes=1,
+                              out=tmp_path, plots=False, video=False)  # fmt: skip
+    with pytest.raises(ConfigError, match="ray_actors needs ray_address"):
+        aifm.evaluate.evaluate(ray_actors=2, **kw)
+    with pytest.raises(ConfigError, match="num_threads sets the threads of a local"):
+        aifm.evaluate.evaluate(ray_address="local", num_threads=2, **kw)
+    assert not any(tmp_path.iterdir())

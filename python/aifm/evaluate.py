@@ -735,6 +735,13 @@ def _evaluate(
         raise ConfigError(f"seed = {seed!r} must be a non-negative integer")
     if not 0 <= trace_episode < episodes:
         raise ConfigError(f"trace episode {trace_episode} is not in 0..{episodes - 1}")
+    if ray_actors is not None and ray_address is None:
+        raise ConfigError("ray_actors needs ray_address (without it the episodes run here)")
+    if num_threads and ray_address is not None:
+        raise ConfigError(
+            "num_threads sets the threads of a local evaluation; with ray_address each actor "
+            "steps on one thread: set the number of actors with ray_actors"
+        )
     primary = str(run_dir) if run_dir is not None else str(controller)
     ctl, eid, kw, desc = make_controller(primary, env_id, env_kwargs, model)
     controllers: list[tuple[Controller, dict[str, Any]]] = [(ctl, desc)]
