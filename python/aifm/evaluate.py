@@ -680,7 +680,9 @@ def evaluate(
     'aifm[ray]'``): ``"local"`` joins the cluster of ``RAY_ADDRESS`` or starts a local one,
     anything else is an address (``"auto"``, ``"ray://host:10001"``); ``ray_actors`` actors
     (default one per CPU), in chunks of about ``episodes / (2 actors)`` seeds (``batch`` is for
-    local runs). The episodes are the local ones bit for bit."""
+    local runs; ``num_threads`` too, and ``ray_actors`` without ``ray_address`` or
+    ``num_threads`` with it is a :class:`ConfigError`). The episodes are the local ones bit for
+    bit."""
     with _torch_threads(torch_threads):
         return _evaluate(
             run_dir, controller, env_id, episodes, seed, compare, out, model, env_kwargs,
