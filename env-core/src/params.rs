@@ -453,7 +453,7 @@ impl Default for Tail {
 #[serde(default, deny_unknown_fields)]
 pub struct Numerics {
     /// Fixed RK4 step of the crank (and body) dynamics [s]. Default 10 ms, from the
-    /// convergence test `tests/convergence.rs` (cycle means within 0.01 % of dt = 0.125 ms:
+    /// convergence test `tests/convergence.rs` (cycle means within 0.02 % of dt = 0.125 ms:
     /// the apparent mass is carried as inertia, so the scheme is fourth order).
     pub dt: f64,
 }
