@@ -343,3 +343,33 @@ def test_evaluate_cli_refuses_num_threads_with_ray(
     assert main(argv) == 2
     assert "--num-threads sets the threads of a local evaluation" in capsys.readouterr().err
     assert not (tmp_path / "ev").exists()
+
+
+def test_a_hung_vector_env_actor_is_replaced_then_reported() -> None:
+    """A vector env's step waited for ever on an actor that was alive but stuck (only the
+    evaluator had a timeout). ``call_timeout`` treats an overrun as a death."""
+    with pytest.raises(ConfigError, match="call_timeout"):
+        RayVectorEnv("heading", 2, 1, call_timeout=0)
+    local = AifmVectorEnv("heading", num_envs=3, num_threads=1, **SHORT)
+    # generous limit: armed, changes nothing
+    remote = RayVectorEnv("heading", 3, 2, call_timeout=600.0, **SHORT)
+    try:
+        same = [remote.reset(seed=9)[0].tobytes() == local.reset(seed=9)[0].tobytes()]
+        for t in range(30):  # across an autoreset
+            a = actions(3, t)
+            r, lo = remote.step(a), local.step(a)
+            same.append(all(np.asarray(r[k]).tobytes() == np.asarray(lo[k]).tobytes()
+                            for k in range(4)))  # fmt: skip
+        assert all(same) and remote.replaced == 0
+    finally:
+        remote.close()
+    # a limit no call can meet: each overrun kills and replaces the actor, then gives up
+    remote = RayVectorEnv("heading", 2, 1, call_timeout=1e-4, max_replacements=1, **SHORT)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # the replacement's warning
+            with pytest.raises(ActorLost, match="hung: shard 0 did not answer within"):
+                remote.reset(seed=1)
+        assert remote.replaced == 1
+    finally:
+        remote.close()

@@ -26,12 +26,13 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import ray
 from gymnasium.vector import AutoresetMode
 
 from .._errors import ConfigError, ResetNeeded
 from ..env import build_overrides, check_int, task_of, to_json
 from ..vector import _MODES, AifmVectorEnv, check_num_envs, check_seeds, describe, resolve_modes
-from ._cluster import ActorLost, ActorPool, get, is_actor_death
+from ._cluster import ActorLost, ActorPool, check_seconds, get, is_actor_death
 from .actors import BatchWorker
 
 __all__ = ["RayVectorEnv", "plan"]
@@ -109,6 +110,10 @@ class _Shard:
             )
 
 
+class _Hung(Exception):
+    """An actor that did not answer a call within ``call_timeout`` (handled as a death)."""
+
+
 class _RayBatch:
     """The interface of ``aifm._core.BatchEnv`` over Ray actors, with replacement."""
 
@@ -128,6 +133,7 @@ class _RayBatch:
         max_replacements: int,
         address: str | None,
         start_timeout: float,
+        call_timeout: float | None,
     ) -> None:
         if num_actors is not None:
             num_actors = check_int("num_actors", num_actors, 1, num_envs)
@@ -137,6 +143,7 @@ class _RayBatch:
             num_actors = min(num_envs, self.pool.default_size())
         self._args = (task, config_json, per_env, num_threads, mode)
         self.replay_limit = replay_limit
+        self.call_timeout = call_timeout
         self.disabled = mode == "disabled"
         self.needs_reset = np.ones(num_envs, dtype=bool)  # driver-side view (DISABLED mode)
         self.shards: list[_Shard] = []
@@ -164,8 +171,9 @@ class _RayBatch:
         self.pool.replace(k, self._worker_args(sh, sh.history()), error, f"actor of shard {k}",
                           f"replaying the history of shard {k}")  # fmt: skip
         warnings.warn(
-            f"aifm.ray: actor of shard {k} died ({type(error).__name__}); replaced by a new "
-            f"actor that replayed {sh.logged} env steps",
+            f"aifm.ray: actor of shard {k} "
+            f"{'hung' if isinstance(error, _Hung) else f'died ({type(error).__name__})'}; "
+            f"replaced by a new actor that replayed {sh.logged} env steps",
             RuntimeWarning,
             stacklevel=4,
         )
@@ -211,9 +219,19 @@ class _RayBatch:
         replayed) and the call submitted again."""
         while True:
             try:
-                return get(ref)
+                if self.call_timeout is None:
+                    return get(ref)
+                try:
+                    return get(ref, timeout=self.call_timeout)
+                except ray.exceptions.GetTimeoutError:
+                    # alive but stuck (a wedged node, a deadlocked library): Ray reports no
+                    # death, so treat it as one; the replacement replays the shard's history
+                    raise _Hung(
+                        f"hung: shard {k} did not answer within call_timeout = "
+                        f"{self.call_timeout:g} s"
+                    ) from None
             except Exception as e:
-                if not is_actor_death(e):
+                if not (is_actor_death(e) or isinstance(e, _Hung)):
                     raise
                 self._replace(k, e)
                 ref = submit(k, self.pool.actors[k])
@@ -330,6 +348,9 @@ def _open(
     task = task_of(env)
     num_threads = check_int("num_threads (per actor)", num_threads, 1, 1024)
     replay_limit = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
+    if ray_opts["call_timeout"] is not None:
+        timeout = check_seconds("call_timeout", ray_opts["call_timeout"])
+        ray_opts = {**ray_opts, "call_timeout": timeout}
     over = to_json(build_overrides(**kwargs))
     per_env = None
     if configs is not None:
@@ -400,6 +421,10 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
         address: Ray address to connect to if not connected (None: ``RAY_ADDRESS`` or a new
             local instance); ignored when this process is already connected.
         start_timeout: longest wait for the actors to be placed and started [s] (> 0).
+        call_timeout: longest wait for an actor's answer to a call (step, reset, state) [s]
+            (> 0), or None (default: wait for ever). An actor that overruns it is taken for
+            hung: killed and replaced like a dead one (its history replayed, the same numbers),
+            at most ``max_replacements`` times. Set it well above a step's normal time.
         **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
 
     Same observations, rewards, flags and infos as :class:`aifm.vector.AifmVectorEnv`;
@@ -424,6 +449,7 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
         max_replacements: int = 8,
         address: str | None = None,
         start_timeout: float = 120.0,
+        call_timeout: float | None = None,
         **kwargs: Any,
     ) -> None:
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
@@ -431,7 +457,7 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
         num_envs = check_num_envs(num_envs)
         ray_opts = dict(num_cpus=num_cpus, actor_options=actor_options, address=address,
                         replay_limit=replay_limit, max_replacements=max_replacements,
-                        start_timeout=start_timeout)  # fmt: skip
+                        start_timeout=start_timeout, call_timeout=call_timeout)  # fmt: skip
         self._batch, info = _open(env, num_envs, num_actors, num_threads,
                                   _MODES[autoreset_mode], kwargs, configs, ray_opts)  # fmt: skip
         self._adopt(info, num_envs, autoreset_mode, render_mode, kwargs)
@@ -460,7 +486,8 @@ def _ray_vec_env() -> type:
             env: env id or task name.
             n_envs: number of envs, 1..=2**20.
             num_actors, num_threads, num_cpus, actor_options, replay_limit,
-                max_replacements, address, start_timeout: as for :class:`RayVectorEnv`.
+                max_replacements, address, start_timeout, call_timeout: as for
+                :class:`RayVectorEnv`.
             seed: env ``i`` is seeded with ``seed + i`` at the first reset.
             env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
             render_mode: None or ``"rgb_array"``.
@@ -486,6 +513,7 @@ def _ray_vec_env() -> type:
             max_replacements: int = 8,
             address: str | None = None,
             start_timeout: float = 120.0,
+            call_timeout: float | None = None,
         ) -> None:
             n_envs = check_num_envs(n_envs, "n_envs")
             check_seeds(seed, n_envs)  # bad seeds fail here, before any actor starts
@@ -493,7 +521,7 @@ def _ray_vec_env() -> type:
             self._proto = AifmEnv(task_of(env), render_mode=render_mode, **kwargs)
             ray_opts = dict(num_cpus=num_cpus, actor_options=actor_options, address=address,
                             replay_limit=replay_limit, max_replacements=max_replacements,
-                            start_timeout=start_timeout)  # fmt: skip
+                            start_timeout=start_timeout, call_timeout=call_timeout)  # fmt: skip
             self._batch, info = _open(env, n_envs, num_actors, num_threads, "same_step",
                                       kwargs, None, ray_opts)  # fmt: skip
             self._adopt(info["task"], n_envs, render_mode, seed)
