@@ -304,6 +304,7 @@ const MEAN_TAU: f64 = 0.2;
 pub fn target_key(name: &str, unit: &str) -> String {
     format!("{name}_{}", unit.replace(' ', "").replace('/', "_").to_lowercase())
 }
+
 impl Env {
     /// Build an environment (runs the free-flight trim once).
     pub fn new(cfg: EnvConfig) -> Result<Self, EnvError> {

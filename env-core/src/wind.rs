@@ -7,9 +7,9 @@
 //! `σ_u = σ_v = σ_w / (0.177 + 0.000823 h)^0.4` (h in ft, clamped to 10…1000 ft as the
 //! standard's low-altitude model does; lengths are converted to m). The named levels light /
 //! moderate / severe use W20 = 1.5 / 3 / 6 m/s, scaled for this vehicle (see [`Turbulence`]);
-//! the standard's own W20 = 15 / 30 / 45 kt is `Turbulence::MilSpec`. The spatial (frozen-field) spectra become time processes with
-//! the time constant `L / V`, V the airspeed in m/s (clamped below at
-//! [`DRYDEN_MIN_AIRSPEED_M_S`]). `u` is first-order Gauss–Markov (autocorrelation
+//! the standard's own W20 = 15 / 30 / 45 kt is `Turbulence::MilSpec`. The spatial
+//! (frozen-field) spectra become time processes with the time constant `L / V`, V the
+//! airspeed in m/s (clamped below at [`DRYDEN_MIN_AIRSPEED_M_S`]). `u` is first-order Gauss–Markov (autocorrelation
 //! `exp(−Vτ/L)`); `v` and `w` follow the Dryden transverse form
 //! `σ sqrt(L/(πV)) (1 + √3 L s/V) / (1 + L s/V)²` (autocorrelation
 //! `(1 − Vτ/(2L)) exp(−Vτ/L)`). All three are discretised EXACTLY (no Euler step): each is a

@@ -319,16 +319,11 @@ def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def _cmd_evaluate(a: argparse.Namespace) -> int:
-    from ._errors import ConfigError
-    from .evaluate import evaluate
+    from .evaluate import check_ray_options, evaluate
 
-    if a.ray_actors is not None and a.ray is None:
-        raise ConfigError("--ray-actors needs --ray [ADDRESS] (without it the episodes run here)")
-    if a.num_threads and a.ray is not None:
-        raise ConfigError(
-            "--num-threads sets the threads of a local evaluation; with --ray each actor steps "
-            "on one thread: set the number of actors with --ray-actors"
-        )
+    check_ray_options(
+        a.ray, a.ray_actors, a.num_threads, ("--ray", "--ray-actors", "--num-threads")
+    )
     evaluate(
         run_dir=a.run_dir,
         controller=a.controller,

@@ -691,6 +691,24 @@ def evaluate(
         )  # fmt: skip
 
 
+def check_ray_options(
+    ray_address: str | None,
+    ray_actors: int | None,
+    num_threads: int,
+    names: tuple[str, str, str] = ("ray_address", "ray_actors", "num_threads"),
+) -> None:
+    """Refuse options that would be ignored: actors without Ray, local threads with Ray.
+    ``names`` are what the caller calls them (the CLI passes its flags)."""
+    address, actors, threads = names
+    if ray_actors is not None and ray_address is None:
+        raise ConfigError(f"{actors} needs {address} (without it the episodes run here)")
+    if num_threads and ray_address is not None:
+        raise ConfigError(
+            f"{threads} sets the threads of a local evaluation; with {address} each actor "
+            f"steps on one thread: set the number of actors with {actors}"
+        )
+
+
 @contextlib.contextmanager
 def _torch_threads(n: int) -> Iterator[None]:
     if n <= 0:
@@ -737,13 +755,7 @@ def _evaluate(
         raise ConfigError(f"seed = {seed!r} must be a non-negative integer")
     if not 0 <= trace_episode < episodes:
         raise ConfigError(f"trace episode {trace_episode} is not in 0..{episodes - 1}")
-    if ray_actors is not None and ray_address is None:
-        raise ConfigError("ray_actors needs ray_address (without it the episodes run here)")
-    if num_threads and ray_address is not None:
-        raise ConfigError(
-            "num_threads sets the threads of a local evaluation; with ray_address each actor "
-            "steps on one thread: set the number of actors with ray_actors"
-        )
+    check_ray_options(ray_address, ray_actors, num_threads)
     primary = str(run_dir) if run_dir is not None else str(controller)
     ctl, eid, kw, desc = make_controller(primary, env_id, env_kwargs, model)
     controllers: list[tuple[Controller, dict[str, Any]]] = [(ctl, desc)]

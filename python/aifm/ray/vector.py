@@ -110,10 +110,6 @@ class _Shard:
             )
 
 
-class _Hung(Exception):
-    """An actor that did not answer a call within ``call_timeout`` (handled as a death)."""
-
-
 class _RayBatch:
     """The interface of ``aifm._core.BatchEnv`` over Ray actors, with replacement."""
 
@@ -172,7 +168,7 @@ class _RayBatch:
                           f"replaying the history of shard {k}")  # fmt: skip
         warnings.warn(
             f"aifm.ray: actor of shard {k} "
-            f"{'hung' if isinstance(error, _Hung) else f'died ({type(error).__name__})'}; "
+            f"{'hung' if isinstance(error, TimeoutError) else f'died ({type(error).__name__})'}; "
             f"replaced by a new actor that replayed {sh.logged} env steps",
             RuntimeWarning,
             stacklevel=4,
@@ -218,23 +214,21 @@ class _RayBatch:
         """The result of shard ``k``'s call ``ref``; a dead actor is replaced (its history
         replayed) and the call submitted again."""
         while True:
+            error: BaseException
             try:
-                if self.call_timeout is None:
-                    return get(ref)
-                try:
-                    return get(ref, timeout=self.call_timeout)
-                except ray.exceptions.GetTimeoutError:
-                    # alive but stuck (a wedged node, a deadlocked library): Ray reports no
-                    # death, so treat it as one; the replacement replays the shard's history
-                    raise _Hung(
-                        f"hung: shard {k} did not answer within call_timeout = "
-                        f"{self.call_timeout:g} s"
-                    ) from None
+                return get(ref, timeout=self.call_timeout)  # None: wait for ever
+            except ray.exceptions.GetTimeoutError:
+                # alive but stuck (a wedged node, a deadlocked library): Ray reports no death,
+                # so it is replaced like a dead one (as the evaluator does with a chunk)
+                error = TimeoutError(
+                    f"hung: shard {k} did not answer within call_timeout = {self.call_timeout:g} s"
+                )
             except Exception as e:
-                if not (is_actor_death(e) or isinstance(e, _Hung)):
+                if not is_actor_death(e):
                     raise
-                self._replace(k, e)
-                ref = submit(k, self.pool.actors[k])
+                error = e
+            self._replace(k, error)
+            ref = submit(k, self.pool.actors[k])
 
     # ------------------------------------------------------------- BatchEnv interface
     @property
@@ -348,9 +342,9 @@ def _open(
     task = task_of(env)
     num_threads = check_int("num_threads (per actor)", num_threads, 1, 1024)
     replay_limit = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
-    if ray_opts["call_timeout"] is not None:
-        timeout = check_seconds("call_timeout", ray_opts["call_timeout"])
-        ray_opts = {**ray_opts, "call_timeout": timeout}
+    timeout = ray_opts["call_timeout"]
+    if timeout is not None:
+        ray_opts = {**ray_opts, "call_timeout": check_seconds("call_timeout", timeout)}
     over = to_json(build_overrides(**kwargs))
     per_env = None
     if configs is not None:
