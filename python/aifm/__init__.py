@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _core
 from ._errors import ActionError, AifmError, ConfigError, ResetNeeded, TrimError
-from .env import ENV_IDS, TASKS, AifmEnv, task_of
+from .envs.env import ENV_IDS, TASKS, AifmEnv, task_of
 
 __version__ = "0.1.0"
 
@@ -94,7 +94,7 @@ def register_envs() -> None:
     itself)."""
     import gymnasium
 
-    from .wrappers import registered_wrappers
+    from .envs.wrappers import registered_wrappers
 
     for task, env_id in ENV_IDS.items():
         if env_id in gymnasium.registry:
@@ -102,11 +102,11 @@ def register_envs() -> None:
         limit = json.loads(_core.default_config_json(task))["max_episode_steps"]
         gymnasium.register(
             id=env_id,
-            entry_point="aifm.env:AifmEnv",
+            entry_point="aifm.envs.env:AifmEnv",
             kwargs={"task": task},
             max_episode_steps=limit,
             additional_wrappers=registered_wrappers(limit),
-            vector_entry_point="aifm.vector:AifmVectorEnv",
+            vector_entry_point="aifm.envs.vector:AifmVectorEnv",
         )
 
 

@@ -53,10 +53,10 @@ def _pos_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .configs import ALGOS
-    from .env import ENV_IDS
-    from .evaluate import TEST_SEED
-    from .train import TRANSPORTS
+    from .training.hyperparams import ALGOS
+    from .envs.env import ENV_IDS
+    from .evaluation.evaluate import TEST_SEED
+    from .training.train import TRANSPORTS
 
     envs = ", ".join(ENV_IDS.values())
     p = argparse.ArgumentParser(
@@ -292,8 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
-    from .configs import parse_overrides
-    from .train import train
+    from .training.hyperparams import parse_overrides
+    from .training.train import train
 
     res = train(
         algo=a.algo,
@@ -319,7 +319,7 @@ def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def _cmd_evaluate(a: argparse.Namespace) -> int:
-    from .evaluate import check_ray_options, evaluate
+    from .evaluation.evaluate import check_ray_options, evaluate
 
     check_ray_options(
         a.ray, a.ray_actors, a.num_threads, ("--ray", "--ray-actors", "--num-threads")
@@ -347,7 +347,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
 def _cmd_rllib(a: argparse.Namespace) -> int:
     try:
-        from .ray.rllib import train
+        from .training.rllib import train
     except ImportError as e:
         raise AifmError(str(e)) from e
     res = train(
@@ -394,7 +394,7 @@ def _cmd_lint(a: argparse.Namespace) -> int:
     import importlib.util
     from pathlib import Path
 
-    from .configs import config_dir, lint_file
+    from .training.hyperparams import config_dir, lint_file
 
     files = [Path(f) for f in a.files] or sorted(config_dir().glob("*.yml"))
     if not files:

@@ -24,8 +24,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _core
 from ._errors import ConfigError
-from .env import ENV_IDS, AifmEnv, build_overrides, check_int, task_of, to_json
-from .vector import check_actions, check_num_envs, check_num_threads, check_seeds
+from .envs.env import ENV_IDS, AifmEnv, build_overrides, check_int, task_of, to_json
+from .envs.vector import check_actions, check_num_envs, check_num_threads, check_seeds
 
 __all__ = ["AifmVecEnv"]
 
@@ -135,7 +135,7 @@ class AifmVecEnv(VecEnv):
         self._closed = True
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        from .render import Renderer
+        from .viz.renderer import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self.task)

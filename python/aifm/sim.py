@@ -30,7 +30,7 @@ __all__ = ["tethered", "tethered_figure7"]
 def _params_json(params_file: str | Path | None) -> str | None:
     if params_file is None:
         return None
-    from .env import _read_config_file, to_json
+    from .envs.env import _read_config_file, to_json
 
     return to_json(_read_config_file(params_file))
 
@@ -105,7 +105,7 @@ def tethered_figure7(
     """Write ``figure7.png`` (the paper's 5 × 3 panel layout, one column per offset),
     ``means.json`` (cycle means per offset) and ``samples_c<c>mm.csv`` (one row per degree of
     crank angle) under ``out``. Returns the files written."""
-    from .plots import figure7
+    from .viz.plots import figure7
 
     res = tethered(offsets_mm, speed, theta_a_deg, frequency, throttle, cycles, settle, params_file)
     outp = Path(out)

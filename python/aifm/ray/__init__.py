@@ -29,7 +29,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("aifm.ray needs Ray: pip install 'aifm[ray]'") from e
 
-from ._cluster import ActorLost, init, shutdown
+from .cluster import ActorLost, init, shutdown
 from .evaluate import DistributedEvaluator, run_episodes
 from .vector import RayVectorEnv
 

@@ -21,7 +21,7 @@ __all__ = ["BatchWorker", "EvalWorker", "replay_log"]
 def _where() -> dict[str, Any]:
     """Where an actor runs and which core it loaded (the driver compares the builds)."""
     from aifm import _core
-    from aifm.train import core_sha256
+    from aifm.training.train import core_sha256
 
     return {
         "pid": os.getpid(),
@@ -126,7 +126,7 @@ class EvalWorker:
     ) -> list[Any]:
         """Episodes of ``seeds`` (in order) with the recipe's controller; ``record`` indexes
         the episodes whose actions are kept."""
-        from aifm.evaluate import _torch_threads, run_episodes
+        from aifm.evaluation.evaluate import _torch_threads, run_episodes
 
         ctl = self._controllers.get(recipe.key)
         if ctl is None:

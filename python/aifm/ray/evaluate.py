@@ -27,9 +27,9 @@ from typing import Any
 import ray
 
 from .._errors import ConfigError
-from ..env import ENV_IDS, check_int, task_of
-from ..evaluate import _BASELINE_NAMES, Episode, check_eval_seeds, progress_reporter
-from ._cluster import ActorPool, check_seconds, get, is_actor_death
+from ..envs.env import ENV_IDS, check_int, task_of
+from ..evaluation.evaluate import _BASELINE_NAMES, Episode, check_eval_seeds, progress_reporter
+from .cluster import ActorPool, check_seconds, get, is_actor_death
 from .actors import EvalWorker
 
 __all__ = ["ControllerRecipe", "DistributedEvaluator", "pack_controller", "run_episodes"]
@@ -53,7 +53,7 @@ class ControllerRecipe:
 
     def build(self) -> Any:
         """The controller (on the actor)."""
-        from ..evaluate import BaselineController, make_controller
+        from ..evaluation.evaluate import BaselineController, make_controller
 
         if self.kind == "pid":
             return BaselineController(self.env_id, self.env_kwargs)
@@ -84,8 +84,8 @@ def pack_controller(
             f"{type(spec).__name__}: controllers travel to the actors as recipes (pass the run "
             "folder, or 'pid' with the env id)"
         )
-    from ..configs import read_yaml
-    from ..evaluate import is_rllib_run, run_files
+    from ..training.hyperparams import read_yaml
+    from ..evaluation.evaluate import is_rllib_run, run_files
 
     s = str(spec)
     kw = dict(env_kwargs or {})
@@ -95,7 +95,7 @@ def pack_controller(
         key = hashlib.sha256(repr(("pid", env_id, sorted(kw.items()))).encode()).hexdigest()
         return ControllerRecipe("pid", "pid", env_id, kw, key=key)
     if is_rllib_run(s):
-        from .rllib import run_file_list
+        from ..training.rllib import run_file_list
 
         files = {str(f): (Path(s) / f).read_bytes() for f in run_file_list(s)}
         cfg = read_yaml(Path(s) / "config.yml")

@@ -30,9 +30,9 @@ import ray
 from gymnasium.vector import AutoresetMode
 
 from .._errors import ConfigError, ResetNeeded
-from ..env import build_overrides, check_int, task_of, to_json
-from ..vector import _MODES, AifmVectorEnv, check_num_envs, check_seeds, describe, resolve_modes
-from ._cluster import ActorLost, ActorPool, check_seconds, get, is_actor_death
+from ..envs.env import build_overrides, check_int, task_of, to_json
+from ..envs.vector import _MODES, AifmVectorEnv, check_num_envs, check_seeds, describe, resolve_modes
+from .cluster import ActorLost, ActorPool, check_seconds, get, is_actor_death
 from .actors import BatchWorker
 
 __all__ = ["RayVectorEnv", "plan"]
@@ -470,7 +470,7 @@ def _ray_vec_env() -> type:
     if "RayVecEnv" in _LAZY:
         return _LAZY["RayVecEnv"]
 
-    from ..env import AifmEnv
+    from ..envs.env import AifmEnv
     from ..sb3 import AifmVecEnv
 
     class RayVecEnv(_OnRay, AifmVecEnv):

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ._errors import ConfigError
+from .._errors import ConfigError
 
 __all__ = ["Renderer", "flap_angles_deg", "save_png", "BACKGROUND", "INK", "ACCENT"]
 
@@ -932,7 +932,7 @@ def _example_frames(out_dir: str | Path, seed: int = 0) -> list[Path]:
     strip charts show a target step) and save the last frame as ``frame_<task>.png``."""
     import gymnasium as gym
 
-    from . import ENV_IDS, Baseline
+    from .. import ENV_IDS, Baseline
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

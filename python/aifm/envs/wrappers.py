@@ -95,7 +95,7 @@ def registered_wrappers(max_episode_steps: int) -> tuple[WrapperSpec, ...]:
     """The ``additional_wrappers`` of an aifm spec registered with ``max_episode_steps``."""
     spec = WrapperSpec(
         name="SyncTimeLimit",
-        entry_point="aifm.wrappers:SyncTimeLimit",
+        entry_point="aifm.envs.wrappers:SyncTimeLimit",
         kwargs={"registered_max_episode_steps": int(max_episode_steps)},
     )
     return _VectorSafeWrappers((spec,))

@@ -34,7 +34,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ._errors import AifmError, ConfigError
+from .._errors import AifmError, ConfigError
 
 __all__ = [
     "TEST_SEED",
@@ -84,8 +84,8 @@ class BaselineController:
     controller: one controller per episode, each reset when its episode starts."""
 
     def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None = None) -> None:
-        from . import AifmEnv, Baseline
-        from .env import task_of
+        from .. import AifmEnv, Baseline
+        from ..envs.env import task_of
 
         self.name = "pid"
         self._proto = AifmEnv(task_of(env_id), **dict(env_kwargs or {}))
@@ -215,7 +215,7 @@ def progress_reporter(
 def check_eval_seeds(seeds: Any) -> list[int]:
     """Evaluation seeds as Python ints: a non-empty sequence of integers (Python or numpy,
     not bool) in 0..=2**64-1, else :class:`ConfigError` naming the first bad one."""
-    from .env import SEED_MAX, check_int
+    from ..envs.env import SEED_MAX, check_int
 
     if isinstance(seeds, (str, bytes, dict)) or not isinstance(seeds, Iterable):
         raise ConfigError(f"seeds = {seeds!r} must be a sequence of integers")
@@ -244,8 +244,8 @@ def run_episodes(
     ``(episodes done, total)``."""
     from gymnasium.vector import AutoresetMode
 
-    from .env import task_of
-    from .vector import AifmVectorEnv
+    from ..envs.env import task_of
+    from ..envs.vector import AifmVectorEnv
 
     task = task_of(env_id)
     seeds = check_eval_seeds(seeds)
@@ -389,8 +389,8 @@ def replay(
     and record its true state at every step (SI units, world frame z up). With ``render``,
     also every ``frame_stride``-th ``rgb_array`` frame. The replay is bit-identical to the
     evaluated episode (the batch equals single environments)."""
-    from . import AifmEnv
-    from .env import task_of
+    from .. import AifmEnv
+    from ..envs.env import task_of
 
     env = AifmEnv(
         task_of(env_id),
@@ -452,7 +452,7 @@ def run_files(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any],
     (``best``: ``best_model.zip`` if present, else the final one; ``final``: ``model.zip``;
     or a path to a ``.zip``) and its ``VecNormalize`` statistics file (None if the run did
     not normalise)."""
-    from .configs import read_yaml
+    from ..training.hyperparams import read_yaml
 
     rd = Path(run_dir)
     if not rd.is_dir():
@@ -489,7 +489,7 @@ def run_files(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any],
 def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
     """Read a run folder (files as for :func:`run_files`): its configuration, the model and
     its ``VecNormalize`` statistics (None if the run did not normalise)."""
-    from .configs import algo_class
+    from ..training.hyperparams import algo_class
 
     cfg, model_path, norm_path = run_files(run_dir, which)
     model = algo_class(cfg["algo"]).load(str(model_path), device="cpu")
@@ -521,7 +521,7 @@ def make_controller(
         )
     if is_rllib_run(s):
         try:
-            from .ray.rllib import load_controller
+            from ..training.rllib import load_controller
         except ImportError as e:
             raise ConfigError(f"{s} is an RLlib run: {e}") from e
         ctl, cfg = load_controller(s)
@@ -542,7 +542,7 @@ def make_controller(
 
 def is_rllib_run(run_dir: str | Path) -> bool:
     """Whether ``run_dir`` was written by ``aifm rllib`` (its config says framework rllib)."""
-    from .configs import read_yaml
+    from ..training.hyperparams import read_yaml
 
     cfg = Path(run_dir) / "config.yml"
     return cfg.is_file() and read_yaml(cfg).get("framework") == "rllib"
@@ -630,8 +630,8 @@ def markdown_table(summaries: dict[str, dict[str, Any]], title: str = "") -> str
 def _versions() -> dict[str, str]:
     import platform
 
-    from . import __version__, _core
-    from .train import core_sha256
+    from .. import __version__, _core
+    from ..training.train import core_sha256
 
     out = {"aifm": __version__, "core": _core.core_version(), "python": platform.python_version()}
     out["core_sha256"] = core_sha256() or ""
@@ -795,7 +795,7 @@ def _episode_runner(
         yield local, {"backend": "local"}
         return
     try:
-        from .ray import DistributedEvaluator
+        from ..ray import DistributedEvaluator
     except ImportError as e:
         raise ConfigError(str(e)) from e
     address = None if ray_address in ("", "local") else ray_address
@@ -883,7 +883,7 @@ def _evaluate_controllers(
             traces[label] = tr
             if want_frames:
                 frames = fr
-    from .env import task_of
+    from ..envs.env import task_of
 
     task = task_of(eid)
     report: dict[str, Any] = {
@@ -909,7 +909,7 @@ def _evaluate_controllers(
         json.dump(report, f, indent=1, allow_nan=False)
     files.append(str(outp / "evaluation.json"))
     if plots:
-        from . import plots as P
+        from ..viz import plots as P
 
         files += [str(p) for p in P.episode_plots(traces, task, outp, seeds[trace_episode])]
         if run_dir is not None:
@@ -917,7 +917,7 @@ def _evaluate_controllers(
             if lc is not None:
                 files.append(str(lc))
     if video and frames:
-        from . import plots as P
+        from ..viz import plots as P
 
         tt = traces[labels[0]]["time_s"]
         dt = float(tt[1] - tt[0]) if len(tt) > 1 else 0.02

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ._errors import ConfigError
+from .._errors import ConfigError
 
 __all__ = [
     "ALGOS",
@@ -292,8 +292,8 @@ def _activation(name: Any, where: str) -> Any:
 def check_env_kwargs(env_id: str, env_kwargs: Any, where: str = "env_kwargs") -> dict[str, Any]:
     """Validate ``env_kwargs`` for ``env_id`` with the core (unknown keys, ranges); returns the
     fully resolved environment configuration."""
-    from . import _core
-    from .env import build_overrides, task_of, to_json
+    from .. import _core
+    from ..envs.env import build_overrides, task_of, to_json
 
     if env_kwargs is None:
         env_kwargs = {}
@@ -439,7 +439,7 @@ def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
     if algo is None and p.stem.startswith("rllib_"):
         # an RLlib config (aifm.ray.rllib): needs the ray extra
         try:
-            from .ray.rllib import lint_file as lint_rllib
+            from .rllib import lint_file as lint_rllib
         except ImportError as e:
             raise ConfigError(f"{p}: an RLlib config; {e}") from e
         return lint_rllib(p)
@@ -448,7 +448,7 @@ def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
     algo = algo.lower()
     algo_class(algo)
     data = read_yaml(p)
-    from .env import ENV_IDS
+    from ..envs.env import ENV_IDS
 
     known = set(ENV_IDS.values()) | {"default"}
     for key, entry in data.items():
@@ -512,7 +512,7 @@ def load_hyperparams(
 ) -> Hyperparams:
     """Read the entry of ``env_id`` (or ``default``) from ``config_file`` (default
     ``training_configs/<algo>.yml``), apply ``overrides`` and lint the result."""
-    from .env import task_of
+    from ..envs.env import task_of
 
     algo = str(algo).lower()
     algo_class(algo)

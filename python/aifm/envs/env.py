@@ -14,8 +14,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import _core
-from ._errors import ActionError, ConfigError
+from .. import _core
+from .._errors import ActionError, ConfigError
 
 __all__ = ["AifmEnv", "TASKS", "ENV_IDS", "task_of"]
 
@@ -465,7 +465,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from .render import Renderer
+        from ..viz.renderer import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self.task)

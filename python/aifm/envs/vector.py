@@ -24,8 +24,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import _core
-from ._errors import ActionError, ConfigError
+from .. import _core
+from .._errors import ActionError, ConfigError
 from .env import (
     SEED_MAX,
     build_overrides,
@@ -333,7 +333,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode='rgb_array'")
             return None
-        from .render import Renderer
+        from ..viz.renderer import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(self.task)

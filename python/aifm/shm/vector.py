@@ -44,10 +44,10 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from . import _core
-from ._errors import AifmError, ConfigError
-from .env import build_overrides, check_int, task_of, to_json
-from .vector import _MODES, AifmVectorEnv, resolve_modes
+from .. import _core
+from .._errors import AifmError, ConfigError
+from ..envs.env import build_overrides, check_int, task_of, to_json
+from ..envs.vector import _MODES, AifmVectorEnv, resolve_modes
 
 __all__ = [  # noqa: F822 - ShmVecEnv is provided by __getattr__ (needs stable-baselines3)
     "ShmVectorEnv",
@@ -573,8 +573,8 @@ class ShmVectorEnv(AifmVectorEnv):
 
 def _make_shm_vec_env() -> type:
 
-    from .env import AifmEnv
-    from .sb3 import AifmVecEnv
+    from ..envs.env import AifmEnv
+    from ..sb3 import AifmVecEnv
 
     class ShmVecEnv(AifmVecEnv):
         """SB3 ``VecEnv`` over shared-memory servers (the semantics of

@@ -50,15 +50,15 @@ from typing import Any
 
 import numpy as np
 
-from ._errors import ConfigError
-from .configs import (
+from .._errors import ConfigError
+from .hyperparams import (
     Hyperparams,
     algo_class,
     build_model_kwargs,
     check_env_kwargs,
     load_hyperparams,
 )
-from .evaluate import (
+from ..evaluation.evaluate import (
     VALIDATION_SEED,
     BaselineController,
     PolicyController,
@@ -140,7 +140,7 @@ def _git(args: list[str], cwd: Path) -> str | None:
 def core_sha256() -> str | None:
     """SHA-256 of the compiled core (``aifm/_core*.so``) actually loaded: the git commit does
     not say which build of a dirty tree ran, this does."""
-    from . import _core
+    from .. import _core
 
     path = getattr(_core, "__file__", None)
     if not path:
@@ -157,7 +157,7 @@ def versions(env_config: dict[str, Any] | None = None) -> dict[str, Any]:
     whether it had local changes), and the SHA-256 of the resolved env config."""
     import platform
 
-    from . import __version__, _core
+    from .. import __version__, _core
 
     out: dict[str, Any] = {
         "aifm": __version__,
@@ -448,16 +448,16 @@ def _make_vec_env(
 ) -> Any:
     """The SB3 ``VecEnv`` of a transport (all give the same observations for a seed)."""
     if transport == "inproc":
-        from .sb3 import AifmVecEnv
+        from ..sb3 import AifmVecEnv
 
         return AifmVecEnv(env_id, n_envs=n, num_threads=workers, seed=seed, env_kwargs=env_kwargs)
     if transport == "shm":
         count = workers or min(n, os.cpu_count() or 1)
-        from .shm import ShmVecEnv
+        from ..shm import ShmVecEnv
 
         return ShmVecEnv(env_id, n_envs=n, workers=min(count, n), seed=seed, env_kwargs=env_kwargs)
     try:
-        from .ray import RayVecEnv
+        from ..ray import RayVecEnv
     except ImportError as e:
         raise ConfigError(f"--transport ray: {e}") from e
     # 0: one actor per CPU of the cluster (not of this machine), at most one per env

@@ -12,7 +12,7 @@ import ray
 from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
 from .._errors import AifmError, ConfigError
-from ..env import check_int, check_real
+from ..envs.env import check_int, check_real
 
 __all__ = [
     "ActorLost",
@@ -131,7 +131,7 @@ def check_builds(infos: list[dict[str, Any]]) -> None:
     """Refuse actors running another aifm version than the driver; warn if they loaded
     another build of the same version (bits may then differ from this machine's)."""
     from .. import _core
-    from ..train import core_sha256
+    from ..training.train import core_sha256
 
     mine, sha = _core.core_version(), core_sha256()
     for info in infos:

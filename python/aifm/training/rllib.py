@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError
-from ..env import ENV_IDS
+from ..envs.env import ENV_IDS
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -61,7 +61,7 @@ _FORCED_RUNNER = {"gym_env_vectorize_mode": "vector_entry_point"}
 
 
 def _default_path() -> Path:
-    from ..configs import config_dir
+    from .hyperparams import config_dir
 
     return config_dir() / DEFAULT_CONFIG
 
@@ -69,7 +69,7 @@ def _default_path() -> Path:
 def _env_id(env: str) -> str:
     """The env id of an env id or task name (``"heading"`` → ``"AIFM/Heading-v0"``), as
     everywhere in aifm; else aifm's ConfigError listing both."""
-    from ..env import task_of
+    from ..envs.env import task_of
 
     return ENV_IDS[task_of(env)]
 
@@ -77,7 +77,7 @@ def _env_id(env: str) -> str:
 def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
     """The entry of ``env_id`` (an env id or task name; else ``default``) of an RLlib config
     file, checked."""
-    from ..configs import read_yaml
+    from .hyperparams import read_yaml
 
     p = Path(path) if path is not None else _default_path()
     data = read_yaml(p)
@@ -130,7 +130,7 @@ def build_config(
     from ray.rllib.algorithms.ppo import PPOConfig
 
     from .. import _core
-    from ..env import build_overrides, task_of, to_json
+    from ..envs.env import build_overrides, task_of, to_json
 
     env_id = _env_id(env_id)
     _check_entry(entry, env_id)
@@ -164,7 +164,7 @@ def build_config(
 def lint_file(path: str | Path) -> list[str]:
     """Check every entry of an RLlib config file: its structure, aifm's env kwargs and
     RLlib's validation of the built config. Returns the checked top-level keys."""
-    from ..configs import read_yaml
+    from .hyperparams import read_yaml
 
     p = Path(path)
     data = read_yaml(p)
@@ -245,7 +245,7 @@ class RLModuleController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         import torch
 
-        from ..evaluate import POLICY_BLOCK
+        from ..evaluation.evaluate import POLICY_BLOCK
 
         x = self.normalize(obs)
         n, b = len(x), POLICY_BLOCK
@@ -284,7 +284,7 @@ def load_controller(run_dir: str | Path) -> tuple[RLModuleController, dict[str, 
     statistics) and the run's configuration."""
     from ray.rllib.core.rl_module.rl_module import RLModule
 
-    from ..configs import read_yaml
+    from .hyperparams import read_yaml
 
     rd = Path(run_dir)
     run_file_list(rd)
@@ -329,7 +329,7 @@ def train(
     evaluation). Returns a summary (also in ``summary.json`` of the run folder)."""
     import yaml
 
-    from ._cluster import init
+    from ..ray.cluster import init
 
     env_id = _env_id(env_id)
     entry = read_entry(env_id, config_file)
@@ -382,7 +382,7 @@ def _train_and_evaluate(
     eval_episodes: int,
     progress: bool,
 ) -> dict[str, Any]:
-    from ..evaluate import (
+    from ..evaluation.evaluate import (
         TEST_SEED,
         BaselineController,
         _torch_threads,

@@ -1,0 +1,1 @@
+"""Evaluation of controllers on fixed seeds: episodes, controllers, the report."""

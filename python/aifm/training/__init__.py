@@ -1,0 +1,1 @@
+"""Training: hyperparameter files, the SB3 trainer and RLlib."""
