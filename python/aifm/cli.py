@@ -19,13 +19,29 @@ an interrupted training saves its model and exits with code 130.
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import json
+import os
 import shlex
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
+from . import _core
 from ._errors import AifmError
+from .envs.registry import ENV_IDS
+from .evaluation.episodes import TEST_SEED
+from .evaluation.evaluate import EvalSettings, check_ray_options, evaluate
+from .runs import ALGOS
+from .shm.serve import read_config_arg, serve
+from .shm.vector import domain
+from .sim import tethered_figure7
+from .training.transports import TRANSPORTS
 
-__all__ = ["main", "build_parser"]
+__all__ = ["build_parser", "main", "shm_main"]
+
+# The commands that need an optional extra import it when they run (training: SB3 and torch;
+# rllib: Ray), so `aifm evaluate --controller pid` needs neither.
 
 
 def _floats(text: str) -> list[float]:
@@ -53,11 +69,7 @@ def _pos_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .training.hyperparams import ALGOS
-    from .envs.env import ENV_IDS
-    from .evaluation.evaluate import TEST_SEED
-    from .training.train import TRANSPORTS
-
+    """The ``aifm`` argument parser (every command)."""
     envs = ", ".join(ENV_IDS.values())
     p = argparse.ArgumentParser(
         prog="aifm", description="aifm: flapping-wing MAV simulator — training and evaluation"
@@ -241,8 +253,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    from .shm import add_serve_arguments
-
     sv = sub.add_parser(
         "serve",
         help="host envs in aifm-server processes for shared-memory clients",
@@ -291,7 +301,88 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``aifm serve`` and ``python -m aifm.shm serve``."""
+    parser.add_argument(
+        "--env", default="AIFM/Heading-v0", help="env id or task name (default AIFM/Heading-v0)"
+    )
+    parser.add_argument("--num-envs", type=int, required=True, help="envs of the run")
+    parser.add_argument("--workers", type=int, default=1, help="server processes (default 1)")
+    parser.add_argument(
+        "--shards-per-worker", type=int, default=1, help="shards each server hosts (default 1)"
+    )
+    parser.add_argument("--threads", type=int, default=1, help="threads per shard (default 1)")
+    parser.add_argument("--run-id", default=None, help="run id (default: a fresh one)")
+    parser.add_argument(
+        "--config",
+        default="{}",
+        help="env config overrides: inline JSON ('{\"wind\": {...}}') or a JSON file",
+    )
+    parser.add_argument(
+        "--autoreset",
+        default="next_step",
+        choices=["next_step", "same_step", "disabled"],
+        help="autoreset mode at start (default next_step; a client's MAKE may change it)",
+    )
+    parser.add_argument(
+        "--wait",
+        default="hybrid",
+        choices=["hybrid", "event", "poll"],
+        help="how servers wait for actions: spin up to --spin-us, then block (hybrid, "
+        "default); block at once (event); spin (poll, for pinned cores only)",
+    )
+    parser.add_argument(
+        "--spin-us", type=int, default=100, help="server spin budget [µs] (default 100)"
+    )
+    parser.add_argument(
+        "--restart", action="store_true", help="restart workers that die (clients must reset)"
+    )
+
+
+def _cmd_serve(a: argparse.Namespace) -> int:
+    return serve(
+        env=a.env,
+        num_envs=a.num_envs,
+        workers=a.workers,
+        shards_per_worker=a.shards_per_worker,
+        threads=a.threads,
+        run_id=a.run_id,
+        config=read_config_arg(a.config),
+        autoreset=a.autoreset,
+        wait=a.wait,
+        spin_us=a.spin_us,
+        restart=a.restart,
+    )
+
+
+def shm_main(argv: Sequence[str] | None = None) -> int:
+    """``python -m aifm.shm {serve,worker,cleanup,info}`` (the fallback server command of
+    :func:`aifm.shm.server_command` is ``worker``)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["worker"]:
+        # the server loop in this process (when there is no aifm-server binary)
+        _core.shm_serve(args[1:])
+        return 0
+    parser = argparse.ArgumentParser(
+        prog="python -m aifm.shm", description="aifm's shared-memory servers"
+    )
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    add_serve_arguments(sub.add_parser("serve", help="start and supervise the servers of a run"))
+    sub.add_parser("cleanup", help="remove the shm resources of dead processes")
+    sub.add_parser("info", help="protocol version, layout and shm domain")
+    sub.add_parser("worker", help="run one server in this process (aifm-server options)")
+    a = parser.parse_args(args)
+    if a.cmd == "serve":
+        return _cmd_serve(a)
+    if a.cmd == "cleanup":
+        print(f"cleaned {_core.shm_cleanup()} dead node(s)")
+        return 0
+    print(json.dumps(domain(), indent=2))
+    return 0
+
+
 def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
+    # the training back end: stable-baselines3 and torch
     from .training.hyperparams import parse_overrides
     from .training.train import train
 
@@ -319,12 +410,10 @@ def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def _cmd_evaluate(a: argparse.Namespace) -> int:
-    from .evaluation.evaluate import check_ray_options, evaluate
-
     check_ray_options(
         a.ray, a.ray_actors, a.num_threads, ("--ray", "--ray-actors", "--num-threads")
     )
-    evaluate(
+    settings = EvalSettings(
         run_dir=a.run_dir,
         controller=a.controller,
         env_id=a.env,
@@ -342,11 +431,12 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         ray_address=a.ray,
         ray_actors=a.ray_actors,
     )
+    evaluate(settings)
     return 0
 
 
 def _cmd_rllib(a: argparse.Namespace) -> int:
-    try:
+    try:  # the RLlib back end: Ray
         from .training.rllib import train
     except ImportError as e:
         raise AifmError(str(e)) from e
@@ -372,8 +462,6 @@ def _cmd_rllib(a: argparse.Namespace) -> int:
 
 
 def _cmd_sim(a: argparse.Namespace) -> int:
-    from .sim import tethered_figure7
-
     files = tethered_figure7(
         out=a.out,
         offsets_mm=a.offsets,
@@ -391,10 +479,7 @@ def _cmd_sim(a: argparse.Namespace) -> int:
 
 
 def _cmd_lint(a: argparse.Namespace) -> int:
-    import importlib.util
-    from pathlib import Path
-
-    from .training.hyperparams import config_dir, lint_file
+    from .training.hyperparams import config_dir, lint_file  # SB3: checks its keywords
 
     files = [Path(f) for f in a.files] or sorted(config_dir().glob("*.yml"))
     if not files:
@@ -403,9 +488,20 @@ def _cmd_lint(a: argparse.Namespace) -> int:
         if not a.files and f.stem.startswith("rllib_") and importlib.util.find_spec("ray") is None:
             print(f"{f}: skipped (an RLlib config; needs Ray: pip install 'aifm[ray]')")
             continue
-        keys = lint_file(f, a.algo)
+        keys = _lint_rllib(f) if a.algo is None and f.stem.startswith("rllib_") else None
+        if keys is None:
+            keys = lint_file(f, a.algo)
         print(f"{f}: ok ({', '.join(keys)})")
     return 0
+
+
+def _lint_rllib(path: Path) -> list[str]:
+    """Lint an RLlib config (``rllib_*.yml``): needs the ray extra."""
+    try:
+        from .training.rllib import lint_file
+    except ImportError as e:
+        raise AifmError(f"{path}: an RLlib config; {e}") from e
+    return lint_file(path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -419,9 +515,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if a.command == "evaluate":
             return _cmd_evaluate(a)
         if a.command == "serve":
-            from .shm import serve_from_args
-
-            return serve_from_args(a)
+            return _cmd_serve(a)
         if a.command == "rllib":
             return _cmd_rllib(a)
         if a.command == "sim":
@@ -435,8 +529,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("aifm: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `aifm evaluate ... | head`
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as e:  # an --out that cannot be written, a file that cannot be read

@@ -24,8 +24,12 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import _core
 from ._errors import ConfigError
-from .envs.env import ENV_IDS, AifmEnv, build_overrides, check_int, task_of, to_json
+from ._validate import check_int
+from .config import build_overrides, to_json
+from .envs.env import AifmEnv
+from .envs.registry import ENV_IDS, task_of
 from .envs.vector import check_actions, check_num_envs, check_num_threads, check_seeds
+from .viz.renderer import Renderer
 
 __all__ = ["AifmVecEnv"]
 
@@ -135,8 +139,6 @@ class AifmVecEnv(VecEnv):
         self._closed = True
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        from .viz.renderer import Renderer
-
         if self._renderer is None:
             self._renderer = Renderer(self.task)
         return [self._renderer.draw(self._batch.state(i), []) for i in range(self.num_envs)]
@@ -185,7 +187,7 @@ class AifmVecEnv(VecEnv):
 
     @property
     def num_threads(self) -> int:
-        """Threads stepping the batch, as :attr:`aifm.vector.AifmVectorEnv.num_threads`
+        """Threads stepping the batch, as :attr:`aifm.envs.vector.AifmVectorEnv.num_threads`
         (``ShmVecEnv``: the total over the attached shards; ``RayVecEnv``: the first actor's,
         each actor's being capped at its number of envs)."""
         return int(self._batch.num_threads)

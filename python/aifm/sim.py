@@ -22,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._errors import ConfigError
+from .config import read_config_file, to_json
 
 __all__ = ["tethered", "tethered_figure7"]
 
@@ -30,9 +32,7 @@ __all__ = ["tethered", "tethered_figure7"]
 def _params_json(params_file: str | Path | None) -> str | None:
     if params_file is None:
         return None
-    from .envs.env import _read_config_file, to_json
-
-    return to_json(_read_config_file(params_file))
+    return to_json(read_config_file(params_file))
 
 
 def tethered(
@@ -50,8 +50,6 @@ def tethered(
     power...); ``samples`` arrays over the crank angle (``crank_deg``, ``q4_deg``/``q7_deg``
     right/left wing angles, ``lift_right_n``... ``crank_torque_nm``), plus the wing-angle rates
     ``q4_rate_deg_s``/``q7_rate_deg_s`` (dq/dq1 × the mean crank rate 2π f)."""
-    from . import _core
-
     if frequency is not None and throttle is not None:
         raise ConfigError("give --frequency or --throttle, not both")
     offs = [float(c) for c in offsets_mm]
@@ -105,7 +103,7 @@ def tethered_figure7(
     """Write ``figure7.png`` (the paper's 5 × 3 panel layout, one column per offset),
     ``means.json`` (cycle means per offset) and ``samples_c<c>mm.csv`` (one row per degree of
     crank angle) under ``out``. Returns the files written."""
-    from .viz.plots import figure7
+    from .viz.plots import figure7  # matplotlib: only for the figure
 
     res = tethered(offsets_mm, speed, theta_a_deg, frequency, throttle, cycles, settle, params_file)
     outp = Path(out)

@@ -1,12 +1,9 @@
-"""Gymnasium environment over the Rust core (:mod:`aifm._core`)."""
+"""The Gymnasium environment over the Rust core (:mod:`aifm._core`): one vehicle, one task."""
 
 from __future__ import annotations
 
 import json
-import numbers
-import tomllib
 from collections import deque
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -16,157 +13,14 @@ from gymnasium import spaces
 
 from .. import _core
 from .._errors import ActionError, ConfigError
+from .._validate import SEED_MAX, check_action_values, check_int, check_real
+from ..config import build_overrides, to_json
+from ..viz.renderer import Renderer
+from .registry import task_of
 
-__all__ = ["AifmEnv", "TASKS", "ENV_IDS", "task_of"]
-
-TASKS = ("tethered", "cruise", "heading")
-ENV_IDS = {"tethered": "AIFM/Tethered-v0", "cruise": "AIFM/Cruise-v0", "heading": "AIFM/Heading-v0"}
-
-
-def task_of(env: str) -> str:
-    """The task of an env id (``"AIFM/Heading-v0"``, ``"aifm:AIFM/Heading-v0"``) or task name
-    (``"heading"``); raises :class:`ConfigError` for anything else."""
-    if isinstance(env, str):
-        e = env.removeprefix("aifm:")
-        if e in TASKS:
-            return e
-        for task, env_id in ENV_IDS.items():
-            if e == env_id:
-                return task
-    raise ConfigError(
-        f"unknown environment {env!r}: expected a task name ({', '.join(TASKS)}) "
-        f"or an env id ({', '.join(ENV_IDS.values())})"
-    )
-
-
-#: Seeds are unsigned 64-bit integers.
-SEED_MAX = 2**64 - 1
-
-
-def check_int(name: str, value: Any, lo: int, hi: int) -> int:
-    """``value`` as a Python int if it is an integer (Python or numpy, not bool) in
-    ``lo..=hi``; else :class:`ConfigError` naming ``name`` and the range."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"{name} = {value!r} must be an integer in {lo}..={hi}")
-    v = int(value)
-    if not lo <= v <= hi:
-        raise ConfigError(f"{name} = {v} must be in {lo}..={hi}")
-    return v
-
-
-def check_real(name: str, value: Any, unit: str) -> float:
-    """``value`` as a finite Python float if it is a real number (Python or numpy, not bool);
-    else :class:`ConfigError` naming ``name``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} = {value!r} must be a finite number ({unit})")
-    v = float(value)
-    if not np.isfinite(v):
-        raise ConfigError(f"{name} = {v} must be a finite number ({unit})")
-    return v
-
-
-_F32_MAX = float(np.finfo(np.float32).max)
-
-
-def check_action_values(a: np.ndarray, name_of: Callable[[tuple[int, ...]], str]) -> None:
-    """Raise :class:`ActionError` for the first entry of ``a`` (a real array) that is not
-    finite or does not fit in float32, showing the value as given (checked before the cast
-    to float32, so numpy prints no overflow warning). ``name_of(index)`` names an entry."""
-    if a.dtype.kind != "f":
-        return  # integers are finite and (up to 2**64) within float32 range
-    bad = ~np.isfinite(a) | (np.abs(a) > _F32_MAX)
-    if not bad.any():
-        return
-    idx = tuple(int(i) for i in np.argwhere(bad)[0])
-    v = a[idx]
-    if np.isfinite(v):
-        raise ActionError(
-            f"{name_of(idx)} = {v} does not fit in float32 (|a| <= {_F32_MAX:.4g}; "
-            "actions are clipped to [-1, 1])"
-        )
-    raise ActionError(f"{name_of(idx)} = {v} is not finite")
-
+__all__ = ["AifmEnv"]
 
 _RESET_OPTIONS = {"target_heading", "initial_heading"}
-
-
-def _read_config_file(path: str | Path) -> dict[str, Any]:
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise ConfigError(f"cannot read {p}: {e}") from e
-    try:
-        if p.suffix == ".toml":
-            return tomllib.loads(text)
-        if p.suffix == ".json":
-            return json.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f"{p}: {e}") from e
-    raise ConfigError(f"{p}: configuration files must end in .toml or .json")
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
-def _plain(value: Any, path: str) -> Any:
-    """``value`` with numpy scalars and arrays as Python numbers and lists; raises for a
-    non-finite float, naming its key path."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    elif isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        raise ConfigError(f"{path} = {value} is not a finite number")
-    if isinstance(value, dict):
-        return {k: _plain(v, f"{path}.{k}" if path else str(k)) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v, f"{path}[{i}]") for i, v in enumerate(value)]
-    return value
-
-
-def to_json(overrides: dict[str, Any]) -> str:
-    """Serialise overrides for the core (numpy numbers are accepted), naming any non-finite or
-    non-JSON value."""
-    plain = _plain(overrides, "")
-    try:
-        return json.dumps(plain, allow_nan=False)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"configuration is not representable as JSON: {e}") from e
-
-
-def build_overrides(
-    params: dict[str, Any] | None = None,
-    params_file: str | Path | None = None,
-    config: dict[str, Any] | None = None,
-    config_file: str | Path | None = None,
-    **overrides: Any,
-) -> dict[str, Any]:
-    """Merge the configuration sources, later ones winning: ``config_file``, ``config``,
-    keyword ``overrides`` (top-level keys of the environment configuration), ``params_file``
-    and ``params`` (vehicle parameters, under the ``params`` key)."""
-    out: dict[str, Any] = {}
-    if config_file is not None:
-        out = _merge(out, _read_config_file(config_file))
-    if config is not None:
-        if not isinstance(config, dict):
-            raise ConfigError(f"config must be a dict, got {type(config).__name__}")
-        out = _merge(out, config)
-    out = _merge(out, overrides)
-    if params_file is not None:
-        out = _merge(out, {"params": _read_config_file(params_file)})
-    if params is not None:
-        if not isinstance(params, dict):
-            raise ConfigError(f"params must be a dict, got {type(params).__name__}")
-        out = _merge(out, {"params": params})
-    return out
 
 
 class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -271,7 +125,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     The episode length: ``gymnasium.make(id, max_episode_steps=N)`` (Gymnasium's own keyword,
     which sets its ``TimeLimit`` wrapper) and ``gymnasium.make(id, config={"max_episode_steps":
     N})`` give the same episodes, with ``is_success`` and the metrics on the last step: the
-    registered :class:`aifm.wrappers.SyncTimeLimit` passes Gymnasium's limit to the core. If
+    registered :class:`aifm.envs.wrappers.SyncTimeLimit` passes Gymnasium's limit to the core. If
     both are given, the ``make`` keyword wins unless it equals the registered default.
     ``AifmEnv(task, max_episode_steps=N)`` (no Gymnasium wrappers) sets the core's limit.
 
@@ -341,6 +195,11 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             type(self).metadata, render_fps=int(round(fps)) if abs(fps - round(fps)) < 1e-9 else fps
         )
 
+    @property
+    def control_dt(self) -> float:
+        """Seconds between two control steps (1 / the control rate)."""
+        return float(self._core.control_dt)
+
     def _check_open(self) -> None:
         if self._closed:
             raise ConfigError("this AifmEnv is closed: make a new environment")
@@ -386,7 +245,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     def set_time_limit(self, max_episode_steps: int) -> None:
         """Make the core end its episodes after ``max_episode_steps`` steps (rebuilds the core
         if the limit changes, so call it before the first reset; an episode under way is
-        lost). Called by :class:`aifm.wrappers.SyncTimeLimit` so that
+        lost). Called by :class:`aifm.envs.wrappers.SyncTimeLimit` so that
         ``gymnasium.make(..., max_episode_steps=N)`` and the core agree and the final step
         carries ``is_success`` and the metrics."""
         n = check_int("max_episode_steps", max_episode_steps, 1, 2**32 - 1)
@@ -465,8 +324,6 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from ..viz.renderer import Renderer
-
         if self._renderer is None:
             self._renderer = Renderer(self.task)
         frame = self._renderer.draw(self._core.state(), list(self._trail))

@@ -26,16 +26,13 @@ from gymnasium.vector.utils import batch_space
 
 from .. import _core
 from .._errors import ActionError, ConfigError
-from .env import (
-    SEED_MAX,
-    build_overrides,
-    check_action_values,
-    check_int,
-    task_of,
-    to_json,
-)
+from .._validate import SEED_MAX, check_action_values, check_int
+from ..config import build_overrides, to_json
+from ..viz.renderer import Renderer
+from .registry import task_of
 
 __all__ = [
+    "MODE_NAMES",
     "AifmVectorEnv",
     "check_actions",
     "check_num_envs",
@@ -49,7 +46,8 @@ __all__ = [
 #: Largest batch the core builds.
 MAX_ENVS = 1 << 20
 
-_MODES = {
+#: The core's names of Gymnasium's autoreset modes.
+MODE_NAMES = {
     AutoresetMode.NEXT_STEP: "next_step",
     AutoresetMode.SAME_STEP: "same_step",
     AutoresetMode.DISABLED: "disabled",
@@ -108,7 +106,7 @@ def resolve_modes(autoreset_mode: AutoresetMode | str, render_mode: str | None) 
     """Check ``render_mode`` and return ``autoreset_mode`` as an ``AutoresetMode`` (strings:
     Gymnasium's values or the core's names ``next_step``/``same_step``/``disabled``)."""
     if isinstance(autoreset_mode, str):
-        by_name = {v: k for k, v in _MODES.items()}
+        by_name = {v: k for k, v in MODE_NAMES.items()}
         try:
             autoreset_mode = by_name.get(autoreset_mode) or AutoresetMode(autoreset_mode)
         except ValueError as e:
@@ -193,7 +191,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 raise ConfigError(f"configs has {len(configs)} entries, expected {num_envs}")
             per_env = [to_json(build_overrides(**{**kwargs, **c})) for c in configs]
         self._batch = _core.BatchEnv(
-            task, num_envs, to_json(over), per_env, num_threads, _MODES[autoreset_mode]
+            task, num_envs, to_json(over), per_env, num_threads, MODE_NAMES[autoreset_mode]
         )
         self._adopt(describe(task, to_json(over)), num_envs, autoreset_mode, render_mode, kwargs)
 
@@ -333,8 +331,6 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode='rgb_array'")
             return None
-        from ..viz.renderer import Renderer
-
         if self._renderer is None:
             self._renderer = Renderer(self.task)
         return tuple(self._renderer.draw(self.state(i), []) for i in range(self.num_envs))

@@ -75,7 +75,7 @@ class SyncTimeLimit(
 class _VectorSafeWrappers(tuple):  # type: ignore[type-arg]
     """The registered ``additional_wrappers``: a tuple of :class:`WrapperSpec` whose ``len()``
     is 0, so that ``gymnasium.make_vec`` still takes the native ``vector_entry_point`` (it
-    refuses specs with additional wrappers; :class:`aifm.vector.AifmVectorEnv` handles
+    refuses specs with additional wrappers; :class:`aifm.envs.vector.AifmVectorEnv` handles
     ``max_episode_steps`` itself), while ``gymnasium.make`` — which iterates and slices the
     tuple — applies them. Truthiness, iteration, indexing and equality are a tuple's."""
 

@@ -1,16 +1,16 @@
-"""aifm on Ray: batched env actors, a vector-env facade over them, distributed evaluation and
-RLlib (``pip install 'aifm[ray]'``; nothing else in aifm imports Ray).
+"""aifm on Ray, the execution back end: batched env actors, a vector-env facade over them and
+distributed evaluation (``pip install 'aifm[ray]'``; only the Ray back ends import Ray).
 
 * :class:`RayVectorEnv` — a Gymnasium ``VectorEnv`` whose ``num_envs`` envs live in
   ``num_actors`` Ray actors, each stepping its contiguous shard as one native Rust batch.
   Env ``i`` gets the same seed and gives the same bits as env ``i`` of
-  :class:`aifm.vector.AifmVectorEnv`, whatever the number of actors or where they run.
+  :class:`aifm.envs.vector.AifmVectorEnv`, whatever the number of actors or where they run.
   :class:`RayVecEnv` is the stable-baselines3 ``VecEnv`` over the same actors.
-* :func:`run_episodes` — :func:`aifm.evaluate.run_episodes` spread over actors in chunks of
-  seeds; ``aifm evaluate ... --ray [ADDRESS]`` uses it. Episodes equal the local evaluation's
-  bit for bit (each episode depends only on its seed: env and policy are batch-invariant).
-* :mod:`aifm.ray.rllib` — RLlib (new API stack) configuration from
-  ``training_configs/rllib_ppo.yml``; ``aifm rllib`` trains with it.
+* :func:`run_episodes` — :func:`aifm.evaluation.episodes.run_episodes` spread over actors in
+  chunks of seeds; ``aifm evaluate ... --ray [ADDRESS]`` uses it. Episodes equal the local
+  evaluation's bit for bit (each episode depends only on its seed: env and policy are
+  batch-invariant).
+* RLlib training (:mod:`aifm.training.rllib`, ``aifm rllib``) runs on the same cluster.
 
 Fault tolerance: an actor that dies is replaced. A vector env replays the dead shard's
 history (its resets and actions, kept on the driver up to ``replay_limit`` env steps) into
@@ -33,7 +33,7 @@ from .cluster import ActorLost, init, shutdown
 from .evaluate import DistributedEvaluator, run_episodes
 from .vector import RayVectorEnv
 
-__all__ = [
+__all__ = [  # noqa: F822 - RayVecEnv comes from __getattr__ (needs stable-baselines3)
     "ActorLost",
     "DistributedEvaluator",
     "RayVecEnv",
@@ -45,9 +45,9 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    # RayVecEnv needs stable-baselines3 (another optional extra): build it on first use
+    # RayVecEnv needs stable-baselines3 (another optional extra): its module loads on first use
     if name == "RayVecEnv":
-        from .vector import _ray_vec_env
+        from .sb3 import RayVecEnv
 
-        return _ray_vec_env()
+        return RayVecEnv
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

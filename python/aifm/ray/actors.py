@@ -15,14 +15,15 @@ from typing import Any
 
 import numpy as np
 
+from .. import _core
+from .._provenance import core_sha256
+from ..evaluation.episodes import run_episodes, torch_threads
+
 __all__ = ["BatchWorker", "EvalWorker", "replay_log"]
 
 
 def _where() -> dict[str, Any]:
     """Where an actor runs and which core it loaded (the driver compares the builds)."""
-    from aifm import _core
-    from aifm.training.train import core_sha256
-
     return {
         "pid": os.getpid(),
         "host": socket.gethostname(),
@@ -62,8 +63,6 @@ class BatchWorker:
         mode: str,
         log: list[tuple[Any, ...]] | None = None,
     ) -> None:
-        from aifm import _core
-
         self.error: Exception | None = None
         try:
             self.batch = _core.BatchEnv(task, num_envs, config_json, per_env, num_threads, mode)
@@ -126,12 +125,10 @@ class EvalWorker:
     ) -> list[Any]:
         """Episodes of ``seeds`` (in order) with the recipe's controller; ``record`` indexes
         the episodes whose actions are kept."""
-        from aifm.evaluation.evaluate import _torch_threads, run_episodes
-
         ctl = self._controllers.get(recipe.key)
         if ctl is None:
             ctl = self._controllers[recipe.key] = recipe.build()
-        with _torch_threads(self.torch_threads):
+        with torch_threads(self.torch_threads):
             return run_episodes(
                 ctl,
                 env_id,

@@ -11,8 +11,10 @@ from typing import Any
 import ray
 from ray.exceptions import ObjectLostError, RayActorError, RayTaskError
 
+from .. import _core
 from .._errors import AifmError, ConfigError
-from ..envs.env import check_int, check_real
+from .._provenance import core_sha256
+from .._validate import check_int, check_real
 
 __all__ = [
     "ActorLost",
@@ -130,9 +132,6 @@ def wait_started(
 def check_builds(infos: list[dict[str, Any]]) -> None:
     """Refuse actors running another aifm version than the driver; warn if they loaded
     another build of the same version (bits may then differ from this machine's)."""
-    from .. import _core
-    from ..training.train import core_sha256
-
     mine, sha = _core.core_version(), core_sha256()
     for info in infos:
         if info.get("core_version") != mine:

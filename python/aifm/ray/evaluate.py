@@ -1,10 +1,10 @@
-"""Distributed evaluation: the episodes of :func:`aifm.evaluate.run_episodes` spread over
+"""Distributed evaluation: the episodes of :func:`aifm.evaluation.episodes.run_episodes` spread over
 Ray actors in chunks of seeds.
 
 An episode depends only on its seed and the controller: the envs of a batch are independent
 bit for bit, the PID baselines are per episode, and a policy is evaluated in fixed blocks of
-rows on one thread (:meth:`aifm.evaluate.PolicyController.act`). So each chunk can run on any
-actor, in any order, and the episodes — returned in seed order — equal the local
+rows on one thread (:meth:`aifm.evaluation.controllers.PolicyController.act`). So each chunk
+can run on any actor, in any order, and the episodes — returned in seed order — equal the local
 evaluation's bit for bit, whatever the number of actors or the chunk size.
 
 Controllers travel as :class:`ControllerRecipe`: ``"pid"``, or the bytes of a run's files
@@ -27,10 +27,13 @@ from typing import Any
 import ray
 
 from .._errors import ConfigError
-from ..envs.env import ENV_IDS, check_int, task_of
-from ..evaluation.evaluate import _BASELINE_NAMES, Episode, check_eval_seeds, progress_reporter
-from .cluster import ActorPool, check_seconds, get, is_actor_death
+from .._validate import check_int
+from ..envs.registry import ENV_IDS, task_of
+from ..evaluation.controllers import BASELINE_NAMES, BaselineController, make_controller
+from ..evaluation.episodes import Episode, check_eval_seeds, progress_reporter
+from ..runs import is_rllib_run, read_yaml, rllib_run_files, run_files
 from .actors import EvalWorker
+from .cluster import ActorPool, check_seconds, get, is_actor_death
 
 __all__ = ["ControllerRecipe", "DistributedEvaluator", "pack_controller", "run_episodes"]
 
@@ -53,8 +56,6 @@ class ControllerRecipe:
 
     def build(self) -> Any:
         """The controller (on the actor)."""
-        from ..evaluation.evaluate import BaselineController, make_controller
-
         if self.kind == "pid":
             return BaselineController(self.env_id, self.env_kwargs)
         with tempfile.TemporaryDirectory(prefix="aifm-run-") as tmp:
@@ -75,7 +76,7 @@ def pack_controller(
     model: str = "best",
 ) -> ControllerRecipe:
     """A recipe from ``"pid"`` (needs ``env_id``) or a run folder (``model`` as for
-    :func:`aifm.evaluate.load_run`)."""
+    :func:`aifm.evaluation.controllers.load_run`)."""
     if isinstance(spec, ControllerRecipe):
         return spec
     if not isinstance(spec, (str, Path)):
@@ -84,20 +85,15 @@ def pack_controller(
             f"{type(spec).__name__}: controllers travel to the actors as recipes (pass the run "
             "folder, or 'pid' with the env id)"
         )
-    from ..training.hyperparams import read_yaml
-    from ..evaluation.evaluate import is_rllib_run, run_files
-
     s = str(spec)
     kw = dict(env_kwargs or {})
-    if s.lower() in _BASELINE_NAMES:
+    if s.lower() in BASELINE_NAMES:
         if env_id is None:
             raise ConfigError("the pid controller needs an env id (e.g. AIFM/Heading-v0)")
         key = hashlib.sha256(repr(("pid", env_id, sorted(kw.items()))).encode()).hexdigest()
         return ControllerRecipe("pid", "pid", env_id, kw, key=key)
     if is_rllib_run(s):
-        from ..training.rllib import run_file_list
-
-        files = {str(f): (Path(s) / f).read_bytes() for f in run_file_list(s)}
+        files = {str(f): (Path(s) / f).read_bytes() for f in rllib_run_files(s)}
         cfg = read_yaml(Path(s) / "config.yml")
         cfg["algo"], model_name = "rllib_ppo", ""
     else:
@@ -162,8 +158,9 @@ class DistributedEvaluator:
         self.chunk_timeout = (
             None if chunk_timeout is None else check_seconds("chunk_timeout", chunk_timeout)
         )
-        self.pool = ActorPool(EvalWorker, num_cpus, actor_options, max_replacements,
-                              start_timeout, address)  # fmt: skip
+        self.pool = ActorPool(
+            EvalWorker, num_cpus, actor_options, max_replacements, start_timeout, address
+        )
         self._worker_args = (num_threads, torch_threads)
         n = num_actors or self.pool.default_size()
         self.pool.start([self._worker_args] * n)
@@ -204,7 +201,7 @@ class DistributedEvaluator:
         model: str = "best",
         progress: bool | Callable[[int, int], None] = False,
     ) -> list[Episode]:
-        """One episode per seed (in seed order), as :func:`aifm.evaluate.run_episodes`.
+        """One episode per seed (in seed order), as :func:`aifm.evaluation.episodes.run_episodes`.
 
         ``chunk`` seeds go to an actor at a time (default: about two chunks per actor, at
         most 128); ``progress`` shows a bar (True) or is called with (episodes done,
@@ -295,9 +292,9 @@ def run_episodes(
     address: str | None = None,
     chunk_timeout: float | None = None,
 ) -> list[Episode]:
-    """:func:`aifm.evaluate.run_episodes` on Ray (a pool made for this call): ``controller``
-    is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes, bit for bit;
-    ``chunk_timeout`` [s] as in :class:`DistributedEvaluator`."""
+    """:func:`aifm.evaluation.episodes.run_episodes` on Ray (a pool made for this call):
+    ``controller`` is ``"pid"``, a run folder or a :class:`ControllerRecipe`. Same episodes,
+    bit for bit; ``chunk_timeout`` [s] as in :class:`DistributedEvaluator`."""
     seeds = check_eval_seeds(seeds)  # these errors before any actor starts
     recipe = pack_controller(controller, env_id, env_kwargs, model)
     with DistributedEvaluator(num_actors, address=address, chunk_timeout=chunk_timeout) as pool:

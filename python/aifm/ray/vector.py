@@ -5,7 +5,7 @@ Layout: ``num_envs`` envs are split into ``num_actors`` contiguous shards (sizes
 most one); actor ``k`` hosts shard ``k`` as one ``aifm._core.BatchEnv``. A step sends each
 actor its rows of the action array (all actors step concurrently) and concatenates the
 answers, so the result has exactly the layout, seeds and bits of
-:class:`aifm.vector.AifmVectorEnv` with the same ``num_envs``.
+:class:`aifm.envs.vector.AifmVectorEnv` with the same ``num_envs``.
 
 Every action batch is validated on the driver before any actor moves (a bad batch changes no
 state). Every returned array is a fresh copy.
@@ -29,22 +29,25 @@ import numpy as np
 import ray
 from gymnasium.vector import AutoresetMode
 
+from .. import _core
 from .._errors import ConfigError, ResetNeeded
-from ..envs.env import build_overrides, check_int, task_of, to_json
-from ..envs.vector import _MODES, AifmVectorEnv, check_num_envs, check_seeds, describe, resolve_modes
-from .cluster import ActorLost, ActorPool, check_seconds, get, is_actor_death
+from .._validate import check_int
+from ..config import build_overrides, to_json
+from ..envs.registry import task_of
+from ..envs.shards import shard_sizes
+from ..envs.vector import (
+    MODE_NAMES,
+    AifmVectorEnv,
+    check_num_envs,
+    describe,
+    resolve_modes,
+)
 from .actors import BatchWorker
+from .cluster import ActorLost, ActorPool, check_seconds, get, is_actor_death
 
-__all__ = ["RayVectorEnv", "plan"]
+__all__ = ["RayFacade", "RayVectorEnv", "open_batch"]
 
 _ZERO_FILL = ("final_obs", "metrics")
-
-
-def plan(num_envs: int, num_actors: int) -> list[int]:
-    """Shard sizes: ``num_envs`` split into ``num_actors`` contiguous parts (the first ones
-    one larger)."""
-    q, r = divmod(num_envs, num_actors)
-    return [q + (1 if k < r else 0) for k in range(num_actors)]
 
 
 class _Shard:
@@ -133,8 +136,9 @@ class _RayBatch:
     ) -> None:
         if num_actors is not None:
             num_actors = check_int("num_actors", num_actors, 1, num_envs)
-        self.pool = ActorPool(BatchWorker, num_cpus, actor_options, max_replacements,
-                              start_timeout, address)  # fmt: skip
+        self.pool = ActorPool(
+            BatchWorker, num_cpus, actor_options, max_replacements, start_timeout, address
+        )
         if num_actors is None:
             num_actors = min(num_envs, self.pool.default_size())
         self._args = (task, config_json, per_env, num_threads, mode)
@@ -144,7 +148,7 @@ class _RayBatch:
         self.needs_reset = np.ones(num_envs, dtype=bool)  # driver-side view (DISABLED mode)
         self.shards: list[_Shard] = []
         offset = 0
-        for n in plan(num_envs, num_actors):
+        for n in shard_sizes(num_envs, num_actors):
             self.shards.append(_Shard(n, offset))
             offset += n
         self.infos = self.pool.start([self._worker_args(sh, None) for sh in self.shards])
@@ -164,8 +168,13 @@ class _RayBatch:
                 f"actor of shard {k} (envs {sh.offset}..{sh.offset + sh.n - 1}) died and "
                 f"{sh.lost}: {error}"
             ) from error
-        self.pool.replace(k, self._worker_args(sh, sh.history()), error, f"actor of shard {k}",
-                          f"replaying the history of shard {k}")  # fmt: skip
+        self.pool.replace(
+            k,
+            self._worker_args(sh, sh.history()),
+            error,
+            f"actor of shard {k}",
+            f"replaying the history of shard {k}",
+        )
         warnings.warn(
             f"aifm.ray: actor of shard {k} "
             f"{'hung' if isinstance(error, TimeoutError) else f'died ({type(error).__name__})'}; "
@@ -324,7 +333,7 @@ def _merge(parts: list[dict[str, np.ndarray]], sizes: list[int], obs_dim: int) -
     return out
 
 
-def _open(
+def open_batch(
     env: str,
     num_envs: int,
     num_actors: int | None,
@@ -337,8 +346,6 @@ def _open(
     """Check the arguments (before Ray is joined or an actor starts), probe the
     configuration locally and start the actors. ``ray_opts``: the keyword-only options of
     :class:`RayVectorEnv`."""
-    from .. import _core
-
     task = task_of(env)
     num_threads = check_int("num_threads (per actor)", num_threads, 1, 1024)
     replay_limit = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
@@ -356,12 +363,20 @@ def _open(
     # the spaces and names come from a local probe (which also validates the configuration
     # here, with the usual errors, before any actor starts)
     info = describe(task, over)
-    batch = _RayBatch(task, num_envs, num_actors, over, per_env, num_threads, mode,
-                      **{**ray_opts, "replay_limit": replay_limit})  # fmt: skip
+    batch = _RayBatch(
+        task,
+        num_envs,
+        num_actors,
+        over,
+        per_env,
+        num_threads,
+        mode,
+        **{**ray_opts, "replay_limit": replay_limit},
+    )
     return batch, info
 
 
-class _OnRay:
+class RayFacade:
     """What both Ray facades add to the local classes they extend (``_batch``: a
     :class:`_RayBatch`)."""
 
@@ -393,7 +408,7 @@ class _OnRay:
         )
 
 
-class RayVectorEnv(_OnRay, AifmVectorEnv):
+class RayVectorEnv(RayFacade, AifmVectorEnv):
     """A Gymnasium ``VectorEnv`` of ``num_envs`` aifm envs hosted by Ray actors.
 
     Args:
@@ -405,7 +420,7 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
             number of envs.
         autoreset_mode: ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
         render_mode: None or ``"rgb_array"``.
-        configs: per-env configuration dicts (as for :class:`aifm.vector.AifmVectorEnv`).
+        configs: per-env configuration dicts (as for :class:`aifm.envs.vector.AifmVectorEnv`).
         num_cpus: CPUs reserved per actor (a Ray resource, not a thread limit; > 0).
         actor_options: more ``ray.remote`` options of the actors (``resources``,
             ``scheduling_strategy``, ``runtime_env``...).
@@ -421,7 +436,7 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
             at most ``max_replacements`` times. Set it well above a step's normal time.
         **kwargs: configuration of every env, as for :class:`aifm.AifmEnv`.
 
-    Same observations, rewards, flags and infos as :class:`aifm.vector.AifmVectorEnv`;
+    Same observations, rewards, flags and infos as :class:`aifm.envs.vector.AifmVectorEnv`;
     ``replaced`` counts replaced actors, ``actor_pids()`` lists the actors' process ids.
     Bad arguments raise :class:`aifm.ConfigError` before any actor starts. Not picklable
     (the actors belong to this process).
@@ -449,11 +464,25 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
         autoreset_mode = resolve_modes(autoreset_mode, render_mode)
         num_envs = check_num_envs(num_envs)
-        ray_opts = dict(num_cpus=num_cpus, actor_options=actor_options, address=address,
-                        replay_limit=replay_limit, max_replacements=max_replacements,
-                        start_timeout=start_timeout, call_timeout=call_timeout)  # fmt: skip
-        self._batch, info = _open(env, num_envs, num_actors, num_threads,
-                                  _MODES[autoreset_mode], kwargs, configs, ray_opts)  # fmt: skip
+        ray_opts = dict(
+            num_cpus=num_cpus,
+            actor_options=actor_options,
+            address=address,
+            replay_limit=replay_limit,
+            max_replacements=max_replacements,
+            start_timeout=start_timeout,
+            call_timeout=call_timeout,
+        )
+        self._batch, info = open_batch(
+            env,
+            num_envs,
+            num_actors,
+            num_threads,
+            MODE_NAMES[autoreset_mode],
+            kwargs,
+            configs,
+            ray_opts,
+        )
         self._adopt(info, num_envs, autoreset_mode, render_mode, kwargs)
 
     def close_extras(self, **kwargs: Any) -> None:
@@ -461,69 +490,3 @@ class RayVectorEnv(_OnRay, AifmVectorEnv):
         batch = getattr(self, "_batch", None)
         if batch is not None:
             batch.close()
-
-
-_LAZY: dict[str, type] = {}
-
-
-def _ray_vec_env() -> type:
-    if "RayVecEnv" in _LAZY:
-        return _LAZY["RayVecEnv"]
-
-    from ..envs.env import AifmEnv
-    from ..sb3 import AifmVecEnv
-
-    class RayVecEnv(_OnRay, AifmVecEnv):
-        """SB3 ``VecEnv`` over Ray actors (the semantics of :class:`aifm.sb3.AifmVecEnv`).
-
-        Args:
-            env: env id or task name.
-            n_envs: number of envs, 1..=2**20.
-            num_actors, num_threads, num_cpus, actor_options, replay_limit,
-                max_replacements, address, start_timeout, call_timeout: as for
-                :class:`RayVectorEnv`.
-            seed: env ``i`` is seeded with ``seed + i`` at the first reset.
-            env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
-            render_mode: None or ``"rgb_array"``.
-
-        ``num_actors``, ``shard_sizes``, ``replaced`` and ``actor_pids()`` as for
-        :class:`RayVectorEnv`. Bad arguments raise :class:`aifm.ConfigError` before any actor
-        starts; after :meth:`close`, ``reset`` and ``step`` raise it.
-        """
-
-        def __init__(
-            self,
-            env: str = "AIFM/Heading-v0",
-            n_envs: int = 1,
-            num_actors: int | None = None,
-            num_threads: int = 1,
-            seed: int | None = None,
-            env_kwargs: dict[str, Any] | None = None,
-            render_mode: str | None = None,
-            *,
-            num_cpus: float = 1.0,
-            actor_options: dict[str, Any] | None = None,
-            replay_limit: int = 10_000_000,
-            max_replacements: int = 8,
-            address: str | None = None,
-            start_timeout: float = 120.0,
-            call_timeout: float | None = None,
-        ) -> None:
-            n_envs = check_num_envs(n_envs, "n_envs")
-            check_seeds(seed, n_envs)  # bad seeds fail here, before any actor starts
-            kwargs = dict(env_kwargs or {})
-            self._proto = AifmEnv(task_of(env), render_mode=render_mode, **kwargs)
-            ray_opts = dict(num_cpus=num_cpus, actor_options=actor_options, address=address,
-                            replay_limit=replay_limit, max_replacements=max_replacements,
-                            start_timeout=start_timeout, call_timeout=call_timeout)  # fmt: skip
-            self._batch, info = _open(env, n_envs, num_actors, num_threads, "same_step",
-                                      kwargs, None, ray_opts)  # fmt: skip
-            self._adopt(info["task"], n_envs, render_mode, seed)
-
-        def close(self) -> None:
-            super().close()
-            self._batch.close()
-
-    RayVecEnv.__module__ = "aifm.ray"
-    _LAZY["RayVecEnv"] = RayVecEnv
-    return RayVecEnv

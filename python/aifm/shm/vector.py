@@ -3,7 +3,7 @@
 ``ShmVectorEnv("AIFM/Heading-v0", num_envs=256, workers=2)`` starts two server processes,
 each stepping half of the envs in Rust, and talks to them through zero-copy shared memory; it
 is a Gymnasium ``VectorEnv`` with the spaces, autoreset semantics (``NEXT_STEP``,
-``SAME_STEP``) and infos of :class:`aifm.vector.AifmVectorEnv`, and for the same seeds its
+``SAME_STEP``) and infos of :class:`aifm.envs.vector.AifmVectorEnv`, and for the same seeds its
 results are bit-identical to it whatever the number of workers (env ``i`` gets seed
 ``s + i``). ``ShmVectorEnv(run_id=...)`` attaches to servers started elsewhere, e.g. by::
 
@@ -25,19 +25,18 @@ owns) and resets the envs. The wire protocol is in ``docs/shm_protocol.md``.
 
 from __future__ import annotations
 
-import argparse
 import atexit
 import json
 import os
 import secrets
 import selectors
 import shutil
-import signal
 import subprocess
 import sys
 import time
 import weakref
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,25 +45,25 @@ from gymnasium.vector import AutoresetMode
 
 from .. import _core
 from .._errors import AifmError, ConfigError
-from ..envs.env import build_overrides, check_int, task_of, to_json
-from ..envs.vector import _MODES, AifmVectorEnv, resolve_modes
+from .._validate import check_int
+from ..config import build_overrides, to_json
+from ..envs.registry import task_of
+from ..envs.shards import shard_sizes
+from ..envs.vector import MODE_NAMES, AifmVectorEnv, resolve_modes
 
-__all__ = [  # noqa: F822 - ShmVecEnv is provided by __getattr__ (needs stable-baselines3)
-    "ShmVectorEnv",
-    "ShmVecEnv",
-    "ShmError",
-    "ServerGone",
-    "ShmTimeout",
-    "ProtocolMismatch",
-    "ShardBusy",
+__all__ = [
     "Launcher",
-    "plan_shards",
+    "ProtocolMismatch",
+    "ServerGone",
+    "ShardBusy",
+    "ShmError",
+    "ShmOptions",
+    "ShmTimeout",
+    "ShmVectorEnv",
+    "domain",
     "new_run_id",
+    "plan_shards",
     "server_command",
-    "serve",
-    "add_serve_arguments",
-    "serve_from_args",
-    "main",
 ]
 
 
@@ -106,8 +105,10 @@ def plan_shards(
     if not isinstance(shards_per_worker, int) or shards_per_worker < 1:
         raise ConfigError(f"shards_per_worker = {shards_per_worker!r} must be a positive integer")
     total = min(workers * shards_per_worker, num_envs)
-    bounds = [num_envs * j // total for j in range(total + 1)]
-    shards = [(j, bounds[j], bounds[j + 1] - bounds[j]) for j in range(total)]
+    shards, first = [], 0
+    for j, n in enumerate(shard_sizes(num_envs, total)):
+        shards.append((j, first, n))
+        first += n
     per = -(-total // workers)
     return [
         shards[k * per : (k + 1) * per] for k in range(workers) if shards[k * per : (k + 1) * per]
@@ -385,9 +386,25 @@ class _ShmBatch:
                 self.launcher.stop(graceful=healthy)
 
 
+@dataclass(frozen=True)
+class ShmOptions:
+    """How a client waits for its servers, and how the servers it starts wait for actions
+    (the keyword arguments of :class:`ShmVectorEnv` of the same names)."""
+
+    wait: str = "hybrid"
+    spin_us: float = 200.0
+    timeout: float = 1.0
+    step_timeout: float = 60.0
+    connect_timeout: float = 10.0
+    server_wait: str = "hybrid"
+    server_spin_us: int = 100
+    copy: bool = False
+
+
 def _open(
     env: str | None,
     num_envs: int | None,
+    *,
     workers: int,
     shards_per_worker: int,
     num_threads: int | None,
@@ -396,14 +413,7 @@ def _open(
     per_env: list[dict[str, Any]] | None,
     run_id: str | None,
     shards: list[int] | None,
-    copy: bool,
-    wait: str,
-    spin_us: float,
-    timeout: float,
-    step_timeout: float,
-    connect_timeout: float,
-    server_wait: str,
-    server_spin_us: int,
+    opts: ShmOptions,
 ) -> tuple[_ShmBatch, str]:
     launcher = None
     task = task_of(env) if env is not None else None
@@ -419,19 +429,19 @@ def _open(
             config_json=to_json(over),
             autoreset=mode,
             threads=num_threads or 1,
-            wait=server_wait,
-            spin_us=server_spin_us,
+            wait=opts.server_wait,
+            spin_us=opts.server_spin_us,
         ).start()
     try:
         client = _core.ShmClient(
             run_id,
             shards,
-            wait,
-            float(spin_us),
-            float(timeout),
-            float(step_timeout),
-            float(connect_timeout),
-            bool(copy),
+            opts.wait,
+            float(opts.spin_us),
+            float(opts.timeout),
+            float(opts.step_timeout),
+            float(opts.connect_timeout),
+            bool(opts.copy),
         )
         if num_envs is not None and client.num_envs != num_envs:
             client.close(False)
@@ -467,7 +477,7 @@ class ShmVectorEnv(AifmVectorEnv):
             server's setting).
         autoreset_mode: ``NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED``.
         render_mode: None or ``"rgb_array"``.
-        configs: per-env configuration dicts (as for :class:`aifm.vector.AifmVectorEnv`).
+        configs: per-env configuration dicts (as for :class:`aifm.envs.vector.AifmVectorEnv`).
         run_id: attach to the running servers of this run instead of starting new ones.
         shards: with ``run_id``: attach only these shard indices (several learners can share
             a run, one per shard).
@@ -514,11 +524,29 @@ class ShmVectorEnv(AifmVectorEnv):
             if num_envs is not None and len(configs) != num_envs:
                 raise ConfigError(f"configs has {len(configs)} entries, expected {num_envs}")
             per_env = [json.loads(to_json(build_overrides(**{**kwargs, **c}))) for c in configs]
+        opts = ShmOptions(
+            wait=wait,
+            spin_us=spin_us,
+            timeout=timeout,
+            step_timeout=step_timeout,
+            connect_timeout=connect_timeout,
+            server_wait=server_wait,
+            server_spin_us=server_spin_us,
+            copy=copy,
+        )
         self._batch, self._run_id = _open(
-            env, num_envs, workers, shards_per_worker, num_threads, _MODES[autoreset_mode],
-            over, per_env, run_id, shards, copy, wait, spin_us, timeout, step_timeout,
-            connect_timeout, server_wait, server_spin_us,
-        )  # fmt: skip
+            env,
+            num_envs,
+            workers=workers,
+            shards_per_worker=shards_per_worker,
+            num_threads=num_threads,
+            mode=MODE_NAMES[autoreset_mode],
+            over=over,
+            per_env=per_env,
+            run_id=run_id,
+            shards=shards,
+            opts=opts,
+        )
         self._adopt(self._batch.info, self._batch.num_envs, autoreset_mode, render_mode, kwargs)
 
     @property
@@ -538,7 +566,7 @@ class ShmVectorEnv(AifmVectorEnv):
         seed: int | list[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """As :meth:`aifm.vector.AifmVectorEnv.reset`; an int seed numbers the envs by their
+        """As :meth:`aifm.envs.vector.AifmVectorEnv.reset`; an int seed numbers the envs by their
         global index in the run."""
         off = self._batch.env_offset
         if off and isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
@@ -569,251 +597,3 @@ class ShmVectorEnv(AifmVectorEnv):
         batch = getattr(self, "_batch", None)
         if batch is not None:
             batch.close()
-
-
-def _make_shm_vec_env() -> type:
-
-    from ..envs.env import AifmEnv
-    from ..sb3 import AifmVecEnv
-
-    class ShmVecEnv(AifmVecEnv):
-        """SB3 ``VecEnv`` over shared-memory servers (the semantics of
-        :class:`aifm.sb3.AifmVecEnv`; observations are always copies).
-
-        Args:
-            env: env id or task name.
-            n_envs: number of envs.
-            workers, shards_per_worker, num_threads: as for :class:`ShmVectorEnv`.
-            seed: env ``i`` is seeded with ``seed + i`` at the first reset.
-            env_kwargs: configuration, as for :class:`aifm.AifmEnv`.
-            render_mode: None or ``"rgb_array"``.
-            run_id, shards: attach to running servers (see :class:`ShmVectorEnv`).
-            **shm_kwargs: ``wait``, ``spin_us``, ``timeout``, ``step_timeout``,
-                ``connect_timeout``, ``server_wait``, ``server_spin_us``.
-        """
-
-        def __init__(
-            self,
-            env: str = "AIFM/Heading-v0",
-            n_envs: int = 1,
-            workers: int = 1,
-            shards_per_worker: int = 1,
-            num_threads: int | None = None,
-            seed: int | None = None,
-            env_kwargs: dict[str, Any] | None = None,
-            render_mode: str | None = None,
-            run_id: str | None = None,
-            shards: list[int] | None = None,
-            **shm_kwargs: Any,
-        ) -> None:
-            task = task_of(env)
-            kwargs = dict(env_kwargs or {})
-            opts = dict(
-                wait="hybrid", spin_us=200.0, timeout=1.0, step_timeout=60.0,
-                connect_timeout=10.0, server_wait="hybrid", server_spin_us=100,
-            )  # fmt: skip
-            unknown = set(shm_kwargs) - set(opts)
-            if unknown:
-                raise ConfigError(f"unknown option(s) {sorted(unknown)}")
-            opts.update(shm_kwargs)
-            self._proto = AifmEnv(task, render_mode=render_mode, **kwargs)
-            over = build_overrides(**kwargs)
-            self._batch, self._run_id = _open(
-                task, n_envs, workers, shards_per_worker, num_threads, "same_step", over, None,
-                run_id, shards, True, opts["wait"], opts["spin_us"], opts["timeout"],
-                opts["step_timeout"], opts["connect_timeout"], opts["server_wait"],
-                opts["server_spin_us"],
-            )  # fmt: skip
-            self._adopt(task, n_envs, render_mode, seed)
-
-        def seed(self, seed: int | None = None) -> Sequence[None | int]:
-            """Env ``i`` gets ``seed + i`` (``i`` its global index in the run) at the next
-            ``reset()``."""
-            off = self._batch.env_offset
-            if seed is None:
-                self._seeds = [None] * self.num_envs
-            else:
-                self._seeds = [int(seed) + off + i for i in range(self.num_envs)]
-            return list(self._seeds)
-
-        @property
-        def run_id(self) -> str:
-            return self._run_id
-
-        @property
-        def server_pids(self) -> list[int]:
-            return self._batch.launcher.pids if self._batch.launcher is not None else []
-
-        def close(self) -> None:
-            self._renderer = None
-            self._batch.close()
-
-    ShmVecEnv.__module__ = __name__
-    return ShmVecEnv
-
-
-_LAZY: dict[str, type] = {}
-
-
-def __getattr__(name: str) -> Any:
-    # ShmVecEnv needs stable-baselines3, an optional dependency: build it on first use
-    if name == "ShmVecEnv":
-        if name not in _LAZY:
-            _LAZY[name] = _make_shm_vec_env()
-        return _LAZY[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-# ------------------------------------------------------------------------------------ CLI
-
-
-def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the options of ``serve`` to ``parser`` (for ``aifm serve``)."""
-    parser.add_argument(
-        "--env", default="AIFM/Heading-v0", help="env id or task name (default AIFM/Heading-v0)"
-    )
-    parser.add_argument("--num-envs", type=int, required=True, help="envs of the run")
-    parser.add_argument("--workers", type=int, default=1, help="server processes (default 1)")
-    parser.add_argument(
-        "--shards-per-worker", type=int, default=1, help="shards each server hosts (default 1)"
-    )
-    parser.add_argument("--threads", type=int, default=1, help="threads per shard (default 1)")
-    parser.add_argument("--run-id", default=None, help="run id (default: a fresh one)")
-    parser.add_argument(
-        "--config",
-        default="{}",
-        help="env config overrides: inline JSON ('{\"wind\": {...}}') or a JSON file",
-    )
-    parser.add_argument(
-        "--autoreset",
-        default="next_step",
-        choices=["next_step", "same_step", "disabled"],
-        help="autoreset mode at start (default next_step; a client's MAKE may change it)",
-    )
-    parser.add_argument(
-        "--wait",
-        default="hybrid",
-        choices=["hybrid", "event", "poll"],
-        help="how servers wait for actions: spin up to --spin-us, then block (hybrid, "
-        "default); block at once (event); spin (poll, for pinned cores only)",
-    )
-    parser.add_argument(
-        "--spin-us", type=int, default=100, help="server spin budget [µs] (default 100)"
-    )
-    parser.add_argument(
-        "--restart", action="store_true", help="restart workers that die (clients must reset)"
-    )
-
-
-def serve(
-    env: str = "AIFM/Heading-v0",
-    num_envs: int = 1,
-    workers: int = 1,
-    shards_per_worker: int = 1,
-    threads: int = 1,
-    run_id: str | None = None,
-    config: dict[str, Any] | None = None,
-    autoreset: str = "next_step",
-    wait: str = "hybrid",
-    spin_us: int = 100,
-    restart: bool = False,
-    out: Any = None,
-) -> int:
-    """Start the servers of a run and supervise them until SIGINT/SIGTERM (blocking).
-    Prints the run id and how to attach. Returns the exit status."""
-    out = out or sys.stdout
-    task = task_of(env)
-    run_id = run_id or new_run_id()
-    plan = plan_shards(num_envs, workers, shards_per_worker)
-    launcher = Launcher(
-        run_id, plan, env=task, config_json=to_json(config or {}), autoreset=autoreset,
-        threads=threads, wait=wait, spin_us=spin_us, exit_with_parent=True, quiet=False,
-        log_to_file=False,
-    )  # fmt: skip
-    stop = {"flag": False}
-
-    def handler(signum: int, frame: Any) -> None:
-        stop["flag"] = True
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        launcher.start()
-        print(
-            f"aifm serve: run {run_id}: {num_envs} x {task} envs in {launcher.num_shards} shard(s) "
-            f"on {len(plan)} worker(s), pids {launcher.pids}\n"
-            f"attach with aifm.shm.ShmVectorEnv(run_id={run_id!r}) "
-            f"(protocol v{domain()['version']}, root {domain()['root']})",
-            file=out,
-            flush=True,
-        )
-        while not stop["flag"]:
-            time.sleep(0.2)
-            dead = launcher.dead()
-            if dead and restart:
-                print(f"aifm serve: workers {dead} died; restarting", file=out, flush=True)
-                launcher.respawn_dead()
-            elif dead:
-                print(f"aifm serve: workers {dead} died; stopping", file=out, flush=True)
-                return 1
-        return 0
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        for p in launcher.procs:
-            if p is not None and p.poll() is None:
-                p.terminate()
-        launcher.stop()
-
-
-def serve_from_args(args: argparse.Namespace) -> int:
-    """Run ``serve`` with the options of :func:`add_serve_arguments`."""
-    return serve(
-        env=args.env, num_envs=args.num_envs, workers=args.workers,
-        shards_per_worker=args.shards_per_worker, threads=args.threads, run_id=args.run_id,
-        config=read_config_arg(args.config), autoreset=args.autoreset, wait=args.wait,
-        spin_us=args.spin_us, restart=args.restart,
-    )  # fmt: skip
-
-
-def read_config_arg(text: str) -> dict[str, Any]:
-    """The env config overrides of ``--config``: inline JSON or the path of a JSON file."""
-    where = "--config"
-    if not text.lstrip().startswith("{"):
-        path = Path(text)
-        if not path.is_file():
-            raise ConfigError(f"--config {text!r} is neither inline JSON ({{...}}) nor a file")
-        text, where = path.read_text(), f"--config {path}"
-    try:
-        config = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ConfigError(f"{where} is not valid JSON: {e}") from e
-    if not isinstance(config, dict):
-        raise ConfigError(f"{where} must be a JSON object of env config overrides")
-    return config
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m aifm.shm {serve,worker,cleanup,info}``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["worker"]:
-        # the server loop in this process (when there is no aifm-server binary)
-        _core.shm_serve(argv[1:])
-        return 0
-    parser = argparse.ArgumentParser(prog="python -m aifm.shm", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="cmd", required=True)
-    add_serve_arguments(sub.add_parser("serve", help="start and supervise the servers of a run"))
-    sub.add_parser("cleanup", help="remove the shm resources of dead processes")
-    sub.add_parser("info", help="protocol version, layout and shm domain")
-    sub.add_parser("worker", help="run one server in this process (aifm-server options)")
-    args = parser.parse_args(argv)
-    if args.cmd == "serve":
-        return serve_from_args(args)
-    if args.cmd == "cleanup":
-        print(f"cleaned {_core.shm_cleanup()} dead node(s)")
-        return 0
-    print(json.dumps(domain(), indent=2))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

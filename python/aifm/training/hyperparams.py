@@ -24,42 +24,50 @@ Schedules are strings: ``lin_3e-4`` decays linearly from 3e-4 to 0 over the run 
 ``clip_range_vf``. YAML 1.1 reads ``1e6`` as a string: write ``1.0e+6`` or ``!!float 1e6``
 (numeric strings are accepted for numeric reserved keys). Shared blocks may use YAML anchors.
 
-:func:`load_hyperparams` reads an entry, :func:`lint_file` checks every entry of a file (unknown
-keys, keys the algorithm does not accept, bad values, bad ``env_kwargs``) and
-:func:`build_model_kwargs` turns an entry into SB3 constructor keywords.
+The algorithm table (:data:`aifm.runs.ALGOS`) and YAML reading are in :mod:`aifm.runs` (a run
+folder records them). :func:`load_hyperparams` reads an entry, :func:`lint_file` checks every
+entry of a file (unknown keys, keys the algorithm does not accept, bad values, bad
+``env_kwargs``) and :func:`build_model_kwargs` turns an entry into SB3 constructor keywords.
 """
 
 from __future__ import annotations
 
 import copy
+import difflib
 import inspect
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import torch.nn as nn
+import yaml
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.utils import LinearSchedule
+
+from .. import _core
 from .._errors import ConfigError
+from .._jsonutil import merge
+from ..config import build_overrides, to_json
+from ..envs.registry import ENV_IDS, task_of
+from ..runs import ALGOS, algo_class, read_yaml
 
 __all__ = [
-    "ALGOS",
     "RESERVED_KEYS",
     "SCHEDULE_KEYS",
     "ACTIVATIONS",
     "Hyperparams",
-    "algo_class",
     "config_dir",
     "default_config_file",
-    "read_yaml",
     "load_hyperparams",
     "lint_entry",
     "lint_file",
     "build_model_kwargs",
     "parse_overrides",
 ]
-
-ALGOS = ("ppo", "sac", "td3", "a2c")
-"""Algorithms the trainer knows (stable-baselines3 classes of the same name)."""
 
 RESERVED_KEYS = (
     "n_envs",
@@ -133,20 +141,8 @@ class Hyperparams:
         return kw
 
 
-def algo_class(algo: str) -> type[Any]:
-    """The stable-baselines3 class of ``algo`` (``ppo``, ``sac``, ``td3``, ``a2c``)."""
-    name = str(algo).lower()
-    if name not in ALGOS:
-        raise ConfigError(f"unknown algorithm {algo!r}: expected one of {', '.join(ALGOS)}")
-    import stable_baselines3 as sb3
-
-    return getattr(sb3, name.upper())
-
-
 def config_dir() -> Path:
     """The shipped ``training_configs/`` folder (repository root), or ``$AIFM_CONFIG_DIR``."""
-    import os
-
     env = os.environ.get("AIFM_CONFIG_DIR")
     if env:
         return Path(env)
@@ -161,30 +157,6 @@ def config_dir() -> Path:
 def default_config_file(algo: str) -> Path:
     """``training_configs/<algo>.yml``."""
     return config_dir() / f"{str(algo).lower()}.yml"
-
-
-def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Parse a YAML file into a mapping, raising :class:`ConfigError` naming the problem."""
-    try:
-        import yaml
-    except ImportError as e:  # pragma: no cover - dependency
-        raise ConfigError("reading training configs needs PyYAML: pip install pyyaml") from e
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise ConfigError(f"cannot read training config {p}: {e.strerror or e}") from e
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: invalid YAML: {e}") from e
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(
-            f"{p}: expected a mapping of env ids to entries, got {type(data).__name__}"
-        )
-    return data
 
 
 def _constructor_defaults(cls: type[Any]) -> dict[str, Any]:
@@ -266,15 +238,11 @@ def parse_schedule(value: Any, where: str) -> Any:
             raise ConfigError(f"{where} = {value!r}: cannot read the number after 'lin_'") from e
         if v < 0:
             raise ConfigError(f"{where} = {value!r} must not be negative")
-        from stable_baselines3.common.utils import LinearSchedule
-
         return LinearSchedule(v, 0.0, 1.0)
     return _as_number(value, where)
 
 
 def _activation(name: Any, where: str) -> Any:
-    import torch.nn as nn
-
     table = {
         "tanh": nn.Tanh,
         "relu": nn.ReLU,
@@ -292,9 +260,6 @@ def _activation(name: Any, where: str) -> Any:
 def check_env_kwargs(env_id: str, env_kwargs: Any, where: str = "env_kwargs") -> dict[str, Any]:
     """Validate ``env_kwargs`` for ``env_id`` with the core (unknown keys, ranges); returns the
     fully resolved environment configuration."""
-    from .. import _core
-    from ..envs.env import build_overrides, task_of, to_json
-
     if env_kwargs is None:
         env_kwargs = {}
     if not isinstance(env_kwargs, dict):
@@ -332,8 +297,6 @@ def lint_entry(algo: str, env_id: str, entry: Any, where: str = "") -> None:
         if key in _MANAGED:
             raise ConfigError(f"{where}.{key} is set by the trainer and cannot be configured")
         if key not in accepted:
-            import difflib
-
             close = difflib.get_close_matches(key, sorted(accepted) + list(RESERVED_KEYS), 1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(
@@ -430,26 +393,17 @@ def algo_of_file(path: str | Path) -> str:
 
 def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
     """Lint every entry of a training-config file. ``algo`` defaults to the algorithm the
-    file is named for (``ppo.yml``, ``ppo_mine.yml``, ``sac-long.yml``; ``rllib_*.yml``: an
-    RLlib config). Returns the checked top-level keys; raises :class:`ConfigError` on the
-    first problem."""
+    file is named for (``ppo.yml``, ``ppo_mine.yml``, ``sac-long.yml``; ``aifm lint-configs``
+    sends ``rllib_*.yml`` to :func:`aifm.training.rllib.lint_file`). Returns the checked
+    top-level keys; raises :class:`ConfigError` on the first problem."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"training config {p} does not exist")
-    if algo is None and p.stem.startswith("rllib_"):
-        # an RLlib config (aifm.ray.rllib): needs the ray extra
-        try:
-            from .rllib import lint_file as lint_rllib
-        except ImportError as e:
-            raise ConfigError(f"{p}: an RLlib config; {e}") from e
-        return lint_rllib(p)
     if algo is None:
         algo = algo_of_file(p)
     algo = algo.lower()
     algo_class(algo)
     data = read_yaml(p)
-    from ..envs.env import ENV_IDS
-
     known = set(ENV_IDS.values()) | {"default"}
     for key, entry in data.items():
         if key not in known:
@@ -476,8 +430,6 @@ def _set_dotted(d: dict[str, Any], dotted: str, value: Any) -> None:
 def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     """``["learning_rate=lin_1e-3", "env_kwargs.max_episode_steps=200"]`` → nested mapping
     (values read as YAML)."""
-    import yaml
-
     out: dict[str, Any] = {}
     for item in items or []:
         if "=" not in item:
@@ -494,16 +446,6 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
-
-
 def load_hyperparams(
     algo: str,
     env_id: str,
@@ -512,8 +454,6 @@ def load_hyperparams(
 ) -> Hyperparams:
     """Read the entry of ``env_id`` (or ``default``) from ``config_file`` (default
     ``training_configs/<algo>.yml``), apply ``overrides`` and lint the result."""
-    from ..envs.env import task_of
-
     algo = str(algo).lower()
     algo_class(algo)
     task_of(env_id)
@@ -536,7 +476,7 @@ def load_hyperparams(
     entry = data[key] or {}
     if not isinstance(entry, dict):
         raise ConfigError(f"{path}:{key}: an entry must be a mapping")
-    values = _merge(entry, overrides or {})
+    values = merge(entry, overrides or {})
     lint_entry(algo, env_id, values, f"{path.name}:{key}")
     return Hyperparams(algo=algo, env_id=env_id, source=str(path), key=key, values=values)
 
@@ -560,12 +500,6 @@ def build_model_kwargs(hp: Hyperparams, n_actions: int = 2) -> dict[str, Any]:
     if pk:
         kw["policy_kwargs"] = pk
     if "noise_type" in hp.values or "noise_std" in hp.values:
-        import numpy as np
-        from stable_baselines3.common.noise import (
-            NormalActionNoise,
-            OrnsteinUhlenbeckActionNoise,
-        )
-
         std = float(hp.values.get("noise_std", 0.1))
         mean = np.zeros(n_actions)
         sigma = std * np.ones(n_actions)

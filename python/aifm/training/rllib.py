@@ -2,7 +2,7 @@
 
 The envs need no adapter: RLlib's ``SingleAgentEnvRunner`` builds its envs with
 ``gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``, which for the
-aifm ids is the native Rust batch :class:`aifm.vector.AifmVectorEnv` (the id is given as
+aifm ids is the native Rust batch :class:`aifm.envs.vector.AifmVectorEnv` (the id is given as
 ``"aifm:AIFM/Heading-v0"`` so every env-runner process imports aifm and registers them).
 
 Config files (``training_configs/rllib_ppo.yml``) hold one entry per env id plus ``default``;
@@ -10,14 +10,15 @@ an entry has the sections of ``AlgorithmConfig`` — ``env_runners``, ``training
 ``rl_module``, ``learners``, ``resources`` — each passed as keyword arguments to the method
 of that name, and ``env_config`` (aifm env kwargs), ``stop`` (``timesteps`` or
 ``iterations``), ``seed`` and ``normalize`` (RLlib's ``MeanStdFilter`` on the observations;
-its final statistics are saved as ``obs_stats.npz`` and used by the evaluation). Unknown
+its final statistics are saved as ``obs_stats.npz`` and used by the evaluation). Runs on
+the Ray back end (:mod:`aifm.ray`); Ray is imported at the top of this module. Unknown
 sections or keywords are errors naming them.
 
 :func:`train` writes a run folder: ``config.yml`` (the resolved entry), ``progress.csv`` (one
 row per iteration), ``checkpoint/`` (``Algorithm.save_to_path``) and the evaluation of the
 final policy against the PID baseline on the held-out seeds (``evaluation.json``/``.md``, as
 ``aifm evaluate``) and ``summary.json`` (steps, wall time, throughput, success rates), with
-:class:`RLModuleController` acting deterministically (the mean of
+:class:`aifm.evaluation.rllib.RLModuleController` acting deterministically (the mean of
 the Gaussian, clipped to [-1, 1]: RLlib's env runner maps actions to the bounds the same way
 for these [-1, 1] bounds, up to rounding).
 """
@@ -35,19 +36,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
+from ray.rllib.algorithms.ppo import PPOConfig
+from ray.rllib.connectors.env_to_module import MeanStdFilter
 
+from .. import _core
 from .._errors import ConfigError
-from ..envs.env import ENV_IDS
+from ..config import build_overrides, to_json
+from ..envs.registry import ENV_IDS, task_of
+from ..evaluation.controllers import BaselineController
+from ..evaluation.episodes import TEST_SEED, run_episodes, summarize, torch_threads
+from ..evaluation.report import markdown_table
+from ..evaluation.rllib import RLModuleController
+from ..ray.cluster import init
+from ..runs import read_yaml
+from .hyperparams import config_dir
 
 __all__ = [
     "DEFAULT_CONFIG",
-    "MODULE_DIR",
-    "RLModuleController",
     "build_config",
     "lint_file",
-    "load_controller",
     "read_entry",
-    "run_file_list",
     "train",
 ]
 
@@ -61,24 +70,18 @@ _FORCED_RUNNER = {"gym_env_vectorize_mode": "vector_entry_point"}
 
 
 def _default_path() -> Path:
-    from .hyperparams import config_dir
-
     return config_dir() / DEFAULT_CONFIG
 
 
 def _env_id(env: str) -> str:
     """The env id of an env id or task name (``"heading"`` → ``"AIFM/Heading-v0"``), as
     everywhere in aifm; else aifm's ConfigError listing both."""
-    from ..envs.env import task_of
-
     return ENV_IDS[task_of(env)]
 
 
 def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
     """The entry of ``env_id`` (an env id or task name; else ``default``) of an RLlib config
     file, checked."""
-    from .hyperparams import read_yaml
-
     p = Path(path) if path is not None else _default_path()
     data = read_yaml(p)
     known = set(ENV_IDS.values()) | {"default"}
@@ -127,11 +130,6 @@ def build_config(
     """The ``PPOConfig`` of an entry (see :func:`read_entry`) for ``env_id`` (an env id or
     task name); ``env_config`` overrides the entry's env kwargs, ``seed`` its seed. Validated
     by RLlib; errors name the section."""
-    from ray.rllib.algorithms.ppo import PPOConfig
-
-    from .. import _core
-    from ..envs.env import build_overrides, task_of, to_json
-
     env_id = _env_id(env_id)
     _check_entry(entry, env_id)
     env_kw = {**entry.get("env_config", {}), **(env_config or {})}
@@ -164,8 +162,6 @@ def build_config(
 def lint_file(path: str | Path) -> list[str]:
     """Check every entry of an RLlib config file: its structure, aifm's env kwargs and
     RLlib's validation of the built config. Returns the checked top-level keys."""
-    from .hyperparams import read_yaml
-
     p = Path(path)
     data = read_yaml(p)
     for key, entry in data.items():
@@ -182,15 +178,11 @@ def lint_file(path: str | Path) -> list[str]:
 def mean_std_filter(env: Any, spaces: Any = None, device: Any = None) -> Any:
     """The env-to-module connector of ``normalize: true``: RLlib's ``MeanStdFilter``
     (running mean and std of the observations, clipped at 10)."""
-    from ray.rllib.connectors.env_to_module import MeanStdFilter
-
     return MeanStdFilter()
 
 
 def _runner_obs_stats(runner: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(mean, std, clip) of an env runner's ``MeanStdFilter`` (None without one)."""
-    from ray.rllib.connectors.env_to_module import MeanStdFilter
-
     for piece in getattr(runner._env_to_module, "connectors", []):
         if isinstance(piece, MeanStdFilter) and piece._filters:
             f = next(iter(piece._filters.values()))
@@ -206,95 +198,6 @@ def obs_stats(algo: Any) -> tuple[np.ndarray, np.ndarray, float] | None:
     remote = group.num_remote_env_runners() > 0
     stats = group.foreach_env_runner(_runner_obs_stats, local_env_runner=not remote)
     return stats[0] if stats else None
-
-
-class RLModuleController:
-    """An RLlib ``RLModule`` as an evaluation controller (see :mod:`aifm.evaluate`):
-    observations normalised like RLlib's ``MeanStdFilter`` with frozen ``obs_stats``
-    ``(mean, std, clip)`` if given, deterministic actions (the action distribution's
-    deterministic sample, clipped to [-1, 1]; RLlib's env runner unsquashes to the bounds,
-    the same map for these bounds up to rounding), in fixed blocks of
-    rows on the calling thread like :class:`aifm.evaluate.PolicyController`, so episodes do
-    not depend on batching."""
-
-    def __init__(
-        self,
-        module: Any,
-        obs_stats: tuple[np.ndarray, np.ndarray, float] | None = None,
-        name: str = "rllib_ppo",
-    ) -> None:
-        self.module = module
-        self.obs_stats = obs_stats
-        self.name = name
-
-    def start(self, n: int) -> None:
-        return None
-
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, dtype=np.float32)
-        if self.obs_stats is None:
-            return x
-        from ray.rllib.utils.numpy import SMALL_NUMBER
-
-        mean, std, clip = self.obs_stats
-        z = (x - mean) / (std + SMALL_NUMBER)
-        if clip:
-            z = np.clip(z, -clip, clip)
-        return z.astype(np.float32)
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        import torch
-
-        from ..evaluation.evaluate import POLICY_BLOCK
-
-        x = self.normalize(obs)
-        n, b = len(x), POLICY_BLOCK
-        pad = (-n) % b
-        if pad:
-            x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=np.float32)])
-        dist_cls = self.module.get_inference_action_dist_cls()
-        parts = []
-        with torch.no_grad():
-            for s in range(0, n, b):
-                out = self.module.forward_inference({"obs": torch.from_numpy(x[s : s + b])})
-                dist = dist_cls.from_logits(out["action_dist_inputs"]).to_deterministic()
-                parts.append(dist.sample().numpy())
-        return np.clip(np.concatenate(parts)[:n], -1.0, 1.0).astype(np.float32)
-
-
-MODULE_DIR = Path("checkpoint", "learner_group", "learner", "rl_module", "default_policy")
-"""Where the policy's ``RLModule`` is inside a run folder of :func:`train`."""
-
-
-def run_file_list(run_dir: str | Path) -> list[Path]:
-    """The files (relative to ``run_dir``) an RLlib run's controller is made of."""
-    rd = Path(run_dir)
-    mdir = rd / MODULE_DIR
-    if not mdir.is_dir():
-        raise ConfigError(f"{rd} has no policy checkpoint ({MODULE_DIR}): did aifm rllib finish?")
-    files = [Path("config.yml")]
-    if (rd / "obs_stats.npz").is_file():
-        files.append(Path("obs_stats.npz"))
-    files += sorted(f.relative_to(rd) for f in mdir.rglob("*") if f.is_file())
-    return files
-
-
-def load_controller(run_dir: str | Path) -> tuple[RLModuleController, dict[str, Any]]:
-    """The controller of an ``aifm rllib`` run folder (its final policy and observation
-    statistics) and the run's configuration."""
-    from ray.rllib.core.rl_module.rl_module import RLModule
-
-    from .hyperparams import read_yaml
-
-    rd = Path(run_dir)
-    run_file_list(rd)
-    cfg = read_yaml(rd / "config.yml")
-    module = RLModule.from_checkpoint(str((rd / MODULE_DIR).resolve()))
-    stats = None
-    if (rd / "obs_stats.npz").is_file():
-        z = np.load(rd / "obs_stats.npz")
-        stats = (np.array(z["mean"]), np.array(z["std"]), float(z["clip"]))
-    return RLModuleController(module, stats), cfg
 
 
 def _metric(result: dict[str, Any], *path: str) -> float:
@@ -327,10 +230,6 @@ def train(
     ``timesteps`` env steps or ``iterations`` (default: the entry's ``stop``), then evaluate
     the final policy and the PID baseline on ``eval_episodes`` held-out seeds (0: no
     evaluation). Returns a summary (also in ``summary.json`` of the run folder)."""
-    import yaml
-
-    from ..ray.cluster import init
-
     env_id = _env_id(env_id)
     entry = read_entry(env_id, config_file)
     stop = dict(entry.get("stop", {}))
@@ -359,8 +258,9 @@ def train(
         outp.mkdir(parents=True, exist_ok=True)
         resolved = {**entry, "stop": stop, "seed": cfg.seed, "env_id": env_id}
         (outp / "config.yml").write_text(yaml.safe_dump({"framework": "rllib", **resolved}))
-        summary = _train_and_evaluate(algo, env_id, entry, env_config, stop, outp, eval_episodes,
-                                      progress)  # fmt: skip
+        summary = _train_and_evaluate(
+            algo, env_id, entry, env_config, stop, outp, eval_episodes, progress
+        )
     finally:
         algo.stop()  # also on errors and Ctrl-C: the env runners release their CPUs
         with contextlib.suppress(OSError):  # RLlib's own log folder in ~/ray_results: unused
@@ -382,19 +282,11 @@ def _train_and_evaluate(
     eval_episodes: int,
     progress: bool,
 ) -> dict[str, Any]:
-    from ..evaluation.evaluate import (
-        TEST_SEED,
-        BaselineController,
-        _torch_threads,
-        markdown_table,
-        run_episodes,
-        summarize,
-    )
 
     bar = None
     if progress:
         try:
-            from tqdm import tqdm
+            from tqdm import tqdm  # the bar is optional
 
             total = stop.get("timesteps", stop.get("iterations"))
             bar = tqdm(total=int(total), unit="step" if "timesteps" in stop else "iter")
@@ -445,14 +337,14 @@ def _train_and_evaluate(
         seeds = list(range(TEST_SEED, TEST_SEED + eval_episodes))
         kw = dict(entry.get("env_config", {}), **(env_config or {}))
         ctls = (RLModuleController(module, stats), BaselineController(env_id, kw))
-        with _torch_threads(1):  # as aifm evaluate: the same numbers
+        with torch_threads(1):  # as aifm evaluate: the same numbers
             sums = {c.name: summarize(run_episodes(c, env_id, seeds, kw)) for c in ctls}
         summary["evaluation"] = sums
         md = markdown_table(sums, f"{env_id}: {eval_episodes} episodes, seeds {seeds[0]}..")
         (outp / "evaluation.md").write_text(md)
         with open(outp / "evaluation.json", "w") as f:
-            json.dump({"env_id": env_id, "seeds": [seeds[0], seeds[-1]], "summary": sums}, f,
-                      indent=1, allow_nan=False)  # fmt: skip
+            report = {"env_id": env_id, "seeds": [seeds[0], seeds[-1]], "summary": sums}
+            json.dump(report, f, indent=1, allow_nan=False)
     return summary
 
 

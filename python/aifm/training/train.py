@@ -1,29 +1,10 @@
 """Training runs: ``aifm train`` and :func:`train`.
 
-A run reads one entry of ``training_configs/<algo>.yml`` (see :mod:`aifm.configs`), trains a
-stable-baselines3 model on the native batch :class:`aifm.sb3.AifmVecEnv` (under
-``VecMonitor``, then ``VecNormalize`` if configured) and writes a run folder, by default
-``runs/<algo>/<env>_<n>/`` (``AIFM/Heading-v0`` → ``AIFM-Heading-v0``):
-
-==========================  ===============================================================
-``config.yml``              algorithm, env id, the resolved entry (sorted), seed, source file
-``args.yml``                the arguments of the run (sorted)
-``command.txt``             the command line that reproduces it
-``versions.yml``            aifm, core, Python and library versions, git commit (and whether
-                            the tree had local changes), hash of the resolved env config
-``env_config.json``         the fully resolved environment configuration
-``model.zip``               the final model (also written on Ctrl-C / SIGTERM)
-``vecnormalize.pkl``        its ``VecNormalize`` statistics (if normalising)
-``best_model.zip``          the best model on the validation seeds, and
-``best_vecnormalize.pkl``   the statistics it was evaluated with
-``checkpoints/``            ``model_<N>_steps.zip`` and ``model_vecnormalize_<N>_steps.pkl``
-``evaluations.csv``         periodic evaluations (steps, success rate, return, metrics)
-``baseline_eval.json``      the PID baseline on the same validation seeds
-``progress.csv``, ``tb/``   SB3's logs as CSV and TensorBoard (``tensorboard --logdir tb``)
-``monitor.csv``             every training episode (return, length, time, success)
-``result.yml``              status (completed / interrupted), steps, wall time and how much of
-                            it went into stepping the environment, best and final success
-==========================  ===============================================================
+A run reads one entry of ``training_configs/<algo>.yml`` (see :mod:`aifm.training.hyperparams`),
+trains a stable-baselines3 model on the envs of a transport (:mod:`aifm.training.transports`;
+by default the native batch :class:`aifm.sb3.AifmVecEnv`) under ``VecMonitor``, then
+``VecNormalize`` if configured, and writes a run folder (its files: :mod:`aifm.runs`), by
+default ``runs/<algo>/<env>_<n>/`` (``AIFM/Heading-v0`` → ``AIFM-Heading-v0``).
 
 Seeds: the model uses ``seed``; training env ``i`` is reset with ``seed + i`` once and then
 continues its own stream; periodic evaluations reset episode ``k`` with
@@ -33,42 +14,32 @@ continues its own stream; periodic evaluations reset episode ``k`` with
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
-import os
 import shlex
 import shutil
 import signal
-import subprocess
 import sys
 import time
-from collections import deque
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import torch
+from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+from stable_baselines3.common.logger import Logger, make_output_format
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from .._errors import ConfigError
-from .hyperparams import (
-    Hyperparams,
-    algo_class,
-    build_model_kwargs,
-    check_env_kwargs,
-    load_hyperparams,
-)
-from ..evaluation.evaluate import (
-    VALIDATION_SEED,
-    BaselineController,
-    PolicyController,
-    run_episodes,
-    summarize,
-)
+from .._provenance import versions
+from ..evaluation.controllers import BaselineController
+from ..evaluation.episodes import VALIDATION_SEED, run_episodes, summarize
+from ..runs import algo_class, run_folder_name, write_yaml
+from .callbacks import EpisodeMetrics, PeriodicEval, TimedVecEnv
+from .hyperparams import Hyperparams, build_model_kwargs, check_env_kwargs, load_hyperparams
+from .transports import TRANSPORTS, make_vec_env
 
-__all__ = ["TRANSPORTS", "TrainResult", "train", "run_folder_name", "versions", "core_sha256"]
-
-TRANSPORTS = ("inproc", "shm", "ray")
+__all__ = ["TrainResult", "train"]
 
 
 @dataclass
@@ -99,89 +70,6 @@ class TrainResult:
     final_success_rate: float | None = None
     baseline_success_rate: float | None = None
     evaluations: list[dict[str, Any]] = field(default_factory=list)
-
-
-def _yaml_dump(data: Any, path: Path) -> None:
-    import yaml
-
-    with open(path, "w") as f:
-        yaml.safe_dump(_plain(data), f, sort_keys=True, default_flow_style=False)
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
-def run_folder_name(env_id: str) -> str:
-    """``AIFM/Heading-v0`` → ``AIFM-Heading-v0``."""
-    return env_id.replace("aifm:", "").replace("/", "-")
-
-
-def _git(args: list[str], cwd: Path) -> str | None:
-    try:
-        r = subprocess.run(
-            ["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return r.stdout.strip() if r.returncode == 0 else None
-
-
-def core_sha256() -> str | None:
-    """SHA-256 of the compiled core (``aifm/_core*.so``) actually loaded: the git commit does
-    not say which build of a dirty tree ran, this does."""
-    from .. import _core
-
-    path = getattr(_core, "__file__", None)
-    if not path:
-        return None
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def versions(env_config: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Versions of aifm, its core and the libraries, the git commit of the source tree (and
-    whether it had local changes), and the SHA-256 of the resolved env config."""
-    import platform
-
-    from .. import __version__, _core
-
-    out: dict[str, Any] = {
-        "aifm": __version__,
-        "core": _core.core_version(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-    }
-    for mod in ("numpy", "gymnasium", "stable_baselines3", "torch", "yaml"):
-        try:
-            out[mod] = str(__import__(mod).__version__)
-        except (ImportError, AttributeError):
-            out[mod] = None
-    src = Path(__file__).resolve().parent
-    out["core_sha256"] = core_sha256()
-    out["core_source_sha256"] = getattr(_core, "built_source_hash", lambda: None)()
-    commit = _git(["rev-parse", "HEAD"], src)
-    out["git_commit"] = commit or "unknown"
-    status = _git(["status", "--porcelain", "--untracked-files=no"], src)
-    out["git_dirty"] = bool(status) if status is not None else None
-    if env_config is not None:
-        blob = json.dumps(env_config, sort_keys=True).encode()
-        out["env_config_sha256"] = hashlib.sha256(blob).hexdigest()
-    return out
 
 
 def _discard(rd: Path, keep_folder: bool) -> None:
@@ -222,170 +110,6 @@ def _prepare_dir(out: str | Path | None, algo: str, env_id: str, force: bool) ->
             shutil.rmtree(rd)
     rd.mkdir(parents=True, exist_ok=True)
     return rd
-
-
-class _Timed:
-    """``VecEnvWrapper`` factory (imported lazily): accumulates the wall time of reset/step."""
-
-    @staticmethod
-    def make(venv: Any) -> Any:
-        from stable_baselines3.common.vec_env import VecEnvWrapper
-
-        class TimedVecEnv(VecEnvWrapper):
-            """Accumulates the wall time spent in ``reset`` and ``step`` of the env below."""
-
-            def __init__(self, venv: Any) -> None:
-                super().__init__(venv)
-                self.seconds = 0.0
-                self.calls = 0
-                self._t = 0.0
-
-            def reset(self) -> Any:
-                t = time.perf_counter()
-                obs = self.venv.reset()
-                self.seconds += time.perf_counter() - t
-                return obs
-
-            def step_async(self, actions: np.ndarray) -> None:
-                self._t = time.perf_counter()
-                self.venv.step_async(actions)
-
-            def step_wait(self) -> Any:
-                out = self.venv.step_wait()
-                self.seconds += time.perf_counter() - self._t
-                self.calls += 1
-                return out
-
-        return TimedVecEnv(venv)
-
-
-def _callbacks() -> Any:
-    """The callback classes (defined lazily so that importing aifm does not import SB3)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class PeriodicEval(BaseCallback):
-        """Every ``freq`` environment steps, evaluate the deterministic policy on the fixed
-        validation seeds with :func:`aifm.evaluate.run_episodes` (the same code as ``aifm
-        evaluate``), log ``eval/*``, append to ``evaluations.csv`` and keep the best model
-        (highest success rate, then highest mean return) with its ``VecNormalize`` stats."""
-
-        def __init__(
-            self,
-            env_id: str,
-            env_kwargs: dict[str, Any],
-            seeds: list[int],
-            freq: int,
-            run_dir: Path,
-            algo: str,
-            printer: Any,
-        ) -> None:
-            super().__init__(verbose=0)
-            self.env_id = env_id
-            self.env_kwargs = env_kwargs
-            self.seeds = seeds
-            self.freq = int(freq)
-            self.next_at = int(freq)
-            self.run_dir = run_dir
-            self.algo = algo
-            self.printer = printer
-            self.best: tuple[float, float] | None = None
-            self.best_ts: int | None = None
-            self.rows: list[dict[str, Any]] = []
-            self.seconds = 0.0
-
-        def _on_step(self) -> bool:
-            if self.freq > 0 and self.num_timesteps >= self.next_at:
-                while self.next_at <= self.num_timesteps:
-                    self.next_at += self.freq
-                self.evaluate()
-            return True
-
-        def evaluate(self) -> dict[str, Any]:
-            t0 = time.perf_counter()
-            vn = self.model.get_vec_normalize_env()
-            ctl = PolicyController.from_vecnormalize(self.model, vn, name=self.algo)
-            eps = run_episodes(ctl, self.env_id, self.seeds, self.env_kwargs)
-            s = summarize(eps)
-            row: dict[str, Any] = {
-                "timesteps": int(self.num_timesteps),
-                "success_rate": s["success_rate"],
-                "crash_rate": s["crash_rate"],
-                "mean_return": s["return"]["mean"],
-                "std_return": s["return"]["std"],
-                "mean_length": s["length"]["mean"],
-            }
-            for m, st in s["metrics"].items():
-                if not m.endswith("_success"):
-                    row[m] = st["mean"]
-            self.logger.record("eval/success_rate", s["success_rate"])
-            self.logger.record("eval/crash_rate", s["crash_rate"])
-            self.logger.record("eval/mean_reward", s["return"]["mean"])
-            self.logger.record("eval/mean_ep_length", s["length"]["mean"])
-            for m, st in s["metrics"].items():
-                if st["mean"] is not None and not m.endswith("_success"):
-                    self.logger.record(f"eval/{m}", st["mean"])
-            key = (s["success_rate"], s["return"]["mean"] or -np.inf)
-            new_best = self.best is None or key > self.best
-            if new_best:
-                self.best, self.best_ts = key, int(self.num_timesteps)
-                self.model.save(self.run_dir / "best_model.zip")
-                if vn is not None:
-                    vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
-            row["best"] = new_best
-            self.rows.append(row)
-            _write_csv(self.run_dir / "evaluations.csv", self.rows)
-            self.seconds += time.perf_counter() - t0
-            self.printer(
-                f"eval @ {self.num_timesteps:>9,d} steps: success "
-                f"{100 * s['success_rate']:5.1f} %, crash {100 * s['crash_rate']:5.1f} %, "
-                f"return {s['return']['mean']:8.1f}" + ("  (new best)" if new_best else "")
-            )
-            return row
-
-    class EpisodeMetrics(BaseCallback):
-        """Log the mean of every task metric over the last 100 training episodes as
-        ``episode/<metric>``, and the env-stepping share of the wall time as
-        ``time/env_fraction``."""
-
-        def __init__(self, metric_names: list[str], timer: Any, t_start: float) -> None:
-            super().__init__(verbose=0)
-            self.names = metric_names
-            self.buf: deque[dict[str, float]] = deque(maxlen=100)
-            self.timer = timer
-            self.t_start = t_start
-
-        def _on_step(self) -> bool:
-            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=False):
-                if done and "is_success" in info:
-                    self.buf.append({m: info[m] for m in self.names if m in info})
-            return True
-
-        def _on_rollout_end(self) -> None:
-            if self.buf:
-                for m in self.names:
-                    vals = [b[m] for b in self.buf if m in b and np.isfinite(b[m])]
-                    if vals:
-                        self.logger.record(f"episode/{m}", float(np.mean(vals)))
-            wall = time.perf_counter() - self.t_start
-            if wall > 0:
-                self.logger.record("time/env_fraction", self.timer.seconds / wall)
-
-    return PeriodicEval, EpisodeMetrics
-
-
-def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    import csv
-
-    keys: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in keys:
-                keys.append(k)
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
 
 
 @contextlib.contextmanager
@@ -436,33 +160,6 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[key] = v
     return out
-
-
-def _make_vec_env(
-    transport: str,
-    env_id: str,
-    n: int,
-    workers: int,
-    seed: int,
-    env_kwargs: dict[str, Any],
-) -> Any:
-    """The SB3 ``VecEnv`` of a transport (all give the same observations for a seed)."""
-    if transport == "inproc":
-        from ..sb3 import AifmVecEnv
-
-        return AifmVecEnv(env_id, n_envs=n, num_threads=workers, seed=seed, env_kwargs=env_kwargs)
-    if transport == "shm":
-        count = workers or min(n, os.cpu_count() or 1)
-        from ..shm import ShmVecEnv
-
-        return ShmVecEnv(env_id, n_envs=n, workers=min(count, n), seed=seed, env_kwargs=env_kwargs)
-    try:
-        from ..ray import RayVecEnv
-    except ImportError as e:
-        raise ConfigError(f"--transport ray: {e}") from e
-    # 0: one actor per CPU of the cluster (not of this machine), at most one per env
-    actors = min(workers, n) if workers else None
-    return RayVecEnv(env_id, n_envs=n, num_actors=actors, seed=seed, env_kwargs=env_kwargs)
 
 
 def train(
@@ -559,9 +256,9 @@ def train(
             "num_threads": num_threads,
             "torch_threads": torch_threads,
         }
-        _yaml_dump(args, rd / "args.yml")
+        write_yaml(args, rd / "args.yml")
         (rd / "command.txt").write_text((command or _equivalent_command(args)) + "\n")
-        _yaml_dump(
+        write_yaml(
             {
                 "algo": algo,
                 "env_id": env_id,
@@ -573,31 +270,26 @@ def train(
             rd / "config.yml",
         )
         (rd / "env_config.json").write_text(json.dumps(env_cfg, indent=1, sort_keys=True) + "\n")
-        _yaml_dump(versions(env_cfg), rd / "versions.yml")
+        write_yaml(versions(env_cfg), rd / "versions.yml")
 
         def say(msg: str) -> None:
             if verbose >= 1:
                 print(msg, flush=True)
 
-        import torch
-        from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-        from stable_baselines3.common.logger import Logger, make_output_format
-        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
         if torch_threads > 0:
             torch.set_num_threads(int(torch_threads))
         n = hp.n_envs
-        base = _make_vec_env(transport, env_id, n, num_threads, seed, hp.env_kwargs)
+        base = make_vec_env(transport, env_id, n, num_threads, seed, hp.env_kwargs)
         try:
             metric_names = list(base._metrics)
-            inner = _Timed.make(base)
+            inner = TimedVecEnv(base)
             venv: Any = VecMonitor(
                 inner, filename=str(rd / "monitor.csv"), info_keywords=("is_success",)
             )
             norm_kw = hp.normalize_kwargs()
             if norm_kw is not None:
                 venv = VecNormalize(venv, **norm_kw)
-            outer = _Timed.make(venv)
+            outer = TimedVecEnv(venv)
             kwargs = build_model_kwargs(hp)
             try:
                 model = cls(hp.policy, outer, seed=seed, device="cpu", verbose=0, **kwargs)
@@ -616,7 +308,6 @@ def train(
             model.set_logger(Logger(str(rd), formats))
 
             seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + eval_episodes))
-            PeriodicEval, EpisodeMetrics = _callbacks()
             baseline_rate = None
             if evaluating:
                 pid = BaselineController(env_id, hp.env_kwargs)
@@ -689,7 +380,7 @@ def train(
                 baseline_success_rate=baseline_rate,
                 evaluations=evaluator.rows,
             )
-            _yaml_dump(asdict(result), rd / "result.yml")
+            write_yaml(asdict(result), rd / "result.yml")
         finally:
             base.close()  # also on errors: no actors or servers left holding CPUs
     except BaseException:

@@ -10,31 +10,29 @@ and the target (where there is one) is drawn dashed in black.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import matplotlib
+
+matplotlib.use("Agg")  # files only; imported where plots are asked for (not by aifm itself)
+
+import matplotlib.pyplot as plt  # noqa: E402 - after the backend choice
+import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402 - Pillow comes with matplotlib
 
 __all__ = ["episode_plots", "learning_curve", "save_gif", "figure7"]
 
 _COLORS = ("#1f5fa8", "#e0601a", "#2a9d55", "#8a3ea8", "#b02a37")
 
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    _plt().close(fig)
+    plt.close(fig)
     return path
 
 
@@ -53,7 +51,6 @@ def episode_plots(
     ``trajectory.png`` (top view and altitude), ``attitude.png`` (roll, pitch, heading,
     airspeed), ``actions.png``, ``forces.png``; tethered ``tracking.png`` (frequency and yaw
     moment against their targets), ``actions.png``, ``forces.png``."""
-    plt = _plt()
     out = Path(out)
     files: list[Path] = []
     items = list(traces.items())
@@ -219,9 +216,6 @@ def learning_curve(run_dir: Path, path: Path) -> Path | None:
     validation seeds (``evaluations.csv``), the training episodes (``progress.csv``) and the
     baseline on the validation seeds (``baseline_eval.json``) as a dashed line. None if the
     run has neither file."""
-    import json
-
-    plt = _plt()
     ev = _read_csv(run_dir / "evaluations.csv") if (run_dir / "evaluations.csv").exists() else {}
     pr = _read_csv(run_dir / "progress.csv") if (run_dir / "progress.csv").exists() else {}
     if not ev and not pr:
@@ -273,8 +267,6 @@ def learning_curve(run_dir: Path, path: Path) -> Path | None:
 
 def save_gif(frames: Sequence[np.ndarray], path: Path, fps: float) -> Path:
     """Write H×W×3 uint8 frames as a looping GIF at ``fps`` frames per second."""
-    from PIL import Image
-
     if not frames:
         raise ValueError("no frames to write")
     imgs = []
@@ -301,7 +293,6 @@ def figure7(
     lift, (g-i) per-wing thrust, (j-l) roll moment, (m-o) crank (motor) torque.
 
     ``results`` holds ``(c_mm, means, samples)`` per offset (see :func:`aifm.sim.tethered`)."""
-    plt = _plt()
     n = len(results)
     fig, ax = plt.subplots(5, n, figsize=(4.2 * n, 14), sharex=True, squeeze=False)
     letters = "abcdefghijklmno"

@@ -14,26 +14,23 @@ a level horizon, and gauges for throttle, gearbox offset, altitude error and hea
 airspeed. Tethered frames show the rear view large, gauges for frequency and yaw moment against
 their targets and 5 s strip charts of both. The target is always drawn in the accent colour.
 
-``python -m aifm.render DIR`` writes example frames (``frame_heading.png``, ``frame_cruise.png``
-after 2 s of flight, ``frame_tethered.png`` after 4.5 s) under the baseline controller.
+The drawing primitives are in :mod:`aifm.viz.raster`; ``python -m aifm.viz.examples DIR``
+writes example frames (:mod:`aifm.viz.examples`).
 """
 
 from __future__ import annotations
 
 import math
-import struct
 import sys
-import zlib
 from collections import deque
-from functools import cache, lru_cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import ConfigError
+from . import raster as R
 
-__all__ = ["Renderer", "flap_angles_deg", "save_png", "BACKGROUND", "INK", "ACCENT"]
+__all__ = ["ACCENT", "BACKGROUND", "INK", "STROKE", "Renderer", "flap_angles_deg"]
 
 # ------------------------------------------------------------------------------- colours
 BACKGROUND = np.array([255, 255, 255], dtype=np.uint8)
@@ -66,311 +63,6 @@ def flap_angles_deg(
     amp_l = max(_AMPLITUDE_DEG - _AMPLITUDE_PER_MM_DEG * c_mm, 0.0)
     s = math.sin(crank_angle_rad)
     return dihedral_deg + amp_r * s, dihedral_deg + amp_l * s, amp_r, amp_l
-
-
-# ----------------------------------------------------------------------------- bitmap font
-# 5 columns x 7 rows (+ one descender row); '#' is ink.
-_GLYPHS: dict[str, tuple[str, ...]] = {
-    " ": ("",),
-    "0": (" ### ", "#   #", "#  ##", "# # #", "##  #", "#   #", " ### "),
-    "1": ("  #  ", " ##  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "2": (" ### ", "#   #", "    #", "   # ", "  #  ", " #   ", "#####"),
-    "3": ("#####", "   # ", "  #  ", "   # ", "    #", "#   #", " ### "),
-    "4": ("   # ", "  ## ", " # # ", "#  # ", "#####", "   # ", "   # "),
-    "5": ("#####", "#    ", "#### ", "    #", "    #", "#   #", " ### "),
-    "6": ("  ## ", " #   ", "#    ", "#### ", "#   #", "#   #", " ### "),
-    "7": ("#####", "    #", "   # ", "  #  ", " #   ", " #   ", " #   "),
-    "8": (" ### ", "#   #", "#   #", " ### ", "#   #", "#   #", " ### "),
-    "9": (" ### ", "#   #", "#   #", " ####", "    #", "   # ", " ##  "),
-    "A": (" ### ", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
-    "B": ("#### ", "#   #", "#   #", "#### ", "#   #", "#   #", "#### "),
-    "C": (" ### ", "#   #", "#    ", "#    ", "#    ", "#   #", " ### "),
-    "D": ("###  ", "#  # ", "#   #", "#   #", "#   #", "#  # ", "###  "),
-    "E": ("#####", "#    ", "#    ", "#### ", "#    ", "#    ", "#####"),
-    "F": ("#####", "#    ", "#    ", "#### ", "#    ", "#    ", "#    "),
-    "G": (" ### ", "#   #", "#    ", "# ###", "#   #", "#   #", " ####"),
-    "H": ("#   #", "#   #", "#   #", "#####", "#   #", "#   #", "#   #"),
-    "I": (" ### ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "J": ("  ###", "   # ", "   # ", "   # ", "   # ", "#  # ", " ##  "),
-    "K": ("#   #", "#  # ", "# #  ", "##   ", "# #  ", "#  # ", "#   #"),
-    "L": ("#    ", "#    ", "#    ", "#    ", "#    ", "#    ", "#####"),
-    "M": ("#   #", "## ##", "# # #", "# # #", "#   #", "#   #", "#   #"),
-    "N": ("#   #", "#   #", "##  #", "# # #", "#  ##", "#   #", "#   #"),
-    "O": (" ### ", "#   #", "#   #", "#   #", "#   #", "#   #", " ### "),
-    "P": ("#### ", "#   #", "#   #", "#### ", "#    ", "#    ", "#    "),
-    "Q": (" ### ", "#   #", "#   #", "#   #", "# # #", "#  # ", " ## #"),
-    "R": ("#### ", "#   #", "#   #", "#### ", "# #  ", "#  # ", "#   #"),
-    "S": (" ####", "#    ", "#    ", " ### ", "    #", "    #", "#### "),
-    "T": ("#####", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "U": ("#   #", "#   #", "#   #", "#   #", "#   #", "#   #", " ### "),
-    "V": ("#   #", "#   #", "#   #", "#   #", "#   #", " # # ", "  #  "),
-    "W": ("#   #", "#   #", "#   #", "# # #", "# # #", "# # #", " # # "),
-    "X": ("#   #", "#   #", " # # ", "  #  ", " # # ", "#   #", "#   #"),
-    "Y": ("#   #", "#   #", " # # ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "Z": ("#####", "    #", "   # ", "  #  ", " #   ", "#    ", "#####"),
-    "a": ("", "", " ### ", "    #", " ####", "#   #", " ####"),
-    "b": ("#    ", "#    ", "# ## ", "##  #", "#   #", "#   #", "#### "),
-    "c": ("", "", " ### ", "#    ", "#    ", "#   #", " ### "),
-    "d": ("    #", "    #", " ## #", "#  ##", "#   #", "#   #", " ####"),
-    "e": ("", "", " ### ", "#   #", "#####", "#    ", " ### "),
-    "f": ("  ## ", " #  #", " #   ", "###  ", " #   ", " #   ", " #   "),
-    "g": ("", "", " ####", "#   #", "#   #", " ####", "    #", " ### "),
-    "h": ("#    ", "#    ", "# ## ", "##  #", "#   #", "#   #", "#   #"),
-    "i": ("  #  ", "", " ##  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "j": ("   # ", "", "  ## ", "   # ", "   # ", "   # ", "#  # ", " ##  "),
-    "k": ("#    ", "#    ", "#  # ", "# #  ", "##   ", "# #  ", "#  # "),
-    "l": (" ##  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", " ### "),
-    "m": ("", "", "## # ", "# # #", "# # #", "# # #", "# # #"),
-    "n": ("", "", "# ## ", "##  #", "#   #", "#   #", "#   #"),
-    "o": ("", "", " ### ", "#   #", "#   #", "#   #", " ### "),
-    "p": ("", "", "#### ", "#   #", "#   #", "#### ", "#    ", "#    "),
-    "q": ("", "", " ####", "#   #", "#   #", " ####", "    #", "    #"),
-    "r": ("", "", "# ## ", "##  #", "#    ", "#    ", "#    "),
-    "s": ("", "", " ####", "#    ", " ### ", "    #", "#### "),
-    "t": (" #   ", " #   ", "###  ", " #   ", " #   ", " #  #", "  ## "),
-    "u": ("", "", "#   #", "#   #", "#   #", "#  ##", " ## #"),
-    "v": ("", "", "#   #", "#   #", "#   #", " # # ", "  #  "),
-    "w": ("", "", "#   #", "#   #", "# # #", "# # #", " # # "),
-    "x": ("", "", "#   #", " # # ", "  #  ", " # # ", "#   #"),
-    "y": ("", "", "#   #", "#   #", "#   #", " ####", "    #", " ### "),
-    "z": ("", "", "#####", "   # ", "  #  ", " #   ", "#####"),
-    ".": ("", "", "", "", "", " ##  ", " ##  "),
-    ",": ("", "", "", "", " ##  ", "  #  ", " #   "),
-    "-": ("", "", "", "#####", "", "", ""),
-    "+": ("", "  #  ", "  #  ", "#####", "  #  ", "  #  ", ""),
-    ":": ("", " ##  ", " ##  ", "", " ##  ", " ##  ", ""),
-    "°": (" ##  ", "#  # ", "#  # ", " ##  ", "", "", ""),
-    "/": ("", "    #", "   # ", "  #  ", " #   ", "#    ", ""),
-    "%": ("##   ", "##  #", "   # ", "  #  ", " #   ", "#  ##", "   ##"),
-    "(": ("   # ", "  #  ", " #   ", " #   ", " #   ", "  #  ", "   # "),
-    ")": (" #   ", "  #  ", "   # ", "   # ", "   # ", "  #  ", " #   "),
-    "=": ("", "", "#####", "", "#####", "", ""),
-    "<": ("    #", "   # ", "  #  ", " #   ", "  #  ", "   # ", "    #"),
-    ">": ("#    ", " #   ", "  #  ", "   # ", "  #  ", " #   ", "#    "),
-    "|": ("  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  ", "  #  "),
-    "±": ("", "  #  ", "#####", "  #  ", "", "#####", ""),
-    "Δ": ("", "  #  ", " # # ", " # # ", "#   #", "#   #", "#####"),
-    "?": (" ### ", "#   #", "    #", "   # ", "  #  ", "", "  #  "),
-}
-_GLYPH_W, _GLYPH_H, _ADVANCE = 5, 8, 6
-
-
-@cache
-def _glyph(ch: str, scale: int) -> np.ndarray:
-    rows = _GLYPHS.get(ch, _GLYPHS["?"])
-    m = np.zeros((_GLYPH_H, _GLYPH_W), dtype=bool)
-    for r, row in enumerate(rows):
-        for c, px in enumerate(row):
-            m[r, c] = px == "#"
-    return np.repeat(np.repeat(m, scale, axis=0), scale, axis=1)
-
-
-def text_width(s: str, scale: int = 1) -> int:
-    """Width in pixels of ``s`` drawn at ``scale``."""
-    return max(len(s) * _ADVANCE * scale - scale, 0)
-
-
-@lru_cache(maxsize=1024)
-def _string_mask(s: str, scale: int) -> np.ndarray:
-    m = np.zeros((_GLYPH_H * scale, max(len(s) * _ADVANCE * scale, 1)), dtype=bool)
-    for i, ch in enumerate(s):
-        if ch != " ":
-            x = i * _ADVANCE * scale
-            m[:, x : x + _GLYPH_W * scale] = _glyph(ch, scale)
-    return m[:, : max(text_width(s, scale), 1)]
-
-
-def _text(
-    img: np.ndarray,
-    x: float,
-    y: float,
-    s: str,
-    color: np.ndarray,
-    scale: int = 1,
-    align: str = "left",
-) -> None:
-    """Draw ``s`` with its top-left (``align="left"``), top-right or top-centre at (x, y)."""
-    if not s:
-        return
-    m = _string_mask(s, scale)
-    if align == "right":
-        x -= m.shape[1]
-    elif align == "center":
-        x -= m.shape[1] / 2
-    x, y = int(round(x)), int(round(y))
-    h, w = img.shape[:2]
-    x0, y0 = max(x, 0), max(y, 0)
-    x1, y1 = min(x + m.shape[1], w), min(y + m.shape[0], h)
-    if x0 < x1 and y0 < y1:
-        _paint(img[y0:y1, x0:x1], m[y0 - y : y1 - y, x0 - x : x1 - x], color)
-
-
-# ------------------------------------------------------------------------ raster primitives
-def _paint(view: np.ndarray, mask: np.ndarray, color: np.ndarray) -> None:
-    """``view[mask] = color``, one channel at a time (about 3x faster than broadcasting an
-    RGB triple into a boolean-indexed assignment)."""
-    for k in range(3):
-        view[:, :, k][mask] = color[k]
-
-
-@cache
-def _pen(width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel offsets (dy, dx) of a round pen ``width`` pixels wide."""
-    width = max(int(width), 1)
-    lo, hi = -((width - 1) // 2), width // 2
-    d = np.arange(lo, hi + 1)
-    dy, dx = np.meshgrid(d, d, indexing="ij")
-    if width >= 4:
-        c = (lo + hi) / 2
-        keep = (dy - c) ** 2 + (dx - c) ** 2 <= (width / 2) ** 2 + 0.25
-        dy, dx = dy[keep], dx[keep]
-    return dy.ravel(), dx.ravel()
-
-
-def _stamp(
-    img: np.ndarray, xs: np.ndarray, ys: np.ndarray, color: np.ndarray, width: int = 1
-) -> None:
-    """Paint the pen at every (xs, ys) (pixel centres at integer coordinates); ``color`` is
-    one RGB triple or one per point."""
-    if xs.size == 0:
-        return
-    h, w = img.shape[:2]
-    X, Y = np.rint(xs).astype(np.intp), np.rint(ys).astype(np.intp)
-    dy, dx = _pen(width)
-    if dx.size > 1:
-        X, Y = (X[:, None] + dx).ravel(), (Y[:, None] + dy).ravel()
-        if color.ndim == 2:
-            color = np.repeat(color, dx.size, axis=0)
-    ok = (X >= 0) & (X < w) & (Y >= 0) & (Y < h)
-    if color.ndim == 2:
-        color = color[ok]
-    img[Y[ok], X[ok]] = color
-
-
-def _sample_polyline(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points along a polyline, one per pixel along each segment's major axis:
-    (x, y, segment index)."""
-    d = pts[1:] - pts[:-1]
-    if d.shape[0] == 1:
-        n = max(int(math.ceil(float(np.abs(d).max()))), 1)
-        t = np.arange(n + 1) / n
-        return pts[0, 0] + d[0, 0] * t, pts[0, 1] + d[0, 1] * t, np.zeros(n + 1, dtype=np.intp)
-    n = np.maximum(np.ceil(np.abs(d).max(axis=1)).astype(np.intp), 1)
-    seg = np.repeat(np.arange(n.size), n)
-    start = np.repeat(np.cumsum(n) - n, n)
-    t = (np.arange(seg.size) - start) / n[seg]
-    seg = np.append(seg, n.size - 1)
-    t = np.append(t, 1.0)
-    return pts[seg, 0] + d[seg, 0] * t, pts[seg, 1] + d[seg, 1] * t, seg
-
-
-def _polyline(
-    img: np.ndarray,
-    pts: np.ndarray,
-    color: np.ndarray,
-    width: int = 1,
-    dash: float | None = None,
-) -> None:
-    """Draw a polyline through ``pts`` (N x 2, pixel x and y); ``color`` is one RGB triple or
-    one per segment (N-1 x 3); ``dash`` draws dashes and gaps of that many pixels."""
-    pts = np.asarray(pts, dtype=np.float64)
-    if pts.shape[0] < 2:
-        if pts.shape[0] == 1:
-            _stamp(img, pts[:, 0], pts[:, 1], color if color.ndim == 1 else color[:1], width)
-        return
-    xs, ys, seg = _sample_polyline(pts)
-    if color.ndim == 2:
-        color = color[seg]
-    if dash:
-        keep = (np.arange(xs.size) // dash) % 2 == 0
-        xs, ys = xs[keep], ys[keep]
-        if color.ndim == 2:
-            color = color[keep]
-    _stamp(img, xs, ys, color, width)
-
-
-def _line(
-    img: np.ndarray,
-    x0: float,
-    y0: float,
-    x1: float,
-    y1: float,
-    color: np.ndarray,
-    width: int = 1,
-    dash: float | None = None,
-) -> None:
-    _polyline(img, np.array([[x0, y0], [x1, y1]]), color, width, dash)
-
-
-def _fill_polygon(img: np.ndarray, pts: np.ndarray, color: np.ndarray) -> None:
-    """Fill a polygon (N x 2 pixel coordinates; even-odd rule on pixel centres). Scanline
-    fill: the edge crossings of every row toggle a parity that a cumulative sum spreads."""
-    pts = np.asarray(pts, dtype=np.float64)
-    h, w = img.shape[:2]
-    xs, ys = pts[:, 0], pts[:, 1]
-    x0, x1 = max(int(xs.min()) - 1, 0), min(int(xs.max()) + 2, w)
-    y0, y1 = max(int(ys.min()) - 1, 0), min(int(ys.max()) + 2, h)
-    if x0 >= x1 or y0 >= y1:
-        return
-    xa, ya = xs[:, None], ys[:, None]
-    nxt = np.arange(1, xs.size + 1) % xs.size
-    xb, yb = xs[nxt][:, None], ys[nxt][:, None]
-    dy = yb - ya
-    dy[dy == 0.0] = 1.0  # horizontal edges never cross a row
-    py = np.arange(y0, y1, dtype=np.float64)[None, :]
-    crosses = (ya > py) != (yb > py)  # edges x rows
-    e, r = np.nonzero(crosses)
-    xint = (xa + (py - ya) * ((xb - xa) / dy))[e, r]
-    # a pixel centre px is right of a crossing when px >= floor(xint) + 1
-    cw = x1 - x0 + 1
-    col = np.minimum(np.maximum(np.floor(xint).astype(np.intp) + (1 - x0), 0), cw - 1)
-    counts = np.bincount(r * cw + col, minlength=(y1 - y0) * cw).reshape(y1 - y0, cw)
-    inside = (np.cumsum(counts[:, :-1], axis=1) & 1).astype(bool)
-    _paint(img[y0:y1, x0:x1], inside, color)
-
-
-def _boxed_text(
-    img: np.ndarray, x: float, y: float, s: str, color: np.ndarray, align: str = "left"
-) -> None:
-    """Scale-1 text on a background box (stays legible over drawings)."""
-    w = text_width(s)
-    x0 = x - w if align == "right" else x
-    _fill_rect(img, x0 - 2, y - 2, x0 + w + 2, y + 9, BACKGROUND)
-    _text(img, x0, y, s, color)
-
-
-def _fill_circle(img: np.ndarray, cx: float, cy: float, r: float, color: np.ndarray) -> None:
-    h, w = img.shape[:2]
-    x0, x1 = max(int(math.floor(cx - r)), 0), min(int(math.ceil(cx + r)) + 1, w)
-    y0, y1 = max(int(math.floor(cy - r)), 0), min(int(math.ceil(cy + r)) + 1, h)
-    if x0 >= x1 or y0 >= y1:
-        return
-    py = np.arange(y0, y1)[:, None] - cy
-    px = np.arange(x0, x1)[None, :] - cx
-    _paint(img[y0:y1, x0:x1], px * px + py * py <= r * r, color)
-
-
-def _fill_rect(img: np.ndarray, x0: float, y0: float, x1: float, y1: float, color: Any) -> None:
-    """Fill the pixels x0 <= x < x1, y0 <= y < y1 (clipped)."""
-    h, w = img.shape[:2]
-    xa, xb = sorted((int(round(x0)), int(round(x1))))
-    ya, yb = sorted((int(round(y0)), int(round(y1))))
-    xa, xb, ya, yb = max(xa, 0), min(xb, w), max(ya, 0), min(yb, h)
-    if xa < xb and ya < yb:
-        img[ya:yb, xa:xb] = color
-
-
-def _rect(img: np.ndarray, x0: int, y0: int, x1: int, y1: int, color: np.ndarray) -> None:
-    """1-pixel outline of the rectangle x0..x1-1, y0..y1-1."""
-    _fill_rect(img, x0, y0, x1, y0 + 1, color)
-    _fill_rect(img, x0, y1 - 1, x1, y1, color)
-    _fill_rect(img, x0, y0, x0 + 1, y1, color)
-    _fill_rect(img, x1 - 1, y0, x1, y1, color)
-
-
-def _lerp_colors(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-    t = np.clip(t, 0.0, 1.0)[:, None]
-    return (a[None, :] * (1.0 - t) + b[None, :] * t + 0.5).astype(np.uint8)
 
 
 def _nice_ceil(x: float) -> float:
@@ -437,15 +129,15 @@ class _Gauge:
         return self.bx0 + 1 + t * (self.bx1 - self.bx0 - 3)
 
     def draw_static(self, img: np.ndarray) -> None:
-        _text(img, self.x0, self.y0, self.label, MID, 1)
-        _rect(img, self.bx0, self.bar_y0, self.bx1, self.bar_y1, LIGHT)
+        R.text(img, self.x0, self.y0, self.label, MID, 1)
+        R.rect(img, self.bx0, self.bar_y0, self.bx1, self.bar_y1, LIGHT)
         if self.lo < self.zero < self.hi:
             zx = int(round(self.px(self.zero)))
-            _fill_rect(img, zx, self.bar_y0 - 2, zx + 1, self.bar_y1 + 2, MID)
+            R.fill_rect(img, zx, self.bar_y0 - 2, zx + 1, self.bar_y1 + 2, MID)
         if self.ends:
             ty = (self.bar_y0 + self.bar_y1) / 2 - 3.5
-            _text(img, self.x0, ty, self.ends[0], MID)
-            _text(img, self.x0 + self.w, ty, self.ends[1], MID, align="right")
+            R.text(img, self.x0, ty, self.ends[0], MID)
+            R.text(img, self.x0 + self.w, ty, self.ends[1], MID, align="right")
 
     def draw(
         self,
@@ -455,15 +147,15 @@ class _Gauge:
         target: float | None = None,
         target_text: str | None = None,
     ) -> None:
-        _text(img, self.x0 + self.w, self.y0, text, INK, self.scale, align="right")
+        R.text(img, self.x0 + self.w, self.y0, text, INK, self.scale, align="right")
         if target_text:
-            _text(img, self.x0, self.target_y, target_text, ACCENT, 1)
+            R.text(img, self.x0, self.target_y, target_text, ACCENT, 1)
         a, b = self.px(self.zero), self.px(value)
         if abs(b - a) >= 0.5:
-            _fill_rect(img, min(a, b), self.bar_y0 + 2, max(a, b) + 1, self.bar_y1 - 2, INK)
+            R.fill_rect(img, min(a, b), self.bar_y0 + 2, max(a, b) + 1, self.bar_y1 - 2, INK)
         if target is not None:
             tx = self.px(target)
-            _fill_rect(img, tx - 1, self.bar_y0 - 3, tx + 2, self.bar_y1 + 3, ACCENT)
+            R.fill_rect(img, tx - 1, self.bar_y0 - 3, tx + 2, self.bar_y1 + 3, ACCENT)
 
 
 class Renderer:
@@ -546,25 +238,25 @@ class Renderer:
     def _draw_static(self) -> np.ndarray:
         img = np.empty((self.height, self.width, 3), dtype=np.uint8)
         img[:] = BACKGROUND
-        _fill_rect(img, 0, self.header_h - 3, self.width, self.header_h - 2, LIGHT)
+        R.fill_rect(img, 0, self.header_h - 3, self.width, self.header_h - 2, LIGHT)
         names = {"tethered": "TETHERED", "cruise": "CRUISE", "heading": "HEADING"}
-        _text(img, self.width - 4, 4, names[self.task], MID, 1, align="right")
-        _text(img, self.width - 4, 13, "AIFM", LIGHT, 1, align="right")
+        R.text(img, self.width - 4, 4, names[self.task], MID, 1, align="right")
+        R.text(img, self.width - 4, 13, "AIFM", LIGHT, 1, align="right")
         if self.map_rect is not None:
             x0, y0, x1, y1 = self.map_rect
-            _rect(img, x0, y0, x1, y1, LIGHT)
+            R.rect(img, x0, y0, x1, y1, LIGHT)
         x0, y0, x1, y1 = self.rear_rect
         view = img[y0 + 1 : y1 - 1, x0 + 1 : x1 - 1]
         cx, cy, span = self._rear_geometry()
         if self.free_flight:
-            _fill_rect(view, 0, cy, view.shape[1], view.shape[0], GROUND)
-            _fill_rect(view, 0, cy, view.shape[1], cy + 1, LIGHT)
+            R.fill_rect(view, 0, cy, view.shape[1], view.shape[0], GROUND)
+            R.fill_rect(view, 0, cy, view.shape[1], cy + 1, LIGHT)
         # bank scale: ticks every 10 deg up to 60, from the vertical
         r0, r1 = span * 0.93, span * 1.0
         for deg in range(-60, 61, 10) if self.free_flight else ():
             a = math.radians(deg)
             ln = 1.0 if deg % 30 == 0 else 0.5
-            _line(
+            R.line(
                 view,
                 cx + r0 * math.sin(a),
                 cy - r0 * math.cos(a),
@@ -573,22 +265,22 @@ class Renderer:
                 MID if deg % 30 == 0 else LIGHT,
                 1,
             )
-        _rect(img, x0, y0, x1, y1, LIGHT)
+        R.rect(img, x0, y0, x1, y1, LIGHT)
         for g in self._gauges.values():
             g.draw_static(img)
         for (cx0, cy0, cx1, cy1), title in zip(
             self.chart_rects, ("frequency, Hz", "yaw moment, mNm"), strict=False
         ):  # no charts in free flight
-            _rect(img, cx0, cy0, cx1, cy1, LIGHT)
-            _text(img, cx0 + 4, cy0 + 4, title, MID)
+            R.rect(img, cx0, cy0, cx1, cy1, LIGHT)
+            R.text(img, cx0 + 4, cy0 + 4, title, MID)
             legend = [("target", ACCENT), ("mean", INK), ("instant.", TRACE)]
-            room = cx1 - cx0 - 8 - text_width(title + "  ")
-            while legend and text_width(" ".join(w for w, _ in legend)) > room:
+            room = cx1 - cx0 - 8 - R.text_width(title + "  ")
+            while legend and R.text_width(" ".join(w for w, _ in legend)) > room:
                 legend.pop()
             x = cx1 - 4
             for word, col in legend:
-                _text(img, x, cy0 + 4, word, col, align="right")
-                x -= text_width(word + "  ") - 6
+                R.text(img, x, cy0 + 4, word, col, align="right")
+                x -= R.text_width(word + "  ") - 6
         return img
 
     def _rear_geometry(self) -> tuple[float, float, float]:
@@ -609,12 +301,12 @@ class Renderer:
         f_mean = float(cm.get("frequency_hz", state.get("frequency_hz", 0.0)))
         s2 = self.s2
         x = 4
-        _text(img, x, 4, f"t {t:.2f} s", INK, s2)
-        x += text_width("t 00.00 s  ", s2)
+        R.text(img, x, 4, f"t {t:.2f} s", INK, s2)
+        x += R.text_width("t 00.00 s  ", s2)
         if self.free_flight:
-            _text(img, x, 4, f"V {float(state.get('airspeed_m_s', 0.0)):.2f} m/s", INK, s2)
-            x += text_width("V 0.00 m/s  ", s2)
-        _text(img, x, 4, f"f {f_mean:.2f} Hz", INK, s2)
+            R.text(img, x, 4, f"V {float(state.get('airspeed_m_s', 0.0)):.2f} m/s", INK, s2)
+            x += R.text_width("V 0.00 m/s  ", s2)
+        R.text(img, x, 4, f"f {f_mean:.2f} Hz", INK, s2)
         self._draw_rear(img, state)
         if self.free_flight:
             self._draw_map(img, state, trail)
@@ -647,10 +339,10 @@ class Renderer:
             u = np.concatenate([[side * root_u], side * (root_u + span * np.cos(a))])
             v = np.concatenate([[root_v], root_v + span * np.sin(a)])
             px, py = P(u, v)
-            _fill_polygon(view, np.column_stack([px, py]), STROKE)
+            R.fill_polygon(view, np.column_stack([px, py]), STROKE)
         # sting of the tethered test bed
         if not self.free_flight:
-            _fill_rect(view, cx - 2, cy + body_r, cx + 3, view.shape[0], MID)
+            R.fill_rect(view, cx - 2, cy + body_r, cx + 3, view.shape[0], MID)
         # tail (horizontal stabiliser and fin), wings, fuselage
         tail = span * 0.32
         for (ua, va), (ub, vb) in (
@@ -658,32 +350,34 @@ class Renderer:
             ((0.0, 0.0), (0.0, span * 0.3)),
         ):
             pa, pb = P(ua, va), P(ub, vb)
-            _line(view, pa[0], pa[1], pb[0], pb[1], MID, 3)
+            R.line(view, pa[0], pa[1], pb[0], pb[1], MID, 3)
         wing_w = max(int(round(span / 22)), 2)
         for side, th in ((1.0, th_r), (-1.0, th_l)):
             a = math.radians(th)
             pa = P(side * root_u, root_v)
             pb = P(side * (root_u + span * math.cos(a)), root_v + span * math.sin(a))
-            _line(view, pa[0], pa[1], pb[0], pb[1], INK, wing_w)
-            _fill_circle(view, pb[0], pb[1], wing_w * 0.9, INK)
-        _fill_circle(view, cx, cy, body_r, INK)
+            R.line(view, pa[0], pa[1], pb[0], pb[1], INK, wing_w)
+            R.fill_circle(view, pb[0], pb[1], wing_w * 0.9, INK)
+        R.fill_circle(view, cx, cy, body_r, INK)
         vh, vw = view.shape[:2]
         if self.free_flight:  # bank pointer on the scale
             rp = span * 0.9
             tip = P(0.0, rp)
             b1, b2 = P(-span * 0.04, rp - span * 0.08), P(span * 0.04, rp - span * 0.08)
-            _fill_polygon(view, np.array([tip, b1, b2]), INK)
+            R.fill_polygon(view, np.array([tip, b1, b2]), INK)
             pitch = math.degrees(float(state.get("pitch_rad", 0.0)))
-            _text(
+            R.text(
                 view, vw / 2, vh - 11, f"bank {_signed(math.degrees(roll))}°", INK, align="center"
             )
-            _boxed_text(view, vw - 3, 3, f"pitch {_signed(pitch)}°", MID, align="right")
+            R.boxed_text(
+                view, vw - 3, 3, f"pitch {_signed(pitch)}°", MID, BACKGROUND, align="right"
+            )
         # titles and the stroke amplitudes (left wing on the left: seen from behind)
         wind = f"REAR VIEW, {float(state.get('airspeed_m_s', 0.0)):.0f} m/s wind"
-        _boxed_text(view, 3, 3, "REAR VIEW" if self.free_flight else wind, MID)
-        if vw >= text_width("L ±00.0°  bank +00°  R ±00.0°") + 8 or not self.free_flight:
-            _boxed_text(view, 3, vh - 11, f"L ±{amp_l:.1f}°", MID)
-            _boxed_text(view, vw - 3, vh - 11, f"R ±{amp_r:.1f}°", MID, align="right")
+        R.boxed_text(view, 3, 3, "REAR VIEW" if self.free_flight else wind, MID, BACKGROUND)
+        if vw >= R.text_width("L ±00.0°  bank +00°  R ±00.0°") + 8 or not self.free_flight:
+            R.boxed_text(view, 3, vh - 11, f"L ±{amp_l:.1f}°", MID, BACKGROUND)
+            R.boxed_text(view, vw - 3, vh - 11, f"R ±{amp_r:.1f}°", MID, BACKGROUND, align="right")
 
     # --------------------------------------------------------------------------- map
     def _draw_map(
@@ -722,18 +416,18 @@ class Renderer:
         p = to_px(pts)
         if p.shape[0] >= 2:
             age = np.linspace(0.0, 1.0, p.shape[0] - 1)
-            _polyline(view, p, _lerp_colors(LIGHT, TRAIL, age), 2)
+            R.polyline(view, p, R.lerp_colors(LIGHT, TRAIL, age), 2)
         vx, vy = float(p[-1, 0]), float(p[-1, 1])
-        _boxed_text(view, 3, 3, "TOP VIEW", MID)
+        R.boxed_text(view, 3, 3, "TOP VIEW", MID, BACKGROUND)
         # target heading
         if "target_heading_rad" in state:
             tpsi = float(state["target_heading_rad"])
             ln = min(vw, vh) * 0.3
             ex, ey = vx + ln * math.cos(tpsi), vy - ln * math.sin(tpsi)
-            _line(view, vx, vy, ex, ey, ACCENT, 2, dash=5)
+            R.line(view, vx, vy, ex, ey, ACCENT, 2, dash=5)
             self._arrow_head(view, ex, ey, tpsi, 9.0, ACCENT)
             # label beside the middle of the line, clear of it, kept inside the map
-            tw = text_width("target")
+            tw = R.text_width("target")
             nx, ny = -math.sin(tpsi), -math.cos(tpsi)  # image normal, to the line's left
             if ny > 0:
                 nx, ny = -nx, -ny  # prefer above the line
@@ -742,28 +436,28 @@ class Renderer:
             ly = (vy + ey) / 2 + ny * dist - 3.5
             lx = min(max(lx, 2), vw - tw - 2)
             ly = min(max(ly, 14), vh - 22)
-            _text(view, lx, ly, "target", ACCENT)
+            R.text(view, lx, ly, "target", ACCENT)
         # vehicle arrow
         c, s = math.cos(psi), math.sin(psi)
         shape = np.array([[15.0, 0.0], [-7.0, 7.5], [-3.0, 0.0], [-7.0, -7.5]])
         arrow = np.column_stack(
             [vx + shape[:, 0] * c - shape[:, 1] * s, vy - (shape[:, 0] * s + shape[:, 1] * c)]
         )
-        _fill_polygon(view, arrow, INK)
+        R.fill_polygon(view, arrow, INK)
         # scale bar (bottom left) and altitude (top right)
         bar = g * ppm
         bx, by = 8, vh - 10
-        _fill_rect(view, bx, by, bx + bar, by + 3, INK)
-        _fill_rect(view, bx, by - 3, bx + 1, by + 3, INK)
-        _fill_rect(view, bx + bar - 1, by - 3, bx + bar, by + 3, INK)
-        _text(view, bx + bar + 5, by - 3, f"{g:g} m", INK)
-        _boxed_text(view, vw - 3, 3, f"altitude {pos[2]:.1f} m", INK, align="right")
+        R.fill_rect(view, bx, by, bx + bar, by + 3, INK)
+        R.fill_rect(view, bx, by - 3, bx + 1, by + 3, INK)
+        R.fill_rect(view, bx + bar - 1, by - 3, bx + bar, by + 3, INK)
+        R.text(view, bx + bar + 5, by - 3, f"{g:g} m", INK)
+        R.boxed_text(view, vw - 3, 3, f"altitude {pos[2]:.1f} m", INK, BACKGROUND, align="right")
         # axes hint (bottom right)
         ax, ay = vw - 22, vh - 10
-        _line(view, ax, ay, ax + 14, ay, MID, 1)
-        _line(view, ax, ay, ax, ay - 14, MID, 1)
-        _text(view, ax + 16, ay - 3, "x", MID)
-        _text(view, ax - 2, ay - 24, "y", MID)
+        R.line(view, ax, ay, ax + 14, ay, MID, 1)
+        R.line(view, ax, ay, ax, ay - 14, MID, 1)
+        R.text(view, ax + 16, ay - 3, "x", MID)
+        R.text(view, ax - 2, ay - 24, "y", MID)
 
     @staticmethod
     def _arrow_head(
@@ -776,7 +470,7 @@ class Renderer:
         pts = np.column_stack(
             [x + shape[:, 0] * c - shape[:, 1] * s, y - (shape[:, 0] * s + shape[:, 1] * c)]
         )
-        _fill_polygon(img, pts, color)
+        R.fill_polygon(img, pts, color)
 
     # ------------------------------------------------------------------------ gauges
     def _draw_flight_gauges(self, img: np.ndarray, state: dict[str, Any]) -> None:
@@ -852,18 +546,18 @@ class Renderer:
         def y_of(v: np.ndarray) -> np.ndarray:
             return 2 + (hi - np.clip(v, lo, hi)) / (hi - lo) * (vh - 5)
 
-        _text(view, 2, 0, f"{hi:g}", MID)
-        _text(view, 2, vh - 8, f"{lo:g}", MID)
+        R.text(view, 2, 0, f"{hi:g}", MID)
+        R.text(view, 2, vh - 8, f"{lo:g}", MID)
         if lo < 0 < hi:
             zy = float(y_of(np.array([0.0]))[0])
-            _fill_rect(view, left, zy, vw, zy + 1, LIGHT)
+            R.fill_rect(view, left, zy, vw, zy + 1, LIGHT)
         if hist.shape[0] == 0:
             return
         xs = left + (hist[:, 0] - (t - _TRAIL_S)) / _TRAIL_S * (vw - left - 2)
         actual, target, inst = cols[0], cols[1], cols[2]
-        _polyline(view, np.column_stack([xs, y_of(hist[:, inst])]), TRACE, 1)
-        _polyline(view, np.column_stack([xs, y_of(hist[:, target])]), ACCENT, 2)
-        _polyline(view, np.column_stack([xs, y_of(hist[:, actual])]), INK, 2)
+        R.polyline(view, np.column_stack([xs, y_of(hist[:, inst])]), TRACE, 1)
+        R.polyline(view, np.column_stack([xs, y_of(hist[:, target])]), ACCENT, 2)
+        R.polyline(view, np.column_stack([xs, y_of(hist[:, actual])]), INK, 2)
 
     # ------------------------------------------------------------------------ human mode
     def show(self, frame: np.ndarray) -> None:
@@ -900,59 +594,3 @@ class Renderer:
             self._fig = None
             self._im = None
         self._history.clear()
-
-
-# ------------------------------------------------------------------------------------ PNG
-def save_png(path: str | Path, frame: np.ndarray) -> None:
-    """Write an H x W x 3 uint8 frame as an RGB PNG (zlib + struct, no imaging library)."""
-    a = np.ascontiguousarray(frame, dtype=np.uint8)
-    if a.ndim != 3 or a.shape[2] != 3:
-        raise ConfigError(f"frame shape {a.shape} is not (H, W, 3)")
-    h, w = a.shape[:2]
-    raw = np.concatenate([np.zeros((h, 1), dtype=np.uint8), a.reshape(h, w * 3)], axis=1)
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        crc = zlib.crc32(tag + data) & 0xFFFFFFFF
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", crc)
-
-    png = (
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-        + chunk(b"IDAT", zlib.compress(raw.tobytes(), 9))
-        + chunk(b"IEND", b"")
-    )
-    Path(path).write_bytes(png)
-
-
-_EXAMPLE_SECONDS = {"tethered": 4.5, "cruise": 2.0, "heading": 2.0}
-
-
-def _example_frames(out_dir: str | Path, seed: int = 0) -> list[Path]:
-    """Fly each task under the baseline controller (2 s; the tethered one 4.5 s so its
-    strip charts show a target step) and save the last frame as ``frame_<task>.png``."""
-    import gymnasium as gym
-
-    from .. import ENV_IDS, Baseline
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for task, env_id in ENV_IDS.items():
-        env = gym.make(env_id, render_mode="rgb_array")
-        obs, _ = env.reset(seed=seed)
-        ctl = Baseline(env)
-        ctl.reset()
-        frame = env.render()
-        for _ in range(int(round(_EXAMPLE_SECONDS[task] * 50))):
-            obs, *_ = env.step(ctl.act(obs))
-            frame = env.render()  # every step, as a video recorder does
-        p = out / f"frame_{task}.png"
-        save_png(p, frame)
-        env.close()
-        paths.append(p)
-    return paths
-
-
-if __name__ == "__main__":
-    for p in _example_frames(sys.argv[1] if len(sys.argv) > 1 else "."):
-        print(p)

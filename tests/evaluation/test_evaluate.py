@@ -15,18 +15,14 @@ import aifm
 import numpy as np
 import pytest
 from aifm import ConfigError
-from aifm.evaluate import (
-    BaselineController,
-    Episode,
-    evaluate,
-    markdown_table,
-    run_episodes,
-    summarize,
-)
-from aifm.train import train
+from aifm.evaluation.controllers import BaselineController
+from aifm.evaluation.episodes import TEST_SEED, Episode, run_episodes, summarize
+from aifm.evaluation.evaluate import evaluate
+from aifm.evaluation.report import markdown_table
+from aifm.training.train import train
 
 SHORT = {"max_episode_steps": 60}
-HAS_RENDER = importlib.util.find_spec("aifm.render") is not None
+HAS_RENDER = importlib.util.find_spec("aifm.viz.renderer") is not None
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -68,7 +64,7 @@ def test_pid_report_for_every_task(tmp_path: Path, env_id: str) -> None:
     s = rep["summary"]["pid"]
     assert s["episodes"] == 3 and 0.0 <= s["success_rate"] <= 1.0
     assert 0.0 <= s["crash_rate"] <= 1.0
-    names = aifm.AifmEnv(aifm.env.task_of(env_id)).metric_names
+    names = aifm.AifmEnv(aifm.envs.task_of(env_id)).metric_names
     assert set(names) <= set(s["metrics"])
     assert len(rep["per_episode"]["pid"]) == 3
     for f in ("evaluation.json", "evaluation.md", "actions.png", "forces.png"):
@@ -79,7 +75,7 @@ def test_pid_report_for_every_task(tmp_path: Path, env_id: str) -> None:
         gif = tmp_path / "episode.gif"
         assert gif.is_file() and gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
     data = json.loads((tmp_path / "evaluation.json").read_text())
-    assert data["seeds"] == [aifm.evaluate.TEST_SEED, aifm.evaluate.TEST_SEED + 2]
+    assert data["seeds"] == [TEST_SEED, TEST_SEED + 2]
     md = (tmp_path / "evaluation.md").read_text()
     assert "| success rate [%] |" in md and "| pid |" in md
 
@@ -135,7 +131,7 @@ def test_results_do_not_depend_on_batching() -> None:
 @pytest.mark.parametrize("algo", ["PPO", "SAC"])
 def test_policy_actions_do_not_depend_on_the_batch(algo: str) -> None:
     import stable_baselines3 as sb3
-    from aifm.evaluate import PolicyController
+    from aifm.evaluation.controllers import PolicyController
 
     env = aifm.AifmEnv("heading")
     model = getattr(sb3, algo)("MlpPolicy", env, seed=0, device="cpu")
@@ -157,7 +153,7 @@ def test_policy_actions_do_not_depend_on_the_batch(algo: str) -> None:
 
 
 def test_policy_episodes_do_not_depend_on_batching(run_dir: Path) -> None:
-    from aifm.evaluate import make_controller
+    from aifm.evaluation.controllers import make_controller
 
     ctl, eid, kw, _ = make_controller(run_dir)
     seeds = list(range(300, 307))
@@ -283,7 +279,7 @@ def test_evaluate_refuses_ray_options_it_would_ignore(tmp_path: Path) -> None:
     kw: dict[str, Any] = dict(controller="pid", env_id="AIFM/Heading-v0", episodes=1,
                               out=tmp_path, plots=False, video=False)  # fmt: skip
     with pytest.raises(ConfigError, match="ray_actors needs ray_address"):
-        aifm.evaluate.evaluate(ray_actors=2, **kw)
+        evaluate(ray_actors=2, **kw)
     with pytest.raises(ConfigError, match="num_threads sets the threads of a local"):
-        aifm.evaluate.evaluate(ray_address="local", num_threads=2, **kw)
+        evaluate(ray_address="local", num_threads=2, **kw)
     assert not any(tmp_path.iterdir())

@@ -8,8 +8,8 @@ from typing import Any
 import aifm
 import numpy as np
 import pytest
+from aifm.envs.vector import AifmVectorEnv
 from aifm.sb3 import AifmVecEnv
-from aifm.vector import AifmVectorEnv
 
 # what makes each task diverge within a few control steps (as env-core/tests/env_api.rs):
 # a 10 km/s vertical gust from t = 0.1 s in free flight, a 100 V battery on the tethered bed

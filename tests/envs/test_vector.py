@@ -6,7 +6,7 @@ import aifm
 import gymnasium as gym
 import numpy as np
 import pytest
-from aifm.vector import AifmVectorEnv
+from aifm.envs.vector import AifmVectorEnv
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 

@@ -29,6 +29,7 @@ import aifm
 import numpy as np
 import pytest
 from aifm import ConfigError, _core, shm
+from aifm.envs.vector import AifmVectorEnv
 from aifm.shm import (
     Launcher,
     ProtocolMismatch,
@@ -38,7 +39,6 @@ from aifm.shm import (
     ShmVectorEnv,
     plan_shards,
 )
-from aifm.vector import AifmVectorEnv
 from gymnasium.vector import AutoresetMode
 
 HERE = Path(__file__).resolve().parent
@@ -595,7 +595,7 @@ def test_shared_memory_files_belong_to_the_user_only(domain, closing) -> None:
 
 
 def tp_actions(n: int, t: int) -> np.ndarray:
-    """The actions of tests/test_shm_thirdparty.py:actions_for for envs 0..n."""
+    """The actions of tests/transports/shm/test_shm_thirdparty.py:actions_for for envs 0..n."""
     i = np.arange(n)
     a0 = ((i * 7 + t * 3) % 11) / 10.0 - 0.5
     a1 = ((i * 5 + t) % 13) / 12.0 - 0.5
@@ -674,7 +674,7 @@ def test_serve_cli_hosts_a_run_that_clients_attach_to(command: list[str], procs)
 
 
 def test_serve_config_is_inline_json_or_a_json_file(tmp_path: Path) -> None:
-    from aifm.shm import read_config_arg
+    from aifm.shm.serve import read_config_arg
 
     assert read_config_arg('{"max_episode_steps": 7}') == {"max_episode_steps": 7}
     f = tmp_path / "cfg.json"

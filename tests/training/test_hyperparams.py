@@ -9,14 +9,13 @@ from pathlib import Path
 import aifm
 import pytest
 from aifm import ConfigError
-from aifm.configs import (
+from aifm.runs import algo_class, read_yaml
+from aifm.training.hyperparams import (
     RESERVED_KEYS,
-    algo_class,
     build_model_kwargs,
     config_dir,
     lint_file,
     load_hyperparams,
-    read_yaml,
 )
 
 ALL_SHIPPED = sorted(config_dir().glob("*.yml"))

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 from aifm import ConfigError
-from aifm.train import train
+from aifm.training.train import train
 
 # short episodes and small rollouts keep every run to a few seconds
 TINY = {"n_steps": 64, "batch_size": 128, "n_epochs": 2, "env_kwargs": {"max_episode_steps": 64}}

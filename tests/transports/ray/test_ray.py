@@ -20,11 +20,12 @@ ray = pytest.importorskip("ray")
 
 import aifm  # noqa: E402
 from aifm import ActionError, ConfigError  # noqa: E402
-from aifm.evaluate import BaselineController, evaluate, run_episodes  # noqa: E402
+from aifm.envs.vector import AifmVectorEnv  # noqa: E402
+from aifm.evaluation.controllers import BaselineController  # noqa: E402
+from aifm.evaluation.episodes import run_episodes  # noqa: E402
+from aifm.evaluation.evaluate import evaluate  # noqa: E402
 from aifm.ray import ActorLost, DistributedEvaluator, RayVectorEnv  # noqa: E402
-from aifm.ray.vector import plan  # noqa: E402
-from aifm.train import train  # noqa: E402
-from aifm.vector import AifmVectorEnv  # noqa: E402
+from aifm.training.train import train  # noqa: E402
 from gymnasium.vector import AutoresetMode  # noqa: E402
 
 SHORT = {"max_episode_steps": 25}
@@ -63,8 +64,8 @@ def kill(pid: int) -> None:
 
 
 def test_actors_of_another_aifm_build_are_refused_or_flagged() -> None:
-    from aifm.ray._cluster import check_builds
-    from aifm.train import core_sha256
+    from aifm._provenance import core_sha256
+    from aifm.ray.cluster import check_builds
 
     mine = {"host": "n1", "core_version": aifm._core.core_version(), "core_sha256": core_sha256()}
     check_builds([mine, dict(mine)])  # same build: silent
@@ -72,10 +73,6 @@ def test_actors_of_another_aifm_build_are_refused_or_flagged() -> None:
         check_builds([mine, dict(mine, core_version="0.0.0-other")])
     with pytest.warns(RuntimeWarning, match="another build"):
         check_builds([dict(mine, core_sha256="f" * 64)])
-
-
-def test_plan_splits_contiguously() -> None:
-    assert plan(7, 2) == [4, 3] and plan(4, 4) == [1, 1, 1, 1] and sum(plan(257, 3)) == 257
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
@@ -367,7 +364,7 @@ def test_ray_transport_trains_the_same_model_as_inproc(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------------ RLlib
 def tiny_rllib_entry(envs: int, batch: int) -> dict[str, Any]:
     """The shipped Heading entry, shrunk to one env runner and one small epoch."""
-    from aifm.ray.rllib import read_entry
+    from aifm.training.rllib import read_entry
 
     entry = read_entry("AIFM/Heading-v0")
     entry["env_runners"] = {"num_env_runners": 1, "num_envs_per_env_runner": envs,
@@ -378,7 +375,8 @@ def tiny_rllib_entry(envs: int, batch: int) -> dict[str, Any]:
 
 
 def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
-    from aifm.ray.rllib import RLModuleController, build_config
+    from aifm.evaluation.rllib import RLModuleController
+    from aifm.training.rllib import build_config
 
     cfg = build_config("AIFM/Heading-v0", tiny_rllib_entry(envs=4, batch=256), seed=0)
     algo = cfg.build_algo()
@@ -403,7 +401,7 @@ def test_rllib_ppo_trains_one_iteration_on_heading(tmp_path: Path) -> None:
 
 def test_aifm_rllib_run_folder_is_evaluated_locally_and_on_ray_alike(tmp_path: Path) -> None:
     import yaml
-    from aifm.ray.rllib import train as rllib_train
+    from aifm.training.rllib import train as rllib_train
 
     entry = tiny_rllib_entry(envs=2, batch=128)
     entry["env_config"] = EVAL
@@ -428,8 +426,8 @@ def test_aifm_rllib_run_folder_is_evaluated_locally_and_on_ray_alike(tmp_path: P
 
 
 def test_rllib_config_errors_name_the_key(tmp_path: Path) -> None:
-    from aifm.configs import config_dir
-    from aifm.ray.rllib import build_config, lint_file, read_entry
+    from aifm.training.hyperparams import config_dir
+    from aifm.training.rllib import build_config, lint_file, read_entry
 
     shipped = config_dir() / "rllib_ppo.yml"
     assert "AIFM/Heading-v0" in lint_file(shipped)

@@ -22,10 +22,10 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from aifm import ConfigError  # noqa: E402
+from aifm.envs.vector import AifmVectorEnv  # noqa: E402
 from aifm.ray import ActorLost, DistributedEvaluator, RayVectorEnv  # noqa: E402
 from aifm.ray.actors import BatchWorker  # noqa: E402
 from aifm.ray.evaluate import ControllerRecipe  # noqa: E402
-from aifm.vector import AifmVectorEnv  # noqa: E402
 from test_ray import SHORT, actions, local_ray  # noqa: E402, F401 - the module's Ray fixture
 
 
@@ -86,7 +86,10 @@ def test_bad_evaluator_arguments_are_config_errors_before_any_actor(
 def test_numpy_integers_are_accepted_and_threads_capped_like_the_local_env() -> None:
     remote = RayVectorEnv("heading", np.int64(3), np.int64(2), num_threads=4)
     try:
-        assert remote.num_actors == 2 and remote.shard_sizes == [2, 1]
+        assert remote.num_actors == 2 and remote.shard_sizes == [
+            1,
+            2,
+        ]  # the larger shards last, as shm
         # as AifmVectorEnv caps its threads at its envs, an actor caps them at its shard's
         assert remote.num_threads == 2
     finally:
@@ -96,7 +99,7 @@ def test_numpy_integers_are_accepted_and_threads_capped_like_the_local_env() -> 
 
 
 def test_an_actor_that_cannot_start_is_one_clear_error() -> None:
-    from aifm.ray._cluster import ActorPool
+    from aifm.ray.cluster import ActorPool
 
     # an error of the batch's constructor inside the actor comes back as aifm's error
     pool = ActorPool(BatchWorker, 1.0, None, 0, 60.0, None)
@@ -249,7 +252,7 @@ def test_an_interrupted_step_never_leads_to_a_replay_with_other_numbers(
 
 def test_evaluating_a_controller_on_another_env_is_refused(tmp_path: Path) -> None:
     import aifm.ray
-    from aifm.evaluate import BaselineController
+    from aifm.evaluation.controllers import BaselineController
 
     run = tmp_path / "run"  # what pack_controller reads of a run folder
     run.mkdir()
@@ -258,7 +261,7 @@ def test_evaluating_a_controller_on_another_env_is_refused(tmp_path: Path) -> No
     with pytest.raises(ConfigError, match="trained on AIFM/Heading-v0, not AIFM/Cruise-v0"):
         aifm.ray.run_episodes(run, "AIFM/Cruise-v0", [1], SHORT, num_actors=1)
     # a controller object of aifm.evaluate (what the local run_episodes takes): was "run
-    # folder <aifm.evaluate.BaselineController object at 0x...> does not exist"
+    # folder <aifm.evaluation.controllers.BaselineController object at 0x...> does not exist"
     with pytest.raises(ConfigError, match="controller must be 'pid', a run folder"):
         aifm.ray.run_episodes(BaselineController("AIFM/Heading-v0", SHORT), "AIFM/Heading-v0",
                               [1], SHORT, num_actors=1)  # fmt: skip
@@ -306,7 +309,7 @@ def test_after_ray_shutdown_envs_and_pools_say_so_and_start_no_new_ray() -> None
 
 
 def test_rllib_takes_task_names_as_everywhere_in_aifm() -> None:
-    from aifm.ray.rllib import build_config, read_entry
+    from aifm.training.rllib import build_config, read_entry
 
     # `aifm rllib --env heading` said: unknown environment 'heading': expected one of
     # [..., 'default'] (aifm train, evaluate and the envs take task names)

@@ -16,7 +16,9 @@ import aifm
 import gymnasium as gym
 import numpy as np
 import pytest
-from aifm.render import ACCENT, INK, STROKE, Renderer, _example_frames, save_png
+from aifm.viz.examples import example_frames
+from aifm.viz.raster import save_png
+from aifm.viz.renderer import ACCENT, INK, STROKE, Renderer
 from gymnasium.utils.env_checker import check_env
 
 H, W = 360, 480
@@ -303,8 +305,8 @@ def test_save_png_round_trips(tmp_path: Path) -> None:
     np.testing.assert_array_equal(_read_png(tmp_path / "f.png"), frame)
 
 
-def test_example_frames(tmp_path: Path) -> None:
-    paths = _example_frames(tmp_path)
+def testexample_frames(tmp_path: Path) -> None:
+    paths = example_frames(tmp_path)
     assert sorted(p.name for p in paths) == [
         "frame_cruise.png",
         "frame_heading.png",

@@ -1,12 +1,13 @@
 """A third-party client of the aifm shm protocol written with the PyPI ``iceoryx2`` package
 alone (no ``aifm`` import), following ``docs/shm_protocol.md``.
 
-``tests/test_shm.py`` runs it in a separate process (this module is a script: importing it
-imports nothing but the standard library, so pytest can collect it harmlessly; never load
-``iceoryx2`` and ``aifm._core`` in one process, they break each other's liveness tracking).
+``tests/transports/shm/test_shm.py`` runs it in a separate process (this module is a script:
+importing it imports nothing but the standard library, so pytest can collect it harmlessly;
+never load ``iceoryx2`` and ``aifm._core`` in one process, they break each other's liveness
+tracking).
 
-    python tests/test_shm_thirdparty.py --run RUN [--shard 0] [--steps 20] [--seed 7]
-        [--malformed]
+    python tests/transports/shm/test_shm_thirdparty.py --run RUN [--shard 0] [--steps 20]
+        [--seed 7] [--malformed]
 
 Prints one JSON object: the target names, the reset observation and targets, and per-step
 observations, rewards, flags and targets (when the reply carries them) as hex strings of their
@@ -317,7 +318,7 @@ def fake_server(run: str, kind: str) -> int:
 
 
 def actions_for(n: int, t: int, offset: int) -> list[float]:
-    """Deterministic actions (the same formula as tests/test_shm.py:tp_actions)."""
+    """Deterministic actions (the same formula as tests/transports/shm/test_shm.py:tp_actions)."""
     out = []
     for i in range(offset, offset + n):
         out += [((i * 7 + t * 3) % 11) / 10.0 - 0.5, ((i * 5 + t) % 13) / 12.0 - 0.5]

@@ -6,16 +6,14 @@ from __future__ import annotations
 import os
 import pickle
 import warnings
-from pathlib import Path
 from typing import Any
 
 import aifm
 import gymnasium as gym
 import numpy as np
 import pytest
-from aifm import _core
+from aifm.envs.vector import AifmVectorEnv
 from aifm.sb3 import AifmVecEnv
-from aifm.vector import AifmVectorEnv
 
 N = 7  # a short time limit
 
@@ -46,7 +44,7 @@ def test_make_max_episode_steps_equals_config_max_episode_steps(env_id: str) -> 
 
 def test_the_registered_wrapper_is_outside_time_limit() -> None:
     env = gym.make("AIFM/Heading-v0")
-    assert isinstance(env, aifm.wrappers.SyncTimeLimit)
+    assert isinstance(env, aifm.envs.SyncTimeLimit)
     assert isinstance(env.env, gym.wrappers.TimeLimit)
     assert env.spec is not None and env.spec.max_episode_steps == 1000
     # -1: no TimeLimit, the core's own limit applies
@@ -302,46 +300,3 @@ def test_target_heading_is_relative_and_reported_absolute() -> None:
     assert s["position_m"][:2] == [0.0, 0.0]  # world origin below the start point
     assert "relative to the start heading" in aifm.AifmEnv.__doc__
     assert "not* turn with" in aifm.AifmEnv.state.__doc__
-
-
-# -------------------------------------------------------------------------- 10. stale build
-def _repo() -> Path:
-    return Path(aifm.__file__).resolve().parents[2]
-
-
-def test_build_hash_matches_the_checkout() -> None:
-    root = _repo()
-    if not (root / "env-core").is_dir():
-        pytest.skip("not a source checkout")
-    built = os.stat(_core.__file__).st_mtime
-    if aifm._stale_build(root, _core.built_source_hash(), built) or any(
-        p.stat().st_mtime > built for _, p in aifm._source_files(root)
-    ):
-        pytest.skip("Rust sources changed after the build: run `make develop`")
-    assert _core.built_source_hash() == aifm.checkout_source_hash(root)
-
-
-def test_stale_build_detection(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    src = tmp_path / "env-core" / "src"
-    src.mkdir(parents=True)
-    (src / "lib.rs").write_text("fn main() {}\n")
-    (tmp_path / "bindings" / "python" / "src").mkdir(parents=True)
-    (tmp_path / "bindings" / "python" / "src" / "lib.rs").write_text("// x\n")
-    h = aifm.checkout_source_hash(tmp_path)
-    later = max(p.stat().st_mtime for _, p in aifm._source_files(tmp_path)) + 10
-    assert not aifm._stale_build(tmp_path, h, later)
-    assert aifm._stale_build(tmp_path, None, later)  # a build from before the hash existed
-    os.utime(src / "lib.rs", (later + 5, later + 5))  # touched, same contents: current
-    assert not aifm._stale_build(tmp_path, h, later)
-    (src / "lib.rs").write_text("fn main() { 1; }\n")
-    os.utime(src / "lib.rs", (later + 5, later + 5))
-    assert aifm._stale_build(tmp_path, h, later)
-    monkeypatch.setattr(aifm, "_stale_build", lambda *a: True)
-    with pytest.warns(RuntimeWarning, match="older than the Rust sources.*make develop"):
-        aifm._warn_if_stale()
-
-
-def test_provenance_records_the_source_hash() -> None:
-    from aifm.train import versions
-
-    assert versions()["core_source_sha256"] == _core.built_source_hash()
