@@ -73,7 +73,8 @@ pub struct BatchOut<'a> {
     pub done: &'a mut [bool],
     /// Success flag of a finished episode.
     pub is_success: &'a mut [bool],
-    /// Final observation of a finished episode (`SameStep` only; otherwise untouched).
+    /// Last observation of a finished episode, in every mode (rows of envs that did not
+    /// finish are untouched).
     pub final_obs: &'a mut [f32],
     /// Reward terms.
     pub terms: &'a mut [f64],
@@ -226,9 +227,10 @@ fn step_row(mode: AutoresetMode, opts: &ResetOptions, row: StepRow<'_>) -> Resul
     te.copy_from_slice(&s.terms);
     if s.done() {
         me.copy_from_slice(&s.metrics);
+        // the episode's last observation, in every mode (the shm protocol's `final_obs`)
+        fo.copy_from_slice(o);
         match mode {
             AutoresetMode::SameStep => {
-                fo.copy_from_slice(o);
                 slot.env.reset(None, opts, o)?;
             }
             AutoresetMode::NextStep | AutoresetMode::Disabled => {
@@ -363,7 +365,27 @@ impl BatchEnv {
         mask: Option<&[bool]>,
         obs: &mut [f32],
     ) -> Result<(), EnvError> {
+        self.reset_with(seeds, mask, None, obs)
+    }
+
+    /// [`BatchEnv::reset`] with per-env [`ResetOptions`] (`options[i]` for env i; None: the
+    /// defaults for every env). Options apply to this reset only, not to later autoresets.
+    pub fn reset_with(
+        &mut self,
+        seeds: &[Option<u64>],
+        mask: Option<&[bool]>,
+        options: Option<&[ResetOptions]>,
+        obs: &mut [f32],
+    ) -> Result<(), EnvError> {
         let n = self.slots.len();
+        if let Some(o) = options {
+            if o.len() != n {
+                return Err(EnvError::Action(format!(
+                    "options has {} entries, expected {n}",
+                    o.len()
+                )));
+            }
+        }
         let d = self.obs_dim;
         if seeds.len() != n {
             return Err(EnvError::Action(format!(
@@ -385,12 +407,12 @@ impl BatchEnv {
         if mask.is_some() && !self.initialized {
             return Err(EnvError::NeedsReset("the first reset() of a batch must reset every env"));
         }
-        let opts = ResetOptions::default();
+        let default = ResetOptions::default();
         let reset_row = |(i, (slot, o)): (usize, (&mut Slot, &mut [f32]))| {
             if mask.is_some_and(|m| !m[i]) {
                 return Ok::<(), EnvError>(());
             }
-            slot.env.reset(seeds[i], &opts, o)?;
+            slot.env.reset(seeds[i], options.map_or(&default, |v| &v[i]), o)?;
             slot.pending_reset = false;
             Ok(())
         };

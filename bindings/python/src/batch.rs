@@ -3,7 +3,7 @@
 //! Python never change afterwards (stable-baselines3 keeps references to them).
 
 use aifm_core::batch::{AutoresetMode, BatchBuffers, BatchEnv as CoreBatch, FLAG_NAMES};
-use aifm_core::env::EnvConfig;
+use aifm_core::env::{EnvConfig, ResetOptions};
 use aifm_core::task::{MAX_METRICS, MAX_TERMS};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -119,18 +119,30 @@ impl BatchEnv {
         self.batch.threads()
     }
 
-    /// Reset the envs selected by `mask` (all if None): `seeds` is a list of N ints or None.
-    /// Returns a copy of all N observation rows, shape (N, obs_dim), float32.
-    #[pyo3(signature = (seeds, mask=None))]
+    /// Reset the envs selected by `mask` (all if None): `seeds` is a list of N ints or None;
+    /// `options` None or a list of N `(target_heading, initial_heading)` pairs [rad] (None
+    /// entries: the default), as `Env.reset`'s. Returns a copy of all N observation rows,
+    /// shape (N, obs_dim), float32.
+    #[pyo3(signature = (seeds, mask=None, options=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seeds: Vec<Option<u64>>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
+        options: Option<Vec<(Option<f64>, Option<f64>)>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let m = parse_mask(py, mask)?;
+        let opts: Option<Vec<ResetOptions>> = options.map(|v| {
+            v.into_iter()
+                .map(|(target_heading, initial_heading)| ResetOptions {
+                    target_heading,
+                    initial_heading,
+                })
+                .collect()
+        });
         let (batch, obs) = (&mut self.batch, &mut self.buf.obs);
-        py.detach(|| batch.reset(&seeds, m.as_deref(), obs)).map_err(|e| env_err(py, e))?;
+        py.detach(|| batch.reset_with(&seeds, m.as_deref(), opts.as_deref(), obs))
+            .map_err(|e| env_err(py, e))?;
         self.obs_array(py, false)
     }
 

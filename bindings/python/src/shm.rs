@@ -942,6 +942,7 @@ impl ShmClient {
         py: Python<'py>,
         seeds: Vec<Option<u64>>,
         mask: Option<Vec<bool>>,
+        options: Option<Vec<(Option<f64>, Option<f64>)>>,
     ) -> Result<Bound<'py, PyAny>, CErr> {
         if self.broken.is_some() || self.conn.is_none() {
             self.conn = None;
@@ -968,6 +969,14 @@ impl ShmClient {
                 ));
             }
         }
+        if let Some(o) = &options {
+            if o.len() != n {
+                return Err(CErr::Remote(
+                    status::ACTION,
+                    format!("options has {} entries, expected {n}", o.len()),
+                ));
+            }
+        }
         let id = self.next_id();
         let conn = self.conn()?;
         let base = conn.shards[0].env_offset;
@@ -977,7 +986,17 @@ impl ShmClient {
             .map(|s| {
                 let a = s.env_offset - base;
                 let m = mask.as_ref().map(|m| &m[a..a + s.n]);
-                serde_json::json!({"seeds": &seeds[a..a + s.n], "mask": m}).to_string().into_bytes()
+                let mut body = serde_json::json!({"seeds": &seeds[a..a + s.n], "mask": m});
+                if let Some(o) = &options {
+                    let rows: Vec<serde_json::Value> = o[a..a + s.n]
+                        .iter()
+                        .map(
+                            |(t, i)| serde_json::json!({"target_heading": t, "initial_heading": i}),
+                        )
+                        .collect();
+                    body["options"] = serde_json::Value::Array(rows);
+                }
+                body.to_string().into_bytes()
             })
             .collect();
         let w = self.waiting;
@@ -1223,15 +1242,16 @@ impl ShmClient {
     /// Reset the envs selected by `mask` (all if None): `seeds` has one entry (int or None)
     /// per env. Returns a copy of all observation rows, shape (N, obs_dim). Reconnects first
     /// if an earlier error broke the connection (e.g. after a server restart).
-    #[pyo3(signature = (seeds, mask=None))]
+    #[pyo3(signature = (seeds, mask=None, options=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seeds: Vec<Option<u64>>,
         mask: Option<PyReadonlyArray1<'py, bool>>,
+        options: Option<Vec<(Option<f64>, Option<f64>)>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let m = crate::parse_mask(py, mask)?;
-        self.reset_impl(py, seeds, m).map_err(|e| e.into_py(py))
+        self.reset_impl(py, seeds, m, options).map_err(|e| e.into_py(py))
     }
 
     /// Step with actions of shape (N, 2), float32: the same dict as `BatchEnv.step`.

@@ -13,7 +13,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
 
 use aifm_core::batch::{AutoresetMode, BatchEnv, BatchOut};
-use aifm_core::env::{Env, EnvConfig, EnvError};
+use aifm_core::env::{Env, EnvConfig, EnvError, ResetOptions};
 use aifm_core::task::TaskKind;
 use clap::Parser;
 use iceoryx2::active_request::ActiveRequest;
@@ -206,6 +206,19 @@ struct MakeReq {
 struct ResetReq {
     seeds: Vec<Option<u64>>,
     mask: Option<Vec<bool>>,
+    /// Per-env reset options (absent or null: the defaults of every env).
+    #[serde(default)]
+    options: Option<Vec<ResetOpt>>,
+}
+
+/// One env's reset options in a RESET request (`aifm_core::env::ResetOptions`).
+#[derive(Debug, Deserialize, Default, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct ResetOpt {
+    #[serde(default)]
+    target_heading: Option<f64>,
+    #[serde(default)]
+    initial_heading: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -386,10 +399,17 @@ impl Made {
 
     /// Reset and return the RESET reply ([`ResetLayout`]): every env's observation, then the
     /// targets of the envs reset.
-    fn reset(&mut self, seeds: &[Option<u64>], mask: Option<&[bool]>) -> Result<Vec<u8>, Reply> {
+    fn reset(
+        &mut self,
+        seeds: &[Option<u64>],
+        mask: Option<&[bool]>,
+        options: Option<&[ResetOptions]>,
+    ) -> Result<Vec<u8>, Reply> {
         let l = self.layout;
         let obs: &mut [f32] = bytemuck::cast_slice_mut(&mut self.stage[l.obs / 8..l.final_obs / 8]);
-        self.batch.reset(seeds, mask, &mut obs[..l.n * l.obs_dim]).map_err(env_reply)?;
+        self.batch
+            .reset_with(seeds, mask, options, &mut obs[..l.n * l.obs_dim])
+            .map_err(env_reply)?;
         self.initialized = true;
         Self::fill_targets(&mut self.stage, &self.batch, &l, |i| mask.is_none_or(|m| m[i]));
         let r = ResetLayout::new(l.n, l.obs_dim);
@@ -669,7 +689,35 @@ impl Shard {
                         ));
                     }
                 }
-                let reply = m.reset(&req.seeds, req.mask.as_deref())?;
+                let options: Option<Vec<ResetOptions>> = match &req.options {
+                    None => None,
+                    Some(o) if o.len() != n => {
+                        return Err(Reply::malformed(format!(
+                            "RESET: options has {} entries, expected {n}",
+                            o.len()
+                        )))
+                    }
+                    Some(o) => {
+                        let finite = |v: Option<f64>| v.is_none_or(f64::is_finite);
+                        if let Some(i) = o
+                            .iter()
+                            .position(|x| !finite(x.target_heading) || !finite(x.initial_heading))
+                        {
+                            return Err(Reply::malformed(format!(
+                                "RESET: options[{i}] is not finite"
+                            )));
+                        }
+                        Some(
+                            o.iter()
+                                .map(|x| ResetOptions {
+                                    target_heading: x.target_heading,
+                                    initial_heading: x.initial_heading,
+                                })
+                                .collect(),
+                        )
+                    }
+                };
+                let reply = m.reset(&req.seeds, req.mask.as_deref(), options.as_deref())?;
                 self.session.needs_reset = false;
                 Ok(reply)
             })(),
