@@ -11,7 +11,16 @@ transports (:mod:`aifm.sb3`, :mod:`aifm.shm`), :mod:`aifm.runs`, :mod:`aifm.eval
 
 from __future__ import annotations
 
-from ._errors import ActionError, AifmError, ConfigError, ResetNeeded, TrimError
+from ._errors import (
+    ActionError,
+    ActionTypeError,
+    AifmError,
+    ConfigError,
+    ResetMaskError,
+    ResetMaskTypeError,
+    ResetNeeded,
+    TrimError,
+)
 from ._provenance import __version__, warn_if_stale
 from .envs.baseline import Baseline
 from .envs.env import AifmEnv
@@ -21,10 +30,13 @@ __all__ = [
     "ENV_IDS",
     "TASKS",
     "ActionError",
+    "ActionTypeError",
     "AifmEnv",
     "AifmError",
     "Baseline",
     "ConfigError",
+    "ResetMaskError",
+    "ResetMaskTypeError",
     "ResetNeeded",
     "TrimError",
     "__version__",

@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
-__all__ = ["AifmError", "ConfigError", "TrimError", "ActionError", "ResetNeeded"]
+__all__ = [
+    "AifmError",
+    "ConfigError",
+    "TrimError",
+    "ActionError",
+    "ActionTypeError",
+    "ResetMaskError",
+    "ResetMaskTypeError",
+    "ResetNeeded",
+]
 
 
 class AifmError(Exception):
@@ -19,6 +28,22 @@ class TrimError(ConfigError):
 
 class ActionError(AifmError, ValueError):
     """An invalid action (wrong shape or dtype, non-finite value); the env is unchanged."""
+
+
+class ActionTypeError(ActionError, TypeError):
+    """The actions are not an array at all (e.g. ``step(0)`` on a vector env): a ``TypeError``
+    as in Gymnasium's vector envs, and still an :class:`ActionError` (``ValueError``)."""
+
+
+class ResetMaskError(ConfigError, AssertionError):
+    """``reset(options={"reset_mask": m})`` with ``m`` of the wrong shape or without any True
+    entry: a ``ValueError`` as in Gymnasium ≥ 1.3, and an ``AssertionError`` as in Gymnasium
+    1.2 (which asserted); the envs are unchanged."""
+
+
+class ResetMaskTypeError(ConfigError, TypeError, AssertionError):
+    """``reset_mask`` that is not a numpy bool array: a ``TypeError`` as in Gymnasium ≥ 1.3
+    (``AssertionError`` in 1.2); the envs are unchanged."""
 
 
 class ResetNeeded(AifmError, RuntimeError):

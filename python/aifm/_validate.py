@@ -8,6 +8,7 @@ argument is reported before anything changes.
 from __future__ import annotations
 
 import numbers
+import secrets
 from collections.abc import Callable
 from typing import Any
 
@@ -15,10 +16,21 @@ import numpy as np
 
 from ._errors import ActionError, ConfigError
 
-__all__ = ["SEED_MAX", "check_action_values", "check_int", "check_real"]
+__all__ = ["SEED_MAX", "check_action_values", "check_int", "check_real", "draw_seed"]
 
 #: Seeds are unsigned 64-bit integers.
 SEED_MAX = 2**64 - 1
+
+#: Seeds drawn for an unseeded first reset lie in 0..2**63: room for the ``s + i`` of any
+#: batch (at most 2**20 envs) and shard offset, so a drawn seed can always be passed back.
+DRAWN_SEED_BITS = 63
+
+
+def draw_seed() -> int:
+    """A seed from OS entropy (:mod:`secrets`, i.e. ``os.urandom``) in 0..2**63 - 1, for the
+    first reset of an env that was given no seed (Gymnasium's convention: seed from entropy
+    and record the seed drawn as ``np_random_seed``, so the run can be replayed)."""
+    return secrets.randbits(DRAWN_SEED_BITS)
 
 
 def check_int(name: str, value: Any, lo: int, hi: int) -> int:

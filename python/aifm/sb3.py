@@ -5,7 +5,10 @@ under ``VecMonitor``, ``VecNormalize``, ``EvalCallback`` and ``evaluate_policy``
 SB3's: a finished env is reset within the same step and its last observation is in
 ``infos[i]["terminal_observation"]``, with ``infos[i]["TimeLimit.truncated"]`` set when the
 episode ended by the time limit only. ``seed(s)`` seeds env ``i`` with ``s + i`` at the next
-``reset()``. Returned arrays are fresh copies (SB3 keeps references to them).
+``reset()``; without a seed, an env's first reset seeds it from OS entropy (the seed drawn is
+in ``np_random_seed`` / ``get_attr("np_random_seed")``). ``set_options`` reaches the next
+``reset()`` of each env, ``set_attr`` is per index, as in ``DummyVecEnv``. Returned arrays are
+fresh copies (SB3 keeps references to them).
 """
 
 from __future__ import annotations
@@ -28,7 +31,15 @@ from ._validate import check_int
 from .config import build_overrides, to_json
 from .envs.env import AifmEnv
 from .envs.registry import ENV_IDS, task_of
-from .envs.vector import check_actions, check_num_envs, check_num_threads, check_seeds
+from .envs.vector import (
+    EnvAttrs,
+    SeedBook,
+    check_actions,
+    check_num_envs,
+    check_num_threads,
+    check_reset_options,
+    check_seeds,
+)
 from .viz.renderer import Renderer
 
 __all__ = ["AifmVecEnv"]
@@ -49,6 +60,13 @@ class AifmVecEnv(VecEnv):
 
     Bad arguments raise :class:`aifm.ConfigError` here, not at the first reset. After
     :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
+
+    Deliberate differences from ``DummyVecEnv`` (the envs live in one Rust batch, not in
+    Python): attributes of the envs themselves (spaces, ``config``, ...) are shared by the
+    batch, so :meth:`set_attr` refuses them with :class:`aifm.ConfigError` (other names are
+    kept per env); :meth:`env_is_wrapped` is False for every env (no per-env Gymnasium
+    wrappers); :meth:`env_method` other than ``state``, ``get_wrapper_attr`` and
+    ``set_wrapper_attr`` runs on a prototype env of the configuration.
     """
 
     def __init__(
@@ -85,6 +103,8 @@ class AifmVecEnv(VecEnv):
         # the registered spec: SB3's VecMonitor writes its id into monitor.csv's header
         self.spec = gym.spec(ENV_IDS[task])
         self._proto.spec = self.spec  # get_attr("spec") answers the same
+        self._seed_book = SeedBook(n_envs)
+        self._env_attrs = EnvAttrs(n_envs)
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface
@@ -93,11 +113,44 @@ class AifmVecEnv(VecEnv):
             raise ConfigError(f"this {type(self).__name__} is closed: make a new one")
 
     def reset(self) -> VecEnvObs:
+        """Reset every env with the seeds of :meth:`seed` and the options of
+        :meth:`set_options` (both for this reset only, as ``DummyVecEnv``); an env reset for
+        the first time without a seed is seeded from OS entropy (see
+        :attr:`np_random_seed`). ``reset_infos[i]`` holds env ``i``'s ``target_*``."""
         self._check_open()
-        obs = self._batch.reset(self._seeds, None)
-        self._seeds = [None] * self.num_envs
-        self.reset_infos = [{} for _ in range(self.num_envs)]
+        opts = [check_reset_options(o or None, f"options of env {i}") for i, o in
+                enumerate(self._options)]  # fmt: skip
+        seeds = self._seed_book.resolve(list(self._seeds), None)
+        per_env = None if all(o is None for o in opts) else [o or (None, None) for o in opts]
+        obs = self._batch.reset(seeds, None, per_env)
+        self._seed_book.commit(seeds, None)
+        self._reset_seeds()
+        self._reset_options()
+        targets = self._batch.targets()
+        self.reset_infos = [
+            {k: float(v[i]) for k, v in targets.items()} for i in range(self.num_envs)
+        ]
         return obs
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """Options of the next :meth:`reset` (one dict for all envs or one per env):
+        ``target_heading`` and ``initial_heading`` [rad], as :meth:`aifm.AifmEnv.reset`.
+        Checked here: a bad key or value raises :class:`aifm.ConfigError` and keeps the
+        options set before."""
+        n = self.num_envs
+        rows = options if isinstance(options, list) else [options] * n
+        if len(rows) != n:
+            raise ConfigError(f"set_options got {len(rows)} dicts, expected n_envs = {n}")
+        for i, o in enumerate(rows):
+            check_reset_options(o, f"options of env {i}")
+        super().set_options(options)
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:
+        """The seed of each env, as :attr:`aifm.vector.AifmVectorEnv.np_random_seed` (also
+        ``get_attr("np_random_seed")``): ``seed(s)`` then ``reset()`` gives ``s + i``; an
+        env first reset without a seed gets one drawn from OS entropy."""
+        return self._seed_book.seeds
 
     def step_async(self, actions: np.ndarray) -> None:
         self._check_open()
@@ -148,19 +201,37 @@ class AifmVecEnv(VecEnv):
 
     # ------------------------------------------------------------- attributes and methods
     def _indices(self, indices: VecEnvIndices) -> list[int]:
+        n = self.num_envs
         if indices is None:
-            return list(range(self.num_envs))
-        if isinstance(indices, int):
-            return [indices]
-        return list(indices)
+            return list(range(n))
+        idx = [indices] if isinstance(indices, (int, np.integer)) else list(indices)
+        out = []
+        for i in idx:
+            k = check_int("env index", i, -n, n - 1)
+            out.append(k % n)
+        return out
+
+    def _env_attr(self, name: str, i: int) -> Any:
+        """A shared attribute of the envs (the prototype env's) or env ``i``'s seed."""
+        if name == "np_random_seed":
+            return self._seed_book.seeds[i]
+        if name in ("np_random", "_np_random", "_np_random_seed"):
+            raise AttributeError(f"{name!r} is not kept per env: use 'np_random_seed'")
+        return getattr(self._proto, name)
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """Attributes of the (identical) envs: spaces, spec, config, reward terms..."""
-        return [getattr(self._proto, attr_name) for _ in self._indices(indices)]
+        """Attributes of the envs: the shared ones (spaces, spec, config, reward terms...,
+        those of :class:`aifm.AifmEnv`), ``np_random_seed`` per env, and any set with
+        :meth:`set_attr` (per env). Unknown names raise ``AttributeError``."""
+        return list(self._env_attrs.values(attr_name, self._indices(indices), self._env_attr))
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Attributes are shared by all envs of the batch; setting one sets it for all."""
-        setattr(self._proto, attr_name, value)
+        """Set ``attr_name`` to ``value`` on the envs ``indices`` (each env keeps its own, as
+        in ``DummyVecEnv``). Attributes of the envs themselves (those of
+        :class:`aifm.AifmEnv`: spaces, config, ...) are shared by the Rust batch and fixed
+        when it is built: setting one raises :class:`aifm.ConfigError` naming it."""
+        idx = self._indices(indices)
+        self._env_attrs.set(attr_name, dict.fromkeys(idx, value), self._env_attr)
 
     def env_method(
         self,
@@ -169,10 +240,18 @@ class AifmVecEnv(VecEnv):
         indices: VecEnvIndices = None,
         **method_kwargs: Any,
     ) -> list[Any]:
-        """``state`` returns each env's true state; other methods run on a prototype env."""
+        """``state`` returns each env's true state; ``get_wrapper_attr`` and
+        ``set_wrapper_attr`` are :meth:`get_attr` and :meth:`set_attr` (per env); other
+        methods run on a prototype env of the configuration."""
         idx = self._indices(indices)
         if method_name == "state":
             return [self._batch.state(i) for i in idx]
+        if method_name == "get_wrapper_attr":
+            return self.get_attr(*method_args, indices=idx, **method_kwargs)
+        if method_name == "set_wrapper_attr":
+            name, value = method_args
+            self.set_attr(name, value, indices=idx)
+            return [True for _ in idx]
         fn = getattr(self._proto, method_name)
         return [fn(*method_args, **method_kwargs) for _ in idx]
 

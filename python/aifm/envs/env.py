@@ -10,10 +10,11 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from .. import _core
 from .._errors import ActionError, ConfigError
-from .._validate import SEED_MAX, check_action_values, check_int, check_real
+from .._validate import SEED_MAX, check_action_values, check_int, check_real, draw_seed
 from ..config import build_overrides, to_json
 from ..viz.renderer import Renderer
 from .registry import task_of
@@ -21,7 +22,6 @@ from .registry import task_of
 __all__ = ["AifmEnv"]
 
 _RESET_OPTIONS = {"target_heading", "initial_heading"}
-
 
 class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     """AIFM flapping-wing micro air vehicle (15 g, tailed, one motor; Rust core).
@@ -100,7 +100,10 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Reset
     ``reset(seed=None, options=None)``: ``seed`` (integer in 0..=2**64-1) reseeds the core's
-    random stream. ``options`` (free flight only; other tasks ignore them):
+    random stream; without one the first reset seeds from OS entropy (a seed in 0..2**63,
+    recorded as ``np_random_seed``: ``reset(seed=env.unwrapped.np_random_seed)`` replays the
+    episode) and later ones continue the stream. ``options`` (free flight only; other tasks
+    ignore them):
 
     * ``initial_heading`` [rad]: the start heading in the world frame (yaw of the nose from
       world +x, > 0 counter-clockwise seen from above); default uniform in ±180°.
@@ -180,6 +183,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         trim = self._core.trim_json()
         self.trim: dict[str, Any] | None = json.loads(trim) if trim else None
         # replay log for pickling: rng state before the last reset, its options, actions since
+        self._seeded = False  # has the core's stream been seeded by a reset?
         self._log_rng: tuple[Any, str] | None = None
         self._log_options: dict[str, float] = {}
         self._log_actions: list[tuple[float, float]] = []
@@ -208,10 +212,12 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode. ``seed`` (integer in 0..=2**64-1) reseeds the core's stream (None
-        continues it). ``options``: ``initial_heading`` [rad], the start heading in the world
-        frame, and ``target_heading`` [rad], the heading task's target *relative to the start
-        heading* (> 0 left). The returned info's ``target_*`` entries are absolute
+        """Start an episode. ``seed`` (integer in 0..=2**64-1) reseeds the core's stream; None
+        continues it, except on the first reset, which then seeds from OS entropy and records
+        the seed drawn as ``env.unwrapped.np_random_seed`` (pass it back to replay).
+        ``options``: ``initial_heading`` [rad], the start heading in the world frame, and
+        ``target_heading`` [rad], the heading task's target *relative to the start heading*
+        (> 0 left). The returned info's ``target_*`` entries are absolute
         (``target_heading_rad`` in the world frame, like ``state()["heading_rad"]``). Bad
         arguments raise :class:`aifm.ConfigError` and change nothing."""
         self._check_open()
@@ -227,6 +233,10 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         for k, v in opts.items():
             opts[k] = check_real(f"reset option {k}", v, "radians")
+        if seed is None and not self._seeded:
+            # the first reset without a seed seeds from OS entropy (Gymnasium's convention),
+            # recorded as np_random_seed so that reset(seed=env.np_random_seed) replays it
+            seed = self._unseeded_seed()
         super().reset(seed=seed)
         # replay log: a seeded reset is replayed from its seed; an unseeded one from the stream
         # state it started from
@@ -236,6 +246,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             state = self._core.rng_state()
             self._log_rng = (bytes(state[0]), state[1])
         obs = self._core.reset(seed, opts.get("target_heading"), opts.get("initial_heading"))
+        self._seeded = True
         self._log_options = opts
         self._log_actions = []
         self._trail.clear()
@@ -258,6 +269,38 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._core = core
         self.config = json.loads(self._core.config_json())
         self._log_rng, self._log_options, self._log_actions = None, {}, []
+        self._seeded = False
+
+    def _unseeded_seed(self) -> int:
+        """The seed of a first reset without one: ``np_random_seed`` if it was read before
+        (and drawn by this class), else a fresh :func:`draw_seed`."""
+        s = self._np_random_seed
+        if isinstance(s, int) and 0 <= s <= SEED_MAX:
+            return s
+        return draw_seed()
+
+    @property
+    def np_random_seed(self) -> int:
+        """The seed of the env's random stream: the last ``reset(seed=...)``, or for an env
+        reset without a seed the one drawn from OS entropy (:func:`draw_seed`), which
+        ``reset(seed=...)`` accepts; read before the first reset, it is the seed that reset
+        will use. -1 if ``np_random`` was assigned directly (Gymnasium's convention)."""
+        if self._np_random_seed is None:
+            self._np_random, self._np_random_seed = seeding.np_random(draw_seed())
+        return self._np_random_seed
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """Gymnasium's generator of the env, seeded with :attr:`np_random_seed` (aifm's own
+        randomness is the core's stream, seeded with the same seed)."""
+        if self._np_random is None:
+            self.np_random_seed  # noqa: B018 (draws the seed and the generator)
+        return self._np_random  # type: ignore[return-value]
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._np_random = value
+        self._np_random_seed = -1
 
     def _reset_info(self) -> dict[str, Any]:
         s = self._core.state()
@@ -361,6 +404,9 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             self._core.set_rng_state(list(rng[0]), rng[1])
             self._core.reset(None, opts.get("target_heading"), opts.get("initial_heading"))
         self._log_rng, self._log_options = rng, opts
+        self._seeded = True
+        if rng[0] == "seed":
+            super().reset(seed=int(rng[1]))
         self._remember()
         for a0, a1 in st["actions"]:
             self._core.step(a0, a1)

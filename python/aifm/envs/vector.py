@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -25,8 +26,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import _core
-from .._errors import ActionError, ConfigError
-from .._validate import SEED_MAX, check_action_values, check_int
+from .._errors import (
+    ActionError,
+    ActionTypeError,
+    ConfigError,
+    ResetMaskError,
+    ResetMaskTypeError,
+)
+from .._validate import SEED_MAX, check_action_values, check_int, check_real, draw_seed
 from ..config import build_overrides, to_json
 from ..viz.renderer import Renderer
 from .registry import task_of
@@ -34,7 +41,12 @@ from .registry import task_of
 __all__ = [
     "MODE_NAMES",
     "AifmVectorEnv",
+    "RESET_OPTIONS",
+    "EnvAttrs",
+    "SeedBook",
     "check_actions",
+    "check_reset_mask",
+    "check_reset_options",
     "check_num_envs",
     "check_num_threads",
     "check_seeds",
@@ -91,9 +103,144 @@ def check_seeds(seed: Any, n: int) -> list[int | None]:
     return [s + i for i in range(n)]
 
 
+class SeedBook:
+    """The seed of each env of a batch, as Gymnasium records them (``np_random_seed``).
+
+    An env reset with a seed records it; an env whose first reset has no seed is seeded from
+    OS entropy: one base ``s`` (:func:`aifm.env.draw_seed`, in 0..2**63) drawn per reset,
+    env ``i`` getting ``s + i``, so ``reset(seed=s)`` (or the list :attr:`seeds`) replays
+    them. Later resets without a seed (and autoresets) continue the envs' streams and keep
+    the record. Read before the first reset, :attr:`seeds` draws the seeds that reset will
+    use (as Gymnasium's ``np_random_seed`` does)."""
+
+    def __init__(self, n: int) -> None:
+        self._seeds: list[int | None] = [None] * n
+        self._fresh = [True] * n  # never reset: an unseeded reset draws a seed
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """The seed of every env (drawn now for envs never reset nor seeded)."""
+        self._draw(range(len(self._seeds)))
+        return tuple(int(s) for s in self._seeds)  # type: ignore[arg-type]
+
+    def _draw(self, envs: Any) -> None:
+        todo = [i for i in envs if self._seeds[i] is None]
+        if todo:
+            base = draw_seed()
+            for i in todo:
+                self._seeds[i] = base + i
+
+    def resolve(self, seeds: list[int | None], mask: np.ndarray | None) -> list[int | None]:
+        """The seeds to pass to the core for a reset of the envs in ``mask`` (all if None):
+        given seeds as they are; None for an env never reset becomes its (drawn) seed."""
+        envs = range(len(seeds)) if mask is None else np.flatnonzero(mask).tolist()
+        self._draw([i for i in envs if seeds[i] is None and self._fresh[i]])
+        out = list(seeds)
+        for i in envs:
+            if out[i] is None and self._fresh[i]:
+                out[i] = self._seeds[i]
+        return out
+
+    def commit(self, seeds: list[int | None], mask: np.ndarray | None) -> None:
+        """Record a reset that succeeded with the ``seeds`` of :meth:`resolve`."""
+        envs = range(len(seeds)) if mask is None else np.flatnonzero(mask).tolist()
+        for i in envs:
+            if seeds[i] is not None:
+                self._seeds[i] = seeds[i]
+            self._fresh[i] = False
+
+
+#: Attributes of the envs that the batch shares and fixes at construction: ``get_attr``
+#: answers them for every env, ``set_attr`` refuses them.
+_SHARED_ATTRS = frozenset(
+    {
+        "task", "config", "trim", "obs_fields", "reward_terms", "metric_names",
+        "render_mode", "metadata", "spec", "observation_space", "action_space",
+        "np_random_seed", "np_random", "unwrapped",
+    }
+)  # fmt: skip
+
+
+class EnvAttrs:
+    """Per-env attributes of a batch set through ``set_attr`` (SB3's and Gymnasium's
+    contract: each env keeps its own value), over the shared ones of the batch."""
+
+    def __init__(self, n: int) -> None:
+        self._own: list[dict[str, Any]] = [{} for _ in range(n)]
+
+    def values(self, name: str, envs: Any, shared: Callable[[str, int], Any]) -> tuple[Any, ...]:
+        """The value of ``name`` for each env of ``envs``: its own if set, else
+        ``shared(name, i)`` (which raises ``AttributeError`` for an unknown name)."""
+        return tuple(self._own[i][name] if name in self._own[i] else shared(name, i) for i in envs)
+
+    def set(self, name: str, values: dict[int, Any], shared: Callable[[str, int], Any]) -> None:
+        """Set ``name`` to ``values[i]`` for each env ``i``; an attribute the batch shares
+        (``shared`` answers it) is a :class:`ConfigError` and sets nothing."""
+        if not isinstance(name, str):
+            raise ConfigError(f"attribute name {name!r} must be a string")
+        if name in _SHARED_ATTRS or not all(name in self._own[i] for i in values):
+            try:
+                shared(name, 0)
+            except AttributeError:
+                pass
+            else:
+                raise ConfigError(
+                    f"{name!r} is shared by every env of the batch and fixed when it is built "
+                    "(the Rust core's): it cannot be set per env; make a new vector env with "
+                    "the value instead"
+                )
+        for i, v in values.items():
+            self._own[i][name] = v
+
+
+#: The reset options of the core (``AifmEnv.reset``), in the order the batch takes them.
+RESET_OPTIONS = ("target_heading", "initial_heading")
+
+
+def check_reset_options(options: Any, name: str = "options") -> tuple[float | None, ...] | None:
+    """A dict of reset options (``target_heading``, ``initial_heading`` [rad]) as the tuple the
+    core's batch takes, None for no options; else :class:`ConfigError` naming the key."""
+    if options is None:
+        return None
+    if not isinstance(options, dict):
+        raise ConfigError(f"{name} must be a dict or None, got {type(options).__name__}")
+    unknown = set(options) - set(RESET_OPTIONS)
+    if unknown:
+        raise ConfigError(
+            f"unknown reset option(s) {sorted(unknown)} in {name}: expected {sorted(RESET_OPTIONS)}"
+        )
+    if not options:
+        return None
+    return tuple(
+        check_real(f"{name}[{k!r}]", options[k], "radians") if k in options else None
+        for k in RESET_OPTIONS
+    )
+
+
+def check_reset_mask(mask: Any, n: int) -> np.ndarray:
+    """Gymnasium's checks of ``options["reset_mask"]`` (same messages as
+    ``SyncVectorEnv``): a numpy bool array of shape (n,) with a True entry."""
+    key = "`options['reset_mask': mask]`"
+    if not isinstance(mask, np.ndarray):
+        raise ResetMaskTypeError(f"{key} must be a numpy array, got {type(mask)}")
+    if mask.shape != (n,):
+        raise ResetMaskError(f"{key} must have shape `({n},)`, got {mask.shape}")
+    if mask.dtype != np.bool_:
+        raise ResetMaskTypeError(f"{key} must have `dtype=np.bool_`, got {mask.dtype}")
+    if not mask.any():
+        raise ResetMaskError(f"{key} must contain a boolean array, got reset_mask={mask}")
+    return mask.copy()
+
+
 def check_actions(actions: Any, n: int) -> np.ndarray:
-    """Validate a batch of actions: numeric, shape (n, 2), finite. Returns float32, C order."""
+    """Validate a batch of actions: numeric, shape (n, 2), finite. Returns float32, C order.
+    A scalar (``step(0)``) is an :class:`ActionTypeError` (a ``TypeError``, as in Gymnasium's
+    vector envs)."""
     a = np.asarray(actions)
+    if a.ndim == 0:
+        raise ActionTypeError(
+            f"actions must be an array of shape ({n}, 2), got {type(actions).__name__} {actions!r}"
+        )
     if a.dtype.kind not in "fiu":
         raise ActionError(f"actions dtype {a.dtype} is not a real number type")
     if a.shape != (n, 2):
@@ -162,6 +309,15 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     convention); check the ``_key`` mask. Every transport gives the same infos, bit for bit:
     :class:`aifm.ray.RayVectorEnv` and :class:`aifm.shm.ShmVectorEnv` included.
 
+    Seeds: an env's first reset without a seed seeds it from OS entropy, recorded in
+    :attr:`np_random_seed` (per env, as ``SyncVectorEnv``'s); ``call``, ``get_attr`` and
+    ``set_attr`` follow ``SyncVectorEnv`` (see each).
+
+    Deliberate differences from ``SyncVectorEnv`` (the envs live in one Rust batch): the first
+    reset must reset every env (a ``reset_mask`` with a False entry raises
+    :class:`aifm.ResetNeeded`; an all-True one is a full reset); attributes that configure
+    the batch cannot be set per env (:meth:`set_attr` raises :class:`aifm.ConfigError`).
+
     After :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
 
@@ -224,6 +380,8 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._mode = autoreset_mode
+        self._seed_book = SeedBook(num_envs)
+        self._env_attrs = EnvAttrs(num_envs)
         self._renderer = None
         self.closed = False
 
@@ -253,27 +411,44 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         seed: int | list[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all envs, or those in ``options["reset_mask"]`` (bool array of length N).
-        ``seed``: None, an int ``s`` (env ``i`` gets ``s + i``) or a list of N ints/Nones,
-        all in 0..=2**64-1. Returns the observations (N, obs_dim) and the reset infos (the
-        ``target_*`` of the envs reset)."""
+        """Reset all envs, or those in ``options["reset_mask"]`` (numpy bool array of shape
+        (N,) with a True entry, checked as ``SyncVectorEnv`` does: a wrong type or dtype is a
+        :class:`aifm.ResetMaskTypeError`, a wrong shape or no True entry a
+        :class:`aifm.ResetMaskError`). ``seed``: None, an int ``s`` (env ``i`` gets ``s + i``)
+        or a list of N ints/Nones, all in 0..=2**64-1; an env reset for the first time
+        without a seed is seeded from OS entropy (the seed drawn is in
+        :attr:`np_random_seed`). Other options (``target_heading``, ``initial_heading``
+        [rad], as :meth:`aifm.AifmEnv.reset`) apply to every env reset. Returns the
+        observations (N, obs_dim) and the reset infos (the ``target_*`` of the envs reset).
+
+        Deliberate difference: the first reset must reset every env (a mask with a False
+        entry raises :class:`aifm.ResetNeeded`; an all-True mask is a full reset)."""
         self._check_open()
         seeds = check_seeds(seed, self.num_envs)
-        mask = None
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"options must be a dict or None, got {type(options).__name__}")
         opts = dict(options or {})
+        mask = None
         if "reset_mask" in opts:
-            mask = np.asarray(opts.pop("reset_mask"))
-            if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
-                raise ConfigError(
-                    f"reset_mask must be a bool array of shape ({self.num_envs},), "
-                    f"got {mask.dtype} {mask.shape}"
-                )
-        if opts:
-            raise ConfigError(f"unknown reset option(s) {sorted(opts)}: expected ['reset_mask']")
-        obs = self._batch.reset(seeds, mask)
+            mask = check_reset_mask(opts.pop("reset_mask"), self.num_envs)
+        one = check_reset_options(opts)
+        if mask is not None and mask.all():
+            mask = None  # every env: a full reset (also the first one)
+        seeds = self._seed_book.resolve(seeds, mask)
+        per_env = None if one is None else [one] * self.num_envs
+        obs = self._batch.reset(seeds, mask, per_env)
+        self._seed_book.commit(seeds, mask)
         infos: dict[str, Any] = {}
         self._target_info(infos, np.ones(self.num_envs, dtype=bool) if mask is None else mask)
         return obs, infos
+
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:
+        """The seed of each env (``SyncVectorEnv``'s ``np_random_seed``): the last seed it was
+        reset with, or the one drawn from OS entropy for an env first reset without a seed
+        (read before the first reset: the seeds that reset will draw). Autoresets continue
+        the streams and keep the seeds. ``reset(seed=list(env.np_random_seed))`` replays."""
+        return self._seed_book.seeds
 
     def step(
         self, actions: np.ndarray
@@ -282,46 +457,108 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         a = check_actions(actions, self.num_envs)
         out = self._batch.step(a)
         stepped = ~out["was_reset"]
-        infos: dict[str, Any] = {}
-        step_info: dict[str, Any] = {}
-        for k, name in enumerate(self.reward_terms):
-            step_info[f"reward_{name}"] = out["terms"][:, k]
-            step_info[f"_reward_{name}"] = stepped
-        step_info["diverged"] = out["diverged"]
-        step_info["_diverged"] = stepped
         done = out["done"]
-        if done.any():
-            step_info["is_success"] = out["is_success"]
-            step_info["_is_success"] = done
-            for k, name in enumerate(self.metric_names):
-                step_info[name] = out["metrics"][:, k]
-                step_info[f"_{name}"] = done
+        infos: dict[str, Any] = {}
         if self._mode == AutoresetMode.SAME_STEP:
             # as SyncVectorEnv: a finished env's step info goes to final_info only, and a key
             # is present only if some env has it
             keep = ~done
             if keep.any():
-                for name in self.reward_terms:
-                    infos[f"reward_{name}"] = step_info[f"reward_{name}"]
-                    infos[f"_reward_{name}"] = keep
-                infos["diverged"] = step_info["diverged"]
-                infos["_diverged"] = keep
+                self._step_info(infos, out, keep, np.zeros_like(done))
             if done.any():
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in np.flatnonzero(done):
                     final_obs[i] = out["final_obs"][i]
                 infos["final_obs"] = final_obs
                 infos["_final_obs"] = done.copy()
-                infos["final_info"] = {
-                    k: (v & done if k.startswith("_") else v) for k, v in step_info.items()
-                }
+                infos["final_info"] = self._step_info({}, out, done, done)
                 infos["_final_info"] = done.copy()
                 self._target_info(infos, done)  # the envs reset within this step
         else:
-            infos = step_info if stepped.any() else {}
+            if stepped.any():
+                self._step_info(infos, out, stepped, done)
             if self._mode == AutoresetMode.NEXT_STEP and not stepped.all():
                 self._target_info(infos, ~stepped)
         return out["obs"], out["rewards"], out["terminated"], out["truncated"], infos
+
+    def _step_info(
+        self, infos: dict[str, Any], out: dict[str, Any], envs: np.ndarray, ended: np.ndarray
+    ) -> dict[str, Any]:
+        """Add the step infos of the envs in ``envs`` (bool mask) to ``infos``, with the
+        episode-end entries of those in ``ended``; values of the other envs are zeros
+        (``SyncVectorEnv``'s layout)."""
+
+        def put(key: str, values: np.ndarray, mask: np.ndarray) -> None:
+            infos[key] = np.where(mask, values, np.zeros((), dtype=values.dtype))
+            infos[f"_{key}"] = mask.copy()
+
+        for k, name in enumerate(self.reward_terms):
+            put(f"reward_{name}", out["terms"][:, k], envs)
+        put("diverged", out["diverged"], envs)
+        ended = ended & envs
+        if ended.any():
+            put("is_success", out["is_success"], ended)
+            for k, name in enumerate(self.metric_names):
+                put(name, out["metrics"][:, k], ended)
+        return infos
+
+    # -------------------------------------------- SyncVectorEnv's call / get_attr / set_attr
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """``SyncVectorEnv.call``: the method ``name`` of each env called with the arguments
+        (or the attribute's values, for an attribute). Methods: ``state`` (each env's true
+        state), ``render`` (each env's frame; needs ``render_mode="rgb_array"``),
+        ``get_wrapper_attr`` / ``set_wrapper_attr``; attributes: see :meth:`get_attr`."""
+        self._check_open()
+        if name == "state":
+            return tuple(self.state(i) for i in range(self.num_envs))
+        if name == "render":
+            frames = self.render()
+            return (None,) * self.num_envs if frames is None else tuple(frames)
+        if name == "get_wrapper_attr":
+            return self.get_attr(*args, **kwargs)
+        if name == "set_wrapper_attr":
+            attr, value = args
+            self.set_attr(attr, [value] * self.num_envs)
+            return (True,) * self.num_envs
+        return self._env_attrs.values(name, range(self.num_envs), self._env_attr)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """``SyncVectorEnv.get_attr``: the attribute ``name`` of each env. The envs'
+        description is shared by the batch (``observation_space`` and ``action_space``, the
+        single spaces; ``task``, ``config``, ``trim``, ``obs_fields``, ``reward_terms``,
+        ``metric_names``, ``render_mode``, ``metadata``, ``spec``);
+        ``np_random_seed`` is per env, and so is any attribute set with :meth:`set_attr`.
+        An attribute the envs do not have is an ``AttributeError``."""
+        return self.call(name)
+
+    def set_attr(self, name: str, values: list[Any] | tuple[Any, ...] | Any) -> None:
+        """``SyncVectorEnv.set_attr``: set the attribute ``name`` of each env (a list or
+        tuple: one value per env; else the same value for all), read back by
+        :meth:`get_attr`. Attributes that configure the Rust batch (those
+        :meth:`get_attr` lists as shared, and ``np_random_seed``) cannot differ per env nor
+        change after construction: setting one raises :class:`aifm.ConfigError` naming it
+        (make a new env, or reset with a seed)."""
+        self._check_open()
+        if not isinstance(values, (list, tuple)):
+            values = [values for _ in range(self.num_envs)]
+        if len(values) != self.num_envs:
+            raise ValueError(
+                "Values must be a list or tuple with length equal to the number of environments. "
+                f"Got `{len(values)}` values for {self.num_envs} environments."
+            )
+        self._env_attrs.set(name, dict(enumerate(values)), self._env_attr)
+
+    def _env_attr(self, name: str, i: int) -> Any:
+        """The value of a shared or per-env attribute of env ``i`` (AttributeError if none)."""
+        if name == "np_random_seed":
+            return self._seed_book.seeds[i]
+        if name == "observation_space":
+            return self.single_observation_space
+        if name == "action_space":
+            return self.single_action_space
+        if name in _SHARED_ATTRS:
+            return getattr(self, name)
+        raise AttributeError(f"the envs of {type(self).__name__} have no attribute {name!r}")
 
     def state(self, i: int) -> dict[str, Any]:
         """The true state of env ``i`` in 0..num_envs-1 (see :meth:`aifm.AifmEnv.state`)."""

@@ -33,11 +33,11 @@ def _where() -> dict[str, Any]:
 
 
 def replay_log(batch: Any, log: list[tuple[Any, ...]]) -> None:
-    """Apply a shard history to ``batch``: ``("reset", seeds, mask)`` and ``("steps",
-    actions)`` with ``actions`` of shape (T, n, 2), in order."""
+    """Apply a shard history to ``batch``: ``("reset", seeds, mask, options)`` and
+    ``("steps", actions)`` with ``actions`` of shape (T, n, 2), in order."""
     for op in log:
         if op[0] == "reset":
-            batch.reset(op[1], op[2])
+            batch.reset(op[1], op[2], op[3])
         elif op[0] == "steps":
             for a in op[1]:
                 batch.step(np.ascontiguousarray(a))
@@ -83,10 +83,13 @@ class BatchWorker:
         }
 
     def reset(
-        self, seeds: list[int | None], mask: np.ndarray | None
+        self,
+        seeds: list[int | None],
+        mask: np.ndarray | None,
+        options: list[tuple[float | None, float | None]] | None = None,
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The observations and the task targets (``BatchEnv.targets``) after the reset."""
-        return self.batch.reset(seeds, mask), self.batch.targets()
+        return self.batch.reset(seeds, mask, options), self.batch.targets()
 
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """``BatchEnv.step``, plus ``targets`` when an env was reset (autoreset): the targets

@@ -80,17 +80,23 @@ class _Shard:
         self.log, self.t, self.lost = [], 0, why
         self.buf = np.empty((16, self.n, 2), dtype=np.float32)
 
-    def record_reset(self, seeds: list[int | None], mask: np.ndarray | None) -> None:
+    def record_reset(
+        self,
+        seeds: list[int | None],
+        mask: np.ndarray | None,
+        options: list[tuple[float | None, float | None]] | None = None,
+    ) -> None:
         full = mask is None or bool(np.all(mask))
+        opts = None if options is None else list(options)
         if full and all(s is not None for s in seeds):
             # the past no longer matters; stored unmasked (a batch's first reset must be)
             self.log, self.t, self.logged, self.lost = [], 0, 0, None
-            self.log.append(("reset", list(seeds), None))
+            self.log.append(("reset", list(seeds), None, opts))
             return
         if self.lost:
             return
         self._flush()
-        self.log.append(("reset", list(seeds), None if mask is None else mask.copy()))
+        self.log.append(("reset", list(seeds), None if mask is None else mask.copy(), opts))
 
     def record_step(self, actions: np.ndarray, limit: int) -> None:
         if self.lost:
@@ -244,10 +250,16 @@ class _RayBatch:
     def num_threads(self) -> int:
         return int(self.infos[0]["num_threads"])
 
-    def reset(self, seeds: list[int | None], mask: np.ndarray | None = None) -> np.ndarray:
-        def part(sh: _Shard) -> tuple[list[int | None], np.ndarray | None]:
-            m = None if mask is None else np.ascontiguousarray(mask[sh.offset : sh.offset + sh.n])
-            return list(seeds[sh.offset : sh.offset + sh.n]), m
+    def reset(
+        self,
+        seeds: list[int | None],
+        mask: np.ndarray | None = None,
+        options: list[tuple[float | None, float | None]] | None = None,
+    ) -> np.ndarray:
+        def part(sh: _Shard) -> tuple[Any, ...]:
+            sl = slice(sh.offset, sh.offset + sh.n)
+            m = None if mask is None else np.ascontiguousarray(mask[sl])
+            return list(seeds[sl]), m, None if options is None else list(options[sl])
 
         self._check_open()
         parts = [part(sh) for sh in self.shards]

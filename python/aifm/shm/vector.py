@@ -369,10 +369,15 @@ class _ShmBatch:
         self.client.reconnect()
         self.infos = [json.loads(s) for s in self.client.make(json.dumps(self.spec))]
 
-    def reset(self, seeds: list[int | None], mask: np.ndarray | None = None) -> np.ndarray:
+    def reset(
+        self,
+        seeds: list[int | None],
+        mask: np.ndarray | None = None,
+        options: list[tuple[float | None, float | None]] | None = None,
+    ) -> np.ndarray:
         if self.client.broken is not None:
             self.reconnect()
-        return self.client.reset(seeds, mask)
+        return self.client.reset(seeds, mask, options)
 
     def state(self, i: int) -> dict[str, Any]:
         return json.loads(self.client.state_json(int(i)))
