@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	# uv unpacks straight into a cache that it hard-links into the venv: torch's CUDA wheels
 	# take ~6 GB on disk instead of ~10 GB (pip keeps the wheels beside the installed files).
 	UV_CACHE_DIR=$(abspath $(VENV))/.uv-cache UV_LINK_MODE=hardlink \
-	$(VENV)/bin/uv pip install -q --python $(VPY) "maturin>=1.5,<2" "pytest>=8" "ruff>=0.5" "numpy>=1.24" \
+	$(VENV)/bin/uv pip install -q --python $(VPY) "maturin>=1.5,<2" "pytest>=8" "hypothesis>=6" "ruff>=0.5" "numpy>=1.24" \
 	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
 	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50"
 	touch $@
@@ -37,7 +37,7 @@ lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	$(VENV)/bin/ruff format --check python tests bench
 
 pytest: develop ## the Python tests
-	$(VPY) -m pytest -q tests
+	AIFM_UPSTREAM_RAY=1 $(VPY) -m pytest -q tests
 
 test: lint ## lint, every Rust test (release) and every Python test
 	$(CARGO) test --workspace --release

@@ -18,11 +18,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import aifm  # noqa: F401  (registers the envs)
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import aifm  # noqa: F401  (registers the envs)
 from aifm.env import AifmEnv
 
 #: The env the upstream tests are pointed at.
@@ -139,8 +138,9 @@ class _NotAifm:
 GenericTestEnv = _NotAifm("GenericTestEnv (a toy env with custom reset/step functions)")
 CustomSpace = _NotAifm("CustomSpace")
 make_custom_space_env = _NotAifm("CustomSpaceEnv (custom spaces)")
-TESTING_SPACES: list[Any] = []  # parametrises over toy spaces only: no aifm cases
-TESTING_SPACES_IDS: list[str] = []
+#: Gymnasium's toy spaces: one case, whose GenericTestEnv skips the test with the reason.
+TESTING_SPACES: list[Any] = [None]
+TESTING_SPACES_IDS: list[str] = ["gymnasium-toy-spaces"]
 
 
 # ----------------------------------------------------------------------------- SB3

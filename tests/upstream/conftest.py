@@ -34,8 +34,8 @@ SKIP: dict[str, str] = {
     "test_vecenv_tuple_spaces": "tuple observation spaces",
     "test_subproc_start_method": "subprocess start methods of SubprocVecEnv",
     "test_framestack_vecenv": "image observation spaces",
-    "test_vec_env_is_wrapped": "Monitor-wrapped sub-envs: an aifm batch has no per-env "
-    "Gymnasium wrappers (env_is_wrapped is False for all)",
+    "test_vec_env_is_wrapped": "Monitor-wrapped sub-envs and SubprocVecEnv: an aifm batch has "
+    "no per-env Gymnasium wrappers (env_is_wrapped is False for all)",
     "test_vec_monitor_warn": "Monitor-wrapped sub-envs: an aifm batch has no per-env Gymnasium "
     "wrappers, so there is no double Monitor to warn about",
     "test_check_nan": "asserts NanAndInfEnv's NaN/inf observations for positive/negative "
@@ -54,6 +54,9 @@ SKIP: dict[str, str] = {
     # Gymnasium
     "test_call_sync_vector_env": "asserts CartPole's gravity (9.8) and the rgb_array_list render "
     "mode, which aifm does not offer; call() is tested in tests/test_vec_contract.py",
+    "test_sync_vector_env_seed": "about BipedalWalker's action-space seeding (box2d)",
+    "test_check_spaces_sync_vector_env": "mixes envs of different spaces (CartPole and "
+    "FrozenLake); an aifm batch has one task's spaces by construction",
     "test_vector_wrapper_equivalence[FilterObservation": "dict observation spaces",
     "test_vector_wrapper_equivalence[GrayscaleObservation": "image observations (CarRacing)",
     "test_vector_wrapper_equivalence[ResizeObservation": "image observations (CarRacing)",

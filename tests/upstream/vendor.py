@@ -21,9 +21,7 @@ GYM = ("Farama-Foundation/Gymnasium", "a923da5d4415a1aa5195d99341069da5e16deed7"
 
 # the factories import, put after the upstream imports of a file
 F_SB3 = "from _aifm_factories import AIFM_ID, DummyVecEnv, SubprocVecEnv, make_vec_env  # aifm\n"
-F_GYM = (
-    "from _aifm_factories import AIFM_ID, AsyncVectorEnv, SyncVectorEnv, make_env  # aifm\n"
-)
+F_GYM = "from _aifm_factories import AIFM_ID, AsyncVectorEnv, SyncVectorEnv, make_env  # aifm\n"
 
 #: (repo, upstream path, vendored path, [(old, new, count), ...])
 FILES: list[tuple[tuple[str, str, str], str, str, list[tuple[str, str, int]]]] = [
@@ -34,6 +32,12 @@ FILES: list[tuple[tuple[str, str, str], str, str, list[tuple[str, str, int]]]] =
          " VecVideoRecorder\n" + F_SB3, 1),
         ("from stable_baselines3.common.env_util import make_vec_env\n", "", 1),
         ('make_vec_env("Pendulum-v1"', "make_vec_env(AIFM_ID", 2),
+        # the env factories of test_vecenv_wrapper_getattr, test_vec_env_is_wrapped,
+        # test_vec_seeding and test_vec_deterministic: their assertions are about the VecEnv
+        ("        return CustomGymEnv(spaces.Box(low=np.zeros(2), high=np.ones(2)))\n",
+         "        return gym.make(AIFM_ID)\n", 3),
+        ("        env = CustomGymEnv(gym.spaces.Box(low=np.zeros(2), high=np.ones(2)))\n",
+         "        env = gym.make(AIFM_ID)\n", 1),
     ]),
     (SB3, "tests/test_vec_normalize.py", "sb3/test_vec_normalize.py", [
         ('ENV_ID = "Pendulum-v1"', "ENV_ID = AIFM_ID", 1),
@@ -98,7 +102,8 @@ FILES: list[tuple[tuple[str, str, str], str, str, list[tuple[str, str, int]]]] =
         ("from tests.testing_env import GenericTestEnv\n",
          "from _aifm_factories import AIFM_ID, GenericTestEnv, aifm_make_vec  # aifm\n", 1),
         ('("CartPole-v1"', "(AIFM_ID", 6),
-        ('"CartPole-v1",\n            "RescaleObservation"', 'AIFM_ID,\n            "RescaleObservation"', 1),
+        ('"CartPole-v1",\n            "RescaleObservation"',
+         'AIFM_ID,\n            "RescaleObservation"', 1),
         ('("MountainCarContinuous-v0"', "(AIFM_ID", 1),
         ('"MountainCarContinuous-v0",\n            "RescaleAction"',
          'AIFM_ID,\n            "RescaleAction"', 1),

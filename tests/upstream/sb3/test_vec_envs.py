@@ -416,7 +416,7 @@ class CustomWrapperBB(CustomWrapperB):
 
 def test_vecenv_wrapper_getattr():
     def make_env():
-        return CustomGymEnv(spaces.Box(low=np.zeros(2), high=np.ones(2)))
+        return gym.make(AIFM_ID)
 
     vec_env = DummyVecEnv([make_env for _ in range(N_ENVS)])
     wrapped = CustomWrapperA(CustomWrapperBB(vec_env))
@@ -511,7 +511,7 @@ def test_framestack_vecenv():
 def test_vec_env_is_wrapped():
     # Test is_wrapped call of subproc workers
     def make_env():
-        return CustomGymEnv(spaces.Box(low=np.zeros(2), high=np.ones(2)))
+        return gym.make(AIFM_ID)
 
     def make_monitored_env():
         return Monitor(CustomGymEnv(spaces.Box(low=np.zeros(2), high=np.ones(2))))
@@ -535,7 +535,7 @@ def test_vec_env_is_wrapped():
 @pytest.mark.parametrize("vec_env_class", VEC_ENV_CLASSES)
 def test_vec_deterministic(vec_env_class):
     def make_env():
-        env = CustomGymEnv(gym.spaces.Box(low=np.zeros(2), high=np.ones(2)))
+        env = gym.make(AIFM_ID)
         return env
 
     vec_env = vec_env_class([make_env for _ in range(N_ENVS)])
@@ -565,7 +565,7 @@ def test_vec_deterministic(vec_env_class):
 @pytest.mark.parametrize("vec_env_class", VEC_ENV_CLASSES)
 def test_vec_seeding(vec_env_class):
     def make_env():
-        return CustomGymEnv(spaces.Box(low=np.zeros(2), high=np.ones(2)))
+        return gym.make(AIFM_ID)
 
     # For SubprocVecEnv check for all starting methods
     start_methods = [None]
