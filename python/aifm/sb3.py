@@ -98,13 +98,13 @@ class AifmVecEnv(VecEnv):
         self._metrics = self._proto.metric_names
         self._renderer: Any = None
         self._closed = False
+        self._seed_book = SeedBook(n_envs)
+        self._env_attrs = EnvAttrs(n_envs)
         VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
         self.metadata = dict(self._proto.metadata)
         # the registered spec: SB3's VecMonitor writes its id into monitor.csv's header
         self.spec = gym.spec(ENV_IDS[task])
         self._proto.spec = self.spec  # get_attr("spec") answers the same
-        self._seed_book = SeedBook(n_envs)
-        self._env_attrs = EnvAttrs(n_envs)
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 
     # ------------------------------------------------------------------- VecEnv interface
