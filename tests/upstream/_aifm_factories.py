@@ -22,7 +22,7 @@ import aifm  # noqa: F401  (registers the envs)
 import gymnasium as gym
 import numpy as np
 import pytest
-from aifm.env import AifmEnv
+from aifm.envs.env import AifmEnv
 
 #: The env the upstream tests are pointed at.
 AIFM_ID = "AIFM/HeadingShort-v0"
@@ -63,7 +63,7 @@ def _config_of(thunk: Any) -> tuple[str, dict[str, Any], int | None]:
 
 def _vector(task: str, n: int, mode: Any, kw: dict[str, Any]) -> Any:
     if CURRENT == "AifmVectorEnv":
-        from aifm.vector import AifmVectorEnv
+        from aifm.envs.vector import AifmVectorEnv
 
         return AifmVectorEnv(task, num_envs=n, autoreset_mode=mode, **kw)
     if CURRENT == "ShmVectorEnv":

@@ -76,7 +76,12 @@ def _classes(path: Path) -> tuple[str, ...]:
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     if "aifm_class" in metafunc.fixturenames:
-        metafunc.parametrize("aifm_class", _classes(Path(metafunc.definition.path)))
+        marks = {"Shm": pytest.mark.shm, "Ray": pytest.mark.ray}
+        params = [
+            pytest.param(c, marks=[m for k, m in marks.items() if c.startswith(k)])
+            for c in _classes(Path(metafunc.definition.path))
+        ]
+        metafunc.parametrize("aifm_class", params)
 
 
 @pytest.fixture(autouse=True)
@@ -119,9 +124,10 @@ def _shm_domain() -> object:
         yield None
     finally:
         if "aifm.shm" in sys.modules:
-            from aifm import _core, shm
+            from aifm import _core
+            from aifm.shm import vector
 
-            shm._stop_all()
+            vector._stop_all()
             try:
                 _core.shm_cleanup()
             except Exception:  # noqa: BLE001 - best effort
@@ -141,6 +147,6 @@ def _stop_servers(aifm_class: str) -> object:
     """The upstream tests do not always close their envs: stop the servers a test started."""
     yield None
     if aifm_class.startswith("Shm"):
-        from aifm import shm
+        from aifm.shm import vector
 
-        shm._stop_all()
+        vector._stop_all()

@@ -23,6 +23,7 @@ __all__ = ["AifmEnv"]
 
 _RESET_OPTIONS = {"target_heading", "initial_heading"}
 
+
 class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     """AIFM flapping-wing micro air vehicle (15 g, tailed, one motor; Rust core).
 

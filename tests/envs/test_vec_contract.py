@@ -20,8 +20,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from aifm import shm
+from aifm.envs.vector import AifmVectorEnv
 from aifm.sb3 import AifmVecEnv
-from aifm.vector import AifmVectorEnv
+from aifm.shm import vector as shm_vector
 from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
@@ -40,7 +41,7 @@ def domain() -> Iterator[None]:
     try:
         yield
     finally:
-        shm._stop_all()
+        shm_vector._stop_all()
         try:
             aifm._core.shm_cleanup()
         except Exception:  # noqa: BLE001 - best effort
@@ -75,7 +76,7 @@ def sb3_vec(kind: str, n: int, **kw: Any) -> Any:
     return shm.ShmVecEnv(ID, n_envs=n, **kw)
 
 
-KINDS = ["native", "shm"]
+KINDS = ["native", pytest.param("shm", marks=pytest.mark.shm)]
 
 
 # ------------------------------------------------------------------ 1. unseeded envs
@@ -301,6 +302,7 @@ def test_gymnasium_call_get_attr_set_attr(kind: str, closing: Any) -> None:
 
 
 # ------------------------------------------- 8. shm final_obs and metrics in every mode
+@pytest.mark.shm
 @pytest.mark.parametrize("mode", ["next_step", "same_step", "disabled"])
 def test_shm_final_obs_and_metrics_rows_are_set_where_done_in_every_mode(
     mode: str, closing: Any

@@ -9,8 +9,8 @@ from typing import Any
 import aifm
 import numpy as np
 import pytest
+from aifm.envs.vector import AifmVectorEnv
 from aifm.sb3 import AifmVecEnv
-from aifm.vector import AifmVectorEnv
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
