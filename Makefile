@@ -31,8 +31,8 @@ develop: venv ## build the extension (release) into the venv
 
 lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	$(CARGO) fmt --all -- --check
-	$(CARGO) clippy --workspace --all-targets -- -D warnings
-	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps -q
+	$(CARGO) clippy --workspace --all-targets --features aifm-core/cli -- -D warnings
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --features aifm-core/cli --no-deps -q
 	$(VENV)/bin/ruff check python tests bench
 	$(VENV)/bin/ruff format --check python tests bench
 
@@ -59,7 +59,7 @@ train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~3 min
 	$(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
 
 demo: ## the seed paper's tethered study, written under runs/tethered/
-	$(CARGO) build --release -p aifm-core --bin aifm-sim
+	$(CARGO) build --release -p aifm-core --features cli --bin aifm-sim
 	mkdir -p $(RUNS)/tethered
 	./target/release/aifm-sim tethered --offsets=-5,0,5 --speed 5 --frequency 4 \
 	    --csv $(RUNS)/tethered/constant_speed --json > $(RUNS)/tethered/constant_speed.json

@@ -5,23 +5,17 @@
 //! two four-bar linkages and RRPR wing linkages; shifting the gearbox sideways by `c` changes the
 //! left and right flapping amplitudes while the wings stay exactly in phase.
 //!
-//! The crate knows nothing of Python or IPC. Modules, each named for what it models:
+//! The crate knows nothing of Python or IPC. Four layers, each using only those before it:
 //!
-//! * [`params`]: every physical constant, presets, validation, file loading;
-//! * [`kinematics`]: closed-form linkage positions and crank-angle derivatives;
-//! * [`mechanism`]: reduced crank inertia J(q1), J'(q1), V'(q1);
-//! * [`aero`]: DeLaurier modified strip theory, wing wrenches, the Penaud tail and body drag;
-//! * [`motor`], [`actuator`]: DC motor with gear and battery; gearbox servo;
-//! * [`flapping`]: the coupled drive (crank equation with both wings and the motor);
-//! * [`integrator`]: fixed-step RK4;
-//! * [`tethered`]: the seed paper's test bed (body fixed in a uniform airflow);
-//! * [`body`], [`wind`], [`vehicle`]: 6-DOF rigid body, wind and turbulence, the free-flying
-//!   vehicle;
-//! * [`trim`], [`floquet`]: periodic trim of level flight; monodromy and flight modes;
-//! * [`task`], [`realism`], [`env`], [`batch`]: tasks (observation, reward terms, termination,
-//!   metrics), sensor and actuator realism, one environment, N environments on a thread pool;
-//! * [`controller`]: PID baselines; [`fastmath`]: portable elementary functions;
-//!   [`error`]: typed errors.
+//! * [`math`]: [`math::portable`] elementary functions (same bits on every machine) and
+//!   [`math::rng`] normal draws;
+//! * [`model`]: the vehicle: parameters, linkage kinematics, mechanism, motor and actuator,
+//!   flapping drive, aerodynamics, rigid body, wind and turbulence, the free-flying vehicle,
+//!   the RK4 integrator;
+//! * [`analysis`]: offline studies: the tethered test bed and study, trim, Floquet modes;
+//! * [`rl`]: tasks, realism, one environment, the batch on a thread pool, PID baselines;
+//!
+//! and [`error`]: typed configuration errors shared by all of them.
 //!
 //! The architecture and its contracts (determinism, errors, buffers, units) are described in
 //! `docs/architecture.md`, the model in `docs/model.md`.
@@ -31,27 +25,25 @@
 //! `M_z > 0` turns the nose left; `c > 0` shifts the gearbox toward the right wing (larger
 //! right amplitude).
 
-pub mod actuator;
-pub mod aero;
-pub mod batch;
-pub mod body;
-pub mod controller;
-pub mod env;
+pub mod analysis;
 pub mod error;
-pub mod fastmath;
-pub mod flapping;
-pub mod floquet;
-pub mod integrator;
-pub mod kinematics;
-pub mod mechanism;
-pub mod motor;
-pub mod params;
-pub mod realism;
-pub mod task;
-pub mod tethered;
-pub mod trim;
-pub mod vehicle;
-pub mod wind;
+pub mod math;
+pub mod model;
+pub mod rl;
 
 pub use error::ConfigError;
-pub use params::Params;
+pub use model::params::Params;
+
+// The flat paths of the modules before they were grouped into layers (`aifm_core::env`,
+// `aifm_core::params`, ...): kept so that the integration tests, benches, bindings and
+// out-of-tree code keep compiling; new code names the layer (`aifm_core::rl::env`).
+#[doc(hidden)]
+pub use analysis::{floquet, tethered, trim};
+#[doc(hidden)]
+pub use math::portable as fastmath;
+#[doc(hidden)]
+pub use model::{
+    actuator, aero, body, flapping, integrator, kinematics, mechanism, motor, params, vehicle, wind,
+};
+#[doc(hidden)]
+pub use rl::{batch, controller, env, realism, task};

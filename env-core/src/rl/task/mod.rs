@@ -441,7 +441,7 @@ pub fn flight_obs(
     prev: [f64; 2],
     out: &mut [f64],
 ) {
-    let (sq, cq) = crate::fastmath::sin_cos(s.crank_angle);
+    let (sq, cq) = crate::math::portable::sin_cos(s.crank_angle);
     let v = [
         s.position_w[2] - target_altitude,
         s.velocity_w[2],

@@ -1,6 +1,6 @@
 //! Floquet analysis of the trimmed periodic orbit: the linear modes of the flapping vehicle.
 //!
-//! A flapping vehicle has no equilibrium, only a periodic orbit ([`crate::trim`]). Its exact
+//! A flapping vehicle has no equilibrium, only a periodic orbit ([`crate::analysis::trim`]). Its exact
 //! linear modes are the eigenvalues μ (Floquet multipliers) of the **monodromy matrix**, the
 //! Jacobian of the one-flap-cycle return map on the Poincaré section q1 = 90°
 //! (`research/flight_dynamics.md` §1c). The Floquet exponents λ = ln(μ)/T (T the flap period)
@@ -27,16 +27,16 @@
 //!    crudely (lateral/longitudinal split, then by magnitude and character).
 //!
 //! The map uses the same integrator, step (`params.numerics.dt`) and Hermite-interpolated
-//! section crossing as the trim ([`crate::trim::one_cycle`]). Units: SI, exponents in 1/s.
+//! section crossing as the trim ([`crate::analysis::trim::one_cycle`]). Units: SI, exponents in 1/s.
 
 use nalgebra::{Complex, DMatrix, DVector, Vector3};
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::body::{attitude_from_euler, BodyState};
-use crate::params::Params;
-use crate::trim::{one_cycle, trim, Trim, TrimError};
-use crate::vehicle::{Controls, Vehicle, IENERGY, IEPS, IQ1, IQ1D, NX};
+use crate::analysis::trim::{one_cycle, trim, Trim, TrimError};
+use crate::model::body::{attitude_from_euler, BodyState};
+use crate::model::params::Params;
+use crate::model::vehicle::{Controls, Vehicle, IENERGY, IEPS, IQ1, IQ1D, NX};
 use std::f64::consts::{FRAC_PI_2, LN_2, PI, TAU};
 
 /// One coordinate of the reduced state on the section.
@@ -924,7 +924,7 @@ pub fn period_two_frequency(period: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vehicle::IC;
+    use crate::model::vehicle::IC;
 
     #[test]
     fn reduce_and_expand_round_trip() {

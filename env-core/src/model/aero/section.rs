@@ -21,12 +21,12 @@
 //! Implementation: `SectionModel::strip` is the kernel of the hot loop. The planform products
 //! (apparent mass, ½ρ c dr, …) come precomputed per strip ([`StripConsts`]), 1/U comes with the
 //! inflow, the skin friction is √(1/U) × a strip constant, and the kernel is generic over one
-//! lane or two (both wings at once, `fastmath::Lane`) with the branches as per-lane
+//! lane or two (both wings at once, `portable::Lane`) with the branches as per-lane
 //! selects, so each lane gives the bits of the scalar code. `FULL = false` keeps only what the
 //! crank equation needs.
 
-use crate::fastmath::{self, Lane};
-use crate::params::{Aero, CirculationForm, SkinFriction};
+use crate::math::portable::{self, Lane};
+use crate::model::params::{Aero, CirculationForm, SkinFriction};
 use std::f64::consts::PI;
 
 /// Strip constants that depend only on the planform (precomputed once).
@@ -293,8 +293,8 @@ impl SectionModel {
         } else {
             let lg = k.geom.log10_c_over_nu;
             let cdf = u.map(|u| {
-                let log10_re = fastmath::ln(u) * std::f64::consts::LOG10_E + lg;
-                0.89 * fastmath::exp(-2.58 * fastmath::ln(log10_re.max(1.0)))
+                let log10_re = portable::ln(u) * std::f64::consts::LOG10_E + lg;
+                0.89 * portable::exp(-2.58 * portable::ln(log10_re.max(1.0)))
             });
             cdf * T::splat(k.q) * vx2
         }

@@ -15,15 +15,15 @@
 //!   located by cubic Hermite interpolation so the map is smooth in its arguments.
 //!
 //! The result is the trimmed state for the model's own integrator and step, so the untouched
-//! vehicle repeats it to within the residual. Units SI; frames as in [`crate::vehicle`].
+//! vehicle repeats it to within the residual. Units SI; frames as in [`crate::model::vehicle`].
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::body::BodyState;
-use crate::params::Params;
-use crate::vehicle::{Controls, Vehicle, IC, IENERGY, IEPS, IQ1, IQ1D, NX};
+use crate::model::body::BodyState;
+use crate::model::params::Params;
+use crate::model::vehicle::{Controls, Vehicle, IC, IENERGY, IEPS, IQ1, IQ1D, NX};
 use std::f64::consts::{FRAC_PI_2, TAU};
 
 /// Why the trim failed.
@@ -83,7 +83,7 @@ pub struct CycleResult {
 
 /// State on the section from the reduced longitudinal vector.
 fn state_from(z: &[f64; 6]) -> [f64; NX] {
-    let att = crate::body::attitude_from_euler(0.0, z[3], 0.0);
+    let att = crate::model::body::attitude_from_euler(0.0, z[3], 0.0);
     let b = BodyState {
         pos_w: Vector3::zeros(),
         vel_w: att * Vector3::new(z[0], 0.0, z[1]),

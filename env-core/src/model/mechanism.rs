@@ -18,9 +18,9 @@
 //! (negligible, kept for completeness); its gravity vector is given in the mechanism plane so
 //! that a banked body is handled. Units: SI; J [kg m²], torques [N m].
 
-use crate::fastmath::{Lane, F2};
-use crate::kinematics::{HalfChain, LinkageGeometry, PairKinematics, V2};
-use crate::params::{MechanismMasses, Params};
+use crate::math::portable::{Lane, F2};
+use crate::model::kinematics::{HalfChain, LinkageGeometry, PairKinematics, V2};
+use crate::model::params::{MechanismMasses, Params};
 
 /// Mass properties of the moving parts, as used by the crank equation.
 #[derive(Debug, Clone, PartialEq)]

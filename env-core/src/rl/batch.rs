@@ -23,8 +23,8 @@
 
 use rayon::prelude::*;
 
-use crate::env::{Env, EnvConfig, EnvError, ResetOptions, StepOutcome, ACTION_DIM};
-use crate::task::{TaskKind, MAX_METRICS, MAX_TERMS};
+use crate::rl::env::{Env, EnvConfig, EnvError, ResetOptions, StepOutcome, ACTION_DIM};
+use crate::rl::task::{TaskKind, MAX_METRICS, MAX_TERMS};
 
 /// Envs one pool thread needs before it pays for its hand-offs: about 0.2 ms of stepping per
 /// call. Measured on this project's 2-core machine (heading task, native vector env, quiet):

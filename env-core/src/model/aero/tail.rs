@@ -14,8 +14,8 @@
 
 use nalgebra::Vector3;
 
-use crate::fastmath::{self, Lane, F2};
-use crate::params::{Body, Tail, TailSurface};
+use crate::math::portable::{self, Lane, F2};
+use crate::model::params::{Body, Tail, TailSurface};
 
 /// Force and moment about the CG, body axes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,7 +57,7 @@ impl Surface {
         Self {
             position: Vector3::from(s.position),
             incidence: s.incidence,
-            incidence_trig: fastmath::sin_cos(s.incidence),
+            incidence_trig: portable::sin_cos(s.incidence),
             q_scale: efficiency * 0.5 * rho * s.area,
             slope: 2.0 * std::f64::consts::PI * a / (2.0 + (a * a + 4.0).sqrt()),
             induced: 1.0 / (std::f64::consts::PI * s.oswald * a),
@@ -176,7 +176,7 @@ impl TailModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use crate::model::params::Params;
 
     fn model() -> (TailModel, Params) {
         let p = Params::free_flight();

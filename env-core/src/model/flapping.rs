@@ -19,12 +19,12 @@
 
 use nalgebra::Vector3;
 
-use crate::aero::wing::{PairFlows, PairInflow};
-use crate::aero::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel};
-use crate::kinematics::{LinkageGeometry, PairKinematics, V2};
-use crate::mechanism::{CrankInertia, Mechanism};
-use crate::motor::{MotorModel, MotorOutput};
-use crate::params::Params;
+use crate::model::aero::wing::{PairFlows, PairInflow};
+use crate::model::aero::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel};
+use crate::model::kinematics::{LinkageGeometry, PairKinematics, V2};
+use crate::model::mechanism::{CrankInertia, Mechanism};
+use crate::model::motor::{MotorModel, MotorOutput};
+use crate::model::params::Params;
 
 /// How the crank is driven.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -205,7 +205,7 @@ impl FlappingModel {
         hinge_centre: Vector3<f64>,
         inflow: &mut F,
     ) -> FlapOutput {
-        let (sin_q1, cos_q1) = crate::fastmath::sin_cos(q1);
+        let (sin_q1, cos_q1) = crate::math::portable::sin_cos(q1);
         let kin = self.geometry.pair(cos_q1, sin_q1, c);
         let inertia = self.mechanism.inertia(&kin, gravity_yz);
         let crank = CrankMotion { cos_q1, sin_q1, rate: q1_rate };

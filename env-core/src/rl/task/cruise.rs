@@ -1,6 +1,6 @@
 //! `Cruise`: free flight, hold altitude and airspeed in light turbulence.
 //!
-//! Episodes start from the trimmed periodic orbit at 5 m/s (`crate::trim`), perturbed: the
+//! Episodes start from the trimmed periodic orbit at 5 m/s (`crate::analysis::trim`), perturbed: the
 //! target altitude differs from the start by up to ±`initial_altitude_error` m, and the
 //! attitude, speed and rates get small random offsets. MAV-scale light Dryden turbulence is on
 //! by default. With no elevator the airspeed is set by the trim (tail incidence); the throttle

@@ -6,7 +6,7 @@
 //! is the closed-form solution over a step (exact for the linear and the rate-limited
 //! segments), used to check the integration.
 
-use crate::params::Actuator;
+use crate::model::params::Actuator;
 
 /// Gearbox servo model.
 #[derive(Debug, Clone, PartialEq)]

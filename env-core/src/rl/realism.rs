@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check, ConfigError};
-use crate::params::Params;
+use crate::model::params::Params;
 
 /// Sensor model applied to observations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -17,7 +17,7 @@
 //! * tethered: feed-forward plus PI from the frequency error to the throttle and from the
 //!   yaw-moment error to the offset.
 
-use crate::task::TaskKind;
+use crate::rl::task::TaskKind;
 
 const RING: usize = 64;
 

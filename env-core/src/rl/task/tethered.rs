@@ -226,7 +226,7 @@ impl TetheredTask {
     /// Fill the observation.
     pub fn observe(&self, s: &Snapshot, prev: [f64; 2], out: &mut [f64]) {
         let (f_t, m_t) = self.targets(s.time);
-        let (sq, cq) = crate::fastmath::sin_cos(s.crank_angle);
+        let (sq, cq) = crate::math::portable::sin_cos(s.crank_angle);
         let v = [
             s.mean.frequency - f_t,
             (s.mean.yaw_moment - m_t) * 1e3,

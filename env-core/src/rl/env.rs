@@ -22,20 +22,21 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::body::BodyState;
+use crate::analysis::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
+use crate::analysis::trim::{trim, Trim, TrimError};
 use crate::error::{check, ConfigError};
-use crate::params::Params;
-use crate::realism::{Randomization, SensorConfig, RANDOMIZATION_DRAWS};
-use crate::task::cruise::{CruiseConfig, CruiseTask};
-use crate::task::heading::{HeadingConfig, HeadingTask};
-use crate::task::tethered::{TetheredTask, TetheredTaskConfig};
-use crate::task::{
+use crate::math::rng::standard_normal_pair;
+use crate::model::body::BodyState;
+use crate::model::params::Params;
+use crate::model::vehicle::{Controls, Vehicle, IC, IENERGY, IQ1, IQ1D, NX};
+use crate::model::wind::{Wind, WindConfig};
+use crate::rl::realism::{Randomization, SensorConfig, RANDOMIZATION_DRAWS};
+use crate::rl::task::cruise::{CruiseConfig, CruiseTask};
+use crate::rl::task::heading::{HeadingConfig, HeadingTask};
+use crate::rl::task::tethered::{TetheredTask, TetheredTaskConfig};
+use crate::rl::task::{
     self, CycleMean, ObsField, Snapshot, TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS,
 };
-use crate::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
-use crate::trim::{trim, Trim, TrimError};
-use crate::vehicle::{Controls, Vehicle, IC, IENERGY, IQ1, IQ1D, NX};
-use crate::wind::{standard_normal_pair, Wind, WindConfig};
 
 /// Number of action entries.
 pub const ACTION_DIM: usize = 2;
@@ -86,7 +87,10 @@ impl EnvConfig {
             TaskKind::Cruise => (
                 Params::free_flight(),
                 1000,
-                WindConfig { turbulence: crate::wind::Turbulence::Light, ..WindConfig::default() },
+                WindConfig {
+                    turbulence: crate::model::wind::Turbulence::Light,
+                    ..WindConfig::default()
+                },
             ),
             TaskKind::Heading => (Params::free_flight(), 1000, WindConfig::default()),
         };
@@ -121,7 +125,7 @@ impl EnvConfig {
                 });
             }
         }
-        let cfg: Self = crate::params::overlay_value(&base, over)?;
+        let cfg: Self = crate::model::params::overlay_value(&base, over)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -859,7 +863,7 @@ fn perturbed_state(
     let b = BodyState::from_array(&a);
     let (roll, pitch, _) = b.euler();
     let v_b = b.vel_b();
-    let att = crate::body::attitude_from_euler(
+    let att = crate::model::body::attitude_from_euler(
         roll + k * 3f64.to_radians() * u[0],
         pitch + k * 2f64.to_radians() * u[1],
         heading,

@@ -285,7 +285,7 @@ impl BodyDerivative {
 /// the world frame (m/s², normally `(0, 0, −9.80665)`). The force is rotated with `state.att`
 /// renormalised; the quaternion rate `½ q ⊗ (0, ω)` uses `state.att` exactly as given. From
 /// [`rk4_step`] that is the raw stage quaternion, which keeps the stage arithmetic linear;
-/// the vehicle passes it already normalised ([`crate::vehicle::Vehicle::evaluate`]), so there
+/// the vehicle passes it already normalised ([`crate::model::vehicle::Vehicle::evaluate`]), so there
 /// the rate is of the normalised quaternion and the renormalisation here is a second one that
 /// only moves last bits (kept: dropping it, or passing the raw quaternion, changes the
 /// trajectories bit for bit).

@@ -20,9 +20,9 @@
 use nalgebra::Vector3;
 
 use super::section::{SectionModel, StripConsts, StripGeometry, StripState};
-use crate::fastmath::{Lane, F2};
-use crate::kinematics::WingMotion;
-use crate::params::{Params, TwistLaw};
+use crate::math::portable::{Lane, F2};
+use crate::model::kinematics::WingMotion;
+use crate::model::params::{Params, TwistLaw};
 
 /// Largest supported strip count per wing.
 pub const MAX_STRIPS: usize = 8;

@@ -29,6 +29,8 @@ use nalgebra::Vector3;
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
+use crate::math::rng::standard_normal_pair;
+
 /// Lowest altitude used by the Dryden low-altitude model (10 ft), m.
 pub const DRYDEN_MIN_ALTITUDE_M: f64 = 10.0 * FT;
 /// Highest altitude of the low-altitude model (1000 ft), m; higher inputs are clamped.
@@ -239,21 +241,6 @@ impl WindConfig {
         }
         Ok(())
     }
-}
-
-/// Uniform on the open interval (0, 1) from the top 53 bits of one `next_u64`.
-fn open_uniform<R: RngCore + ?Sized>(rng: &mut R) -> f64 {
-    ((rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / 9_007_199_254_740_992.0)
-}
-
-/// Two independent standard normals by the Box–Muller transform; consumes exactly two
-/// `next_u64` words (`r = sqrt(−2 ln u1)`, `(r cos 2πu2, r sin 2πu2)`).
-pub fn standard_normal_pair<R: RngCore + ?Sized>(rng: &mut R) -> (f64, f64) {
-    let u1 = open_uniform(rng);
-    let u2 = open_uniform(rng);
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-    (r * c, r * s)
 }
 
 /// Five standard normals from three Box–Muller pairs ([`U64_PER_DRAW`] words; one discarded).

@@ -9,11 +9,11 @@
 //!   which gives U_loc, θ_a,loc and the lift/thrust directions; the body's rotation about the
 //!   section axis adds to θ̇;
 //! * the crank equation is solved with the motor torque and the wings' hinge moments (apparent
-//!   mass as inertia), see [`crate::flapping`];
+//!   mass as inertia), see [`crate::model::flapping`];
 //! * the wings' inertial reaction on the body (0.5 g wings flapping: −m a_rel at the wing CG and
 //!   −I_cg q̈_w about the hinge axis) and the reaction of the spinning rotor, gears and crank
 //!   (angular momentum along −x as the crank turns) are applied to the body;
-//! * Penaud tail and body drag ([`crate::aero::tail`]); gravity; the CG moves with the gearbox by
+//! * Penaud tail and body drag ([`crate::model::aero::tail`]); gravity; the CG moves with the gearbox by
 //!   −(m_gb/m)·c along y, and all moment arms are taken from the current CG.
 //!
 //! Simplifications (documented in `docs/physics.md`): constant body inertia; the slow CG shift
@@ -22,16 +22,16 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::actuator::GearboxServo;
-use crate::aero::wing::PairInflow;
-use crate::aero::{TailLoads, TailModel, WingFrame, Wrench};
-use crate::body::{self, BodyState, MassProps};
 use crate::error::ConfigError;
-use crate::fastmath::{Lane, F2};
-use crate::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
-use crate::integrator::rk4;
-use crate::motor::MotorOutput;
-use crate::params::Params;
+use crate::math::portable::{Lane, F2};
+use crate::model::actuator::GearboxServo;
+use crate::model::aero::wing::PairInflow;
+use crate::model::aero::{TailLoads, TailModel, WingFrame, Wrench};
+use crate::model::body::{self, BodyState, MassProps};
+use crate::model::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
+use crate::model::integrator::rk4;
+use crate::model::motor::MotorOutput;
+use crate::model::params::Params;
 
 /// Length of the flat vehicle state.
 pub const NX: usize = 18;
@@ -222,7 +222,7 @@ impl Vehicle {
         let b = BodyState {
             pos_w: Vector3::new(0.0, 0.0, altitude),
             vel_w: Vector3::new(airspeed, 0.0, 0.0),
-            att: crate::body::attitude_from_euler(0.0, pitch, 0.0),
+            att: crate::model::body::attitude_from_euler(0.0, pitch, 0.0),
             omega_b: Vector3::zeros(),
         };
         let mut x = [0.0; NX];
@@ -298,8 +298,8 @@ impl Vehicle {
         let (airspeed, alpha, beta) = if DIAG {
             (
                 rel.norm(),
-                crate::fastmath::atan2(-rel.z, rel.x),
-                crate::fastmath::atan2(-rel.y, vxz2.sqrt()),
+                crate::math::portable::atan2(-rel.z, rel.x),
+                crate::math::portable::atan2(-rel.y, vxz2.sqrt()),
             )
         } else {
             (0.0, 0.0, 0.0)

@@ -17,13 +17,13 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::actuator::GearboxServo;
-use crate::aero::wing::PairInflow;
-use crate::aero::{StripInflow, WingFrame};
 use crate::error::{check, ConfigError};
-use crate::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
-use crate::integrator::rk4;
-use crate::params::Params;
+use crate::model::actuator::GearboxServo;
+use crate::model::aero::wing::PairInflow;
+use crate::model::aero::{StripInflow, WingFrame};
+use crate::model::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
+use crate::model::integrator::rk4;
+use crate::model::params::Params;
 use std::f64::consts::{FRAC_PI_2, TAU};
 
 /// How the tethered crank is driven.

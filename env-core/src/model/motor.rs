@@ -13,7 +13,7 @@
 //! Units: V, A, Ω, N m, rad/s, W. `sgn` uses a smooth tanh of width 0.5 rad/s at the crank so
 //! the friction torque is continuous when the crank stops.
 
-use crate::params::Motor;
+use crate::model::params::Motor;
 
 /// Motor operating point.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -37,7 +37,7 @@ pub(crate) fn smooth_sign(x: f64) -> f64 {
     if x.abs() >= 19.5 {
         return 1.0f64.copysign(x);
     }
-    1.0 - 2.0 / (crate::fastmath::exp(2.0 * x) + 1.0)
+    1.0 - 2.0 / (crate::math::portable::exp(2.0 * x) + 1.0)
 }
 
 /// Precomputed motor model.
@@ -154,7 +154,7 @@ mod tests {
     fn smooth_sign_saturates_exactly_where_it_is_cut_short() {
         let slow = |x: f64| {
             let x = x.clamp(-20.0, 20.0);
-            1.0 - 2.0 / (crate::fastmath::exp(2.0 * x) + 1.0)
+            1.0 - 2.0 / (crate::math::portable::exp(2.0 * x) + 1.0)
         };
         for i in 0..=4000 {
             let x = 18.0 + i as f64 * 1e-3;

@@ -22,11 +22,11 @@
 //! Left half: with the mirror gearbox, the left half is the mirror image (Y → −Y) of the right
 //! half computed at the offset −c; with a single crank pin it is the mirror of the right half at
 //! crank angle π − q1 and offset −c, so odd q1-derivatives change sign. [`LinkageGeometry::pair`]
-//! solves both halves together in two SIMD lanes (`fastmath::Lane`); each lane is
+//! solves both halves together in two SIMD lanes (`portable::Lane`); each lane is
 //! bit-identical to [`LinkageGeometry::half`].
 
-use crate::fastmath::{Lane, F2};
-use crate::params::{GearboxReading, Linkage};
+use crate::math::portable::{Lane, F2};
+use crate::model::params::{GearboxReading, Linkage};
 
 /// A planar vector in the mechanism plane (Y, Z) [m].
 pub type V2 = [f64; 2];
@@ -380,7 +380,7 @@ impl LinkageGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Linkage;
+    use crate::model::params::Linkage;
 
     fn geom() -> LinkageGeometry {
         LinkageGeometry::from(&Linkage::default())
