@@ -168,27 +168,29 @@ def test_seeded_resets_are_unchanged_by_the_entropy_default() -> None:
 def test_infos_equal_sync_vector_env_bit_for_bit(
     kind: str, mode: AutoresetMode, closing: Any
 ) -> None:
-    n = 3
-    ref = SyncVectorEnv([lambda: gym.make(ID, max_episode_steps=7)] * n, autoreset_mode=mode)
-    venv = closing(gym_vector(kind, n, mode, **SHORT))
+    """Episodes of 4, 6 and 9 steps end at different steps, so infos mix envs that stepped,
+    finished and were reset: values must be zero where the mask is False."""
+    lengths = (4, 6, 9)
+    ref = SyncVectorEnv(
+        [lambda k=k: gym.make(ID, max_episode_steps=k) for k in lengths], autoreset_mode=mode
+    )
+    configs = [{"max_episode_steps": k} for k in lengths]
+    venv = closing(gym_vector(kind, 3, mode, configs=configs))
     r_obs, r_info = ref.reset(seed=11)
     v_obs, v_info = venv.reset(seed=11)
-    assert data_equivalence(v_obs, r_obs, exact=True) and data_equivalence(
-        v_info, r_info, exact=True
-    )
+    assert data_equivalence(v_obs, r_obs, exact=True)
+    assert data_equivalence(v_info, r_info, exact=True)
     rng = np.random.default_rng(0)
-    for t in range(20):
-        a = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
-        if mode == AutoresetMode.DISABLED and t % 7 == 0 and t:
-            mask = np.array([True, False, True])
-            r_ret = ref.reset(options={"reset_mask": mask.copy()})
-            v_ret = venv.reset(options={"reset_mask": mask.copy()})
-            assert data_equivalence(v_ret, r_ret, exact=True)
-            ref.reset(options={"reset_mask": ~mask})
-            venv.reset(options={"reset_mask": ~mask})
+    for t in range(25):
+        a = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
         got, want = venv.step(a), ref.step(a)
         for g, w in zip(got, want, strict=True):
             assert data_equivalence(g, w, exact=True), (t, g, w)
+        done = want[2] | want[3]
+        if mode == AutoresetMode.DISABLED and done.any():
+            r_ret = ref.reset(options={"reset_mask": done.copy()})
+            v_ret = venv.reset(options={"reset_mask": done.copy()})
+            assert data_equivalence(v_ret, r_ret, exact=True)
 
 
 # ----------------------------------------------------------- 3. per-index set_attr (SB3)
@@ -323,3 +325,23 @@ def test_shm_final_obs_and_metrics_rows_are_set_where_done_in_every_mode(
         assert out["final_obs"][i].tobytes() == obs.tobytes()
         names = venv.metric_names
         assert out["metrics"][i].tolist() == [info[k] for k in names]
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step", "disabled"])
+def test_batch_final_obs_rows_are_set_where_done_in_every_mode(mode: str) -> None:
+    """The core batch writes the finished episodes' last observations in every mode (the shm
+    server sends its buffers as they are)."""
+    from aifm.config import to_json
+
+    batch = aifm._core.BatchEnv("heading", 2, to_json(SHORT), None, 1, mode)
+    batch.reset([0, 1])
+    single = [aifm.AifmEnv("heading", **SHORT) for _ in range(2)]
+    for i, e in enumerate(single):
+        e.reset(seed=i)
+    a = np.full((2, 2), 0.2, dtype=np.float32)
+    for _ in range(SHORT["max_episode_steps"]):
+        out = batch.step(a)
+        last = [e.step(a[i])[0] for i, e in enumerate(single)]
+    assert out["done"].all()
+    for i in range(2):
+        assert out["final_obs"][i].tobytes() == last[i].tobytes()

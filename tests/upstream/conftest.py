@@ -81,7 +81,7 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
             pytest.param(c, marks=[m for k, m in marks.items() if c.startswith(k)])
             for c in _classes(Path(metafunc.definition.path))
         ]
-        metafunc.parametrize("aifm_class", params)
+        metafunc.parametrize("aifm_class", params, indirect=True)
 
 
 @pytest.fixture(autouse=True)
