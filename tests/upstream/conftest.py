@@ -62,6 +62,10 @@ SKIP: dict[str, str] = {
     "test_vector_wrapper_equivalence[ResizeObservation": "image observations (CarRacing)",
     "test_vector_wrapper_equivalence[ReshapeObservation": "image observations (CarRacing)",
     "test_vector_wrapper_equivalence[DtypeObservation": "image observations (CarRacing)",
+    "test_vector_wrapper_equivalence[ShmVectorEnv-FlattenObservation": "ShmVectorEnv returns "
+    "read-only zero-copy views of the shared memory by default (a deliberate difference, "
+    "README; copy=True gives writable copies) and Gymnasium's vectorised FlattenObservation "
+    "writes into the observation array it gets",
     "test_vector_wrapper_equivalence[RescaleObservation": "its bounds are CartPole's four "
     "observation entries",
 }
@@ -92,7 +96,8 @@ def aifm_class(request: pytest.FixtureRequest) -> str:
     parts = callspec.id.split("-") if callspec is not None else []
     for key, why in SKIP.items():
         base, _, param = key.partition("[")
-        if node.originalname == base and (not param or param.rstrip("]") in parts):
+        wanted = param.rstrip("]").split("-") if param else []
+        if node.originalname == base and all(w in parts for w in wanted):
             pytest.skip(f"not applicable to aifm: {why}")
     factories.CURRENT = request.param
     return request.param
