@@ -3,6 +3,7 @@
 //! free-flight derivative and control step, at the default (converged) fidelity.
 #![allow(missing_docs)]
 
+use aifm_core::fastmath;
 use std::hint::black_box;
 
 use aifm_core::aero::{CrankMotion, Side, StripInflow, WingModel};
@@ -21,12 +22,12 @@ fn strip(c: &mut Criterion) {
         r: 0.2,
         chord: 0.034,
         dr: 0.05,
-        log10_c_over_nu: (0.034f64 / 15.68e-6).log10(),
+        log10_c_over_nu: fastmath::log10(0.034 / 15.68e-6),
         laminar_cdf: 2.656 * (15.68e-6f64 / 0.034).sqrt(),
     };
     let s = SectionMotion {
         u: 5.0,
-        theta_a: (4f64.to_radians().cos(), 4f64.to_radians().sin()),
+        theta_a: (fastmath::cos(4f64.to_radians()), fastmath::sin(4f64.to_radians())),
         theta_bar: 3.24f64.to_radians(),
         pitch_rel: -0.1,
         twist: -0.09,
@@ -52,17 +53,17 @@ fn wing(c: &mut Criterion) {
     let w = WingModel::new(&p);
     let geom = LinkageGeometry::from(&p.linkage);
     let q1 = 2.0f64;
-    let k = geom.pair(q1.cos(), q1.sin(), 2e-3);
+    let k = geom.pair(fastmath::cos(q1), fastmath::sin(q1), 2e-3);
     let motion = k.right_wing();
     let frame = w.frame(Side::Right, &motion, Vector3::zeros());
-    let crank = CrankMotion { cos_q1: q1.cos(), sin_q1: q1.sin(), rate: 25.0 };
+    let crank = CrankMotion { cos_q1: fastmath::cos(q1), sin_q1: fastmath::sin(q1), rate: 25.0 };
     c.bench_function("wing (3 GL strips + twist + wrench)", |b| {
         b.iter(|| {
             w.loads(black_box(&frame), black_box(&motion), &crank, |_, _| StripInflow {
                 u: 5.0,
                 theta_a: 0.07,
-                cos_theta_a: 0.07f64.cos(),
-                sin_theta_a: 0.07f64.sin(),
+                cos_theta_a: fastmath::cos(0.07),
+                sin_theta_a: fastmath::sin(0.07),
                 thrust_dir: Vector3::x(),
                 lift_dir: frame.normal,
                 pitch_rate: 0.0,
@@ -70,14 +71,16 @@ fn wing(c: &mut Criterion) {
         })
     });
     c.bench_function("kinematics pair (both halves, q1 to q4''')", |b| {
-        b.iter(|| geom.pair(black_box(q1.cos()), black_box(q1.sin()), black_box(2e-3)))
+        b.iter(|| {
+            geom.pair(black_box(fastmath::cos(q1)), black_box(fastmath::sin(q1)), black_box(2e-3))
+        })
     });
 }
 
 fn drive(c: &mut Criterion) {
     let p = Params::paper();
     let m = FlappingModel::new(&p);
-    let (st, ct) = 4f64.to_radians().sin_cos();
+    let (st, ct) = fastmath::sin_cos(4f64.to_radians());
     let inflow =
         |_: Side, _: usize, _: &Vector3<f64>, f: &aifm_core::aero::WingFrame| StripInflow {
             u: 5.0,

@@ -10,6 +10,7 @@
 
 mod common;
 
+use aifm_core::fastmath;
 use aifm_core::flapping::{Drive, FlapOutput, FlappingModel};
 use aifm_core::integrator::rk4;
 use aifm_core::kinematics::{HalfChain, V2};
@@ -76,7 +77,7 @@ fn kinetic_energy_is_conserved_in_vacuum_without_gravity() {
 /// at D, the wing arm at E + l5/2 e(q_w) and the wing CG at E + r_cg e(q_w + Γ). `g` is the
 /// gravity vector in the mechanism plane; the left half lives in the mirrored frame.
 fn potential(p: &Params, m: &FlappingModel, q1: f64, c: f64, g: V2) -> f64 {
-    let k = m.geometry.pair(q1.cos(), q1.sin(), c);
+    let k = m.geometry.pair(fastmath::cos(q1), fastmath::sin(q1), c);
     let ms = &p.masses;
     let (l1, l3, l4, l5) = (m.geometry.l1, m.geometry.l3, m.geometry.l4, m.geometry.l5);
     let gamma = p.wing.root_dihedral;
@@ -84,7 +85,10 @@ fn potential(p: &Params, m: &FlappingModel, q1: f64, c: f64, g: V2) -> f64 {
         let mid = |a: V2, b: V2| [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])];
         let along = |a: V2, e: V2, s: f64| [a[0] + s * e[0], a[1] + s * e[1]];
         let (cw, sw) = (h.e_wing[0], h.e_wing[1]);
-        let spar = [cw * gamma.cos() - sw * gamma.sin(), sw * gamma.cos() + cw * gamma.sin()];
+        let spar = [
+            cw * fastmath::cos(gamma) - sw * fastmath::sin(gamma),
+            sw * fastmath::cos(gamma) + cw * fastmath::sin(gamma),
+        ];
         let parts = [
             (ms.m2, mid(h.a_pin, h.b_pin)),
             (ms.m3, along(h.c_pin, h.e_rocker, 0.5 * l3)),
@@ -95,7 +99,7 @@ fn potential(p: &Params, m: &FlappingModel, q1: f64, c: f64, g: V2) -> f64 {
         ];
         parts.iter().map(|(mass, pos)| -mass * (g[0] * pos[0] + g[1] * pos[1])).sum::<f64>()
     };
-    let crank = [c + 0.5 * l1 * q1.cos(), 0.5 * l1 * q1.sin()];
+    let crank = [c + 0.5 * l1 * fastmath::cos(q1), 0.5 * l1 * fastmath::sin(q1)];
     -ms.m1 * (g[0] * crank[0] + g[1] * crank[1]) + half(&k.right, g) + half(&k.left, [-g[0], g[1]])
 }
 
@@ -177,7 +181,7 @@ fn motor_power_balance_over_a_cycle() {
         let copper = time_mean(&s, |s| s.current * s.current * mo.resistance);
         // i0 friction: k_t i0 sgn(ω_m) ω_m, with the motor's smooth sign (width 0.5 rad/s)
         let friction = time_mean(&s, |s| {
-            kt * mo.no_load_current * (s.q1_rate / 0.5).tanh() * mo.gear_ratio * s.q1_rate
+            kt * mo.no_load_current * fastmath::tanh(s.q1_rate / 0.5) * mo.gear_ratio * s.q1_rate
         });
         let crank = time_mean(&s, |s| s.crank_torque * s.q1_rate);
         let gear = crank * (1.0 - mo.gear_efficiency) / mo.gear_efficiency;

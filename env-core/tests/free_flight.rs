@@ -6,6 +6,7 @@
 //! Every test prints its numbers (`cargo test --release --test free_flight -- --nocapture`).
 
 use aifm_core::body::BodyState;
+use aifm_core::fastmath;
 use aifm_core::floquet::{self, FloquetOptions, ModeKind, ReducedState};
 use aifm_core::params::Params;
 use aifm_core::trim::{trim, Trim};
@@ -258,7 +259,7 @@ fn offset_steps_turn_the_vehicle_with_mirror_symmetry() {
         let bank = r.mean(10.0, 2.0, |s| s.roll).to_degrees();
         let speed = r.mean(10.0, 2.0, |s| s.speed);
         let sink = (r.at(10.0).pos.z - r.at(8.0).pos.z) / 2.0;
-        let coordinated = -(speed * rate.to_radians() / 9.81).atan().to_degrees();
+        let coordinated = -fastmath::atan(speed * rate.to_radians() / 9.81).to_degrees();
         println!(
             "c = {c} mm held: heading rate {rate:.1} °/s (FD {rate_ref}), bank {bank:.1}° (FD {bank_ref}; coordinated {coordinated:.1}°), V {speed:.2} m/s, climb {sink:+.3} m/s, Δz(10 s) {:+.2} m",
             r.at(10.0).pos.z
@@ -330,7 +331,7 @@ fn physics_step_convergence_picks_five_milliseconds() {
     println!(
         "dt = 10 ms: discrete roll mode {:+.2} 1/s (μ = {:.2} per cycle)",
         roll.re,
-        roll.multiplier.norm()
+        fastmath::hypot(roll.multiplier.re, roll.multiplier.im)
     );
     assert!(roll.re > 0.0, "roll mode at 10 ms {}", roll.re);
 }
@@ -401,7 +402,7 @@ fn paper_preset_spirals_and_free_flight_design_recovers() {
     let b = |r: &Record, per: f64, t: f64| r.mean(t, per, |s| s.roll);
     // paper: the bank grows, to the right, and the vehicle turns right ever faster
     let (b2, b6) = (b(&paper, period, 2.0), b(&paper, period, 6.0));
-    let growth = (b6 / b2).ln() / 4.0;
+    let growth = fastmath::ln(b6 / b2) / 4.0;
     let fa = floquet::floquet(&pp, &ptr, &FloquetOptions::default()).unwrap();
     let spiral = fa.mode(ModeKind::Spiral).unwrap().re;
     println!("paper: bank growth rate 2–6 s {growth:.3} 1/s, Floquet spiral {spiral:.3} 1/s");
@@ -473,7 +474,7 @@ fn floquet_modes_match_the_prototype() {
         .modes
         .iter()
         .filter(|x| x.kind == ModeKind::Neutral)
-        .map(|x| x.re.hypot(x.im))
+        .map(|x| fastmath::hypot(x.re, x.im))
         .collect();
     assert_eq!(neutral.len(), 2);
     assert!(neutral.iter().all(|x| *x < 1e-6), "{neutral:?}");

@@ -246,7 +246,7 @@ impl Mode {
 
     /// Damping ratio −Re λ / |λ| (1 for a stable real mode, −1 for an unstable one).
     pub fn damping_ratio(&self) -> f64 {
-        let m = self.re.hypot(self.im);
+        let m = crate::math::portable::hypot(self.re, self.im);
         if m > 0.0 {
             -self.re / m
         } else {
@@ -376,7 +376,7 @@ impl FloquetAnalysis {
                 m.kind.name(),
                 lam,
                 if m.resolved {
-                    format!("{:.4}", m.multiplier.norm())
+                    format!("{:.4}", c_abs(m.multiplier))
                 } else {
                     format!("< {UNRESOLVED_MULTIPLIER:.0e}")
                 },
@@ -639,7 +639,7 @@ pub fn floquet(
         .complex_eigenvalues()
         .iter()
         .filter(|mu| mu.im >= 0.0)
-        .map(|mu| mu.ln() / ev.period)
+        .map(|mu| c_ln(*mu) / ev.period)
         .collect();
     full.sort_by(|a, b| a.re.total_cmp(&b.re));
     Ok(FloquetAnalysis {
@@ -739,7 +739,7 @@ pub fn lyapunov_exponents(
         q = qr.q();
         if k >= warm {
             for i in 0..n {
-                sums[i] += r[(i, i)].abs().ln();
+                sums[i] += crate::math::portable::ln(r[(i, i)].abs());
             }
         }
         v.step(&mut x, &u, &wind, dt);
@@ -753,10 +753,20 @@ pub fn lyapunov_exponents(
     Ok(out)
 }
 
+/// |z| (portable: num-complex's `norm` calls the platform's `hypot`).
+fn c_abs(z: Complex<f64>) -> f64 {
+    crate::math::portable::hypot(z.re, z.im)
+}
+
+/// Principal logarithm ln|z| + i arg z (portable: num-complex's `ln` calls the platform libm).
+fn c_ln(z: Complex<f64>) -> Complex<f64> {
+    Complex::new(crate::math::portable::ln(c_abs(z)), crate::math::portable::atan2(z.im, z.re))
+}
+
 /// Eigenvector of `m` for the eigenvalue `mu` by inverse iteration (complex arithmetic).
 fn eigenvector(m: &DMatrix<f64>, mu: Complex<f64>) -> DVector<Complex<f64>> {
     let n = m.nrows();
-    let shift = mu + Complex::new(1e-9, 1e-9) * mu.norm().max(1e-3);
+    let shift = mu + Complex::new(1e-9, 1e-9) * c_abs(mu).max(1e-3);
     let a = DMatrix::from_fn(n, n, |i, j| {
         Complex::new(m[(i, j)], 0.0) - if i == j { shift } else { Complex::new(0.0, 0.0) }
     });
@@ -800,22 +810,22 @@ fn block_modes(
         }
         used[i] = true;
         let mu = mus[i];
-        let is_pair = mu.im.abs() > 1e-12 * mu.norm().max(1e-12);
+        let is_pair = mu.im.abs() > 1e-12 * c_abs(mu).max(1e-12);
         if is_pair {
             let target = mu.conj();
             if let Some(j) = (0..k)
                 .filter(|&j| !used[j])
-                .min_by(|&a, &b| (mus[a] - target).norm().total_cmp(&(mus[b] - target).norm()))
+                .min_by(|&a, &b| c_abs(mus[a] - target).total_cmp(&c_abs(mus[b] - target)))
             {
                 used[j] = true;
             }
         }
         let mu = if is_pair && mu.im < 0.0 { mu.conj() } else { mu };
-        let lam = mu.ln() / period;
+        let lam = c_ln(mu) / period;
         let e = eigenvector(&sub, mu);
         let mut part = vec![0.0; states.len()];
         for (ii, &gi) in idx.iter().enumerate() {
-            let a = e[ii].norm() / states[gi].scale();
+            let a = c_abs(e[ii]) / states[gi].scale();
             part[gi] = a * a;
         }
         let total: f64 = part.iter().sum::<f64>().max(1e-300);
@@ -829,7 +839,7 @@ fn block_modes(
             re: lam.re,
             im: lam.im,
             pair: is_pair,
-            resolved: mu.norm() >= UNRESOLVED_MULTIPLIER,
+            resolved: c_abs(mu) >= UNRESOLVED_MULTIPLIER,
             lateral_fraction: if lateral { 1.0 } else { 0.0 },
             participation: part,
         });
@@ -861,7 +871,7 @@ fn label_order(k: ModeKind) -> u8 {
 /// of the flap frequency). "Real" includes period-2 modes (μ < 0, Im λ = π/T).
 fn label(modes: &mut [Mode], lateral: bool, p_index: usize) {
     for m in modes.iter_mut() {
-        if m.re.hypot(m.im) < 1e-3 {
+        if crate::math::portable::hypot(m.re, m.im) < 1e-3 {
             m.kind = ModeKind::Neutral;
         }
     }
@@ -869,7 +879,7 @@ fn label(modes: &mut [Mode], lateral: bool, p_index: usize) {
     let reals: Vec<usize> = free.iter().copied().filter(|&k| !modes[k].pair).collect();
     let pairs: Vec<usize> = free.iter().copied().filter(|&k| modes[k].pair).collect();
     let re: Vec<f64> = modes.iter().map(|m| m.re).collect();
-    let mag: Vec<f64> = modes.iter().map(|m| m.re.hypot(m.im)).collect();
+    let mag: Vec<f64> = modes.iter().map(|m| crate::math::portable::hypot(m.re, m.im)).collect();
     let by_re = |a: &usize, b: &usize| re[*a].total_cmp(&re[*b]);
     let fastest_real = reals.iter().copied().min_by(by_re);
     if lateral {
@@ -956,7 +966,7 @@ mod tests {
         let mut m = DMatrix::<f64>::zeros(n, n);
         let mut real = |s: ReducedState, lam: f64| {
             let i = at(s);
-            m[(i, i)] = (lam * t).exp();
+            m[(i, i)] = crate::math::portable::exp(lam * t);
         };
         real(P, -280.0);
         real(Roll, -0.4);
@@ -964,11 +974,11 @@ mod tests {
         real(Downwash, -8.8);
         let mut pair = |a: ReducedState, b: ReducedState, re: f64, im: f64| {
             let (i, j) = (at(a), at(b));
-            let (r, w) = ((re * t).exp(), im * t);
-            m[(i, i)] = r * w.cos();
-            m[(i, j)] = -r * w.sin();
-            m[(j, i)] = r * w.sin();
-            m[(j, j)] = r * w.cos();
+            let (r, w) = (crate::math::portable::exp(re * t), im * t);
+            m[(i, i)] = r * crate::math::portable::cos(w);
+            m[(i, j)] = -r * crate::math::portable::sin(w);
+            m[(j, i)] = r * crate::math::portable::sin(w);
+            m[(j, j)] = r * crate::math::portable::cos(w);
         };
         pair(V, R, -5.0, 11.0);
         pair(U, Pitch, -0.26, 2.9);

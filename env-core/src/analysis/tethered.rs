@@ -226,7 +226,7 @@ impl TetheredBed {
         Ok(Self {
             model: FlappingModel::new(p),
             servo: GearboxServo::new(&p.actuator),
-            theta_a_trig: cfg.theta_a.sin_cos(),
+            theta_a_trig: crate::math::portable::sin_cos(cfg.theta_a),
             cfg,
             gravity: p.gravity,
             dt: p.numerics.dt,

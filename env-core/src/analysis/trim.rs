@@ -181,8 +181,8 @@ pub fn trim(p: &Params, airspeed: Option<f64>) -> Result<Trim, TrimError> {
     let n = if adjust { 8 } else { 7 };
     let a0 = 5.5f64.to_radians();
     let mut xk = vec![
-        v_target * a0.cos(),
-        -v_target * a0.sin(),
+        v_target * crate::math::portable::cos(a0),
+        -v_target * crate::math::portable::sin(a0),
         0.0,
         a0,
         TAU * 4.8,

@@ -1,17 +1,32 @@
-//! Portable, branch-light elementary functions for the hot loop.
+//! Portable elementary functions: the only way env-core computes a transcendental function.
 //!
-//! The strip and tail models call a sine/cosine, an arctangent, a logarithm and an exponential
-//! per strip and per evaluation. The platform `libm` versions are accurate but slow and differ
-//! between C libraries, which would make results depend on the machine. These versions use only
-//! IEEE-754 basic operations (+, −, ×, ÷, √ and exact bit manipulation), so they give the same
-//! bits everywhere, and they are accurate to a few ulp on the ranges used (each function's
-//! test checks it against `std` over its range):
+//! Model: the same inputs give the same bits on every machine. IEEE-754 makes +, −, ×, ÷ and √
+//! correctly rounded (so identical everywhere), but not sin, exp, ln, pow...: the platform's libm
+//! (glibc, with different routines chosen per CPU — FMA/AVX2 or generic —, musl, macOS, the MSVC
+//! runtime) may differ in the last bit. So std's `sin`, `cos`, `tan`, `atan2`, `asin`, `acos`,
+//! `exp`, `exp_m1`, `ln`, `log10`, `powf`, `powi`, `hypot`, `cbrt`, `sin_cos`, `mul_add`, ... are
+//! banned in env-core (`env-core/clippy.toml`, `disallowed-methods`) and everything goes through
+//! this module (`docs/architecture.md`, "Determinism domain").
+//!
+//! The hot-loop kernels are our own, generic over one `f64` or two SIMD lanes ([`Lane`]). They use
+//! only the basic IEEE operations and exact bit manipulation, and are accurate to a few ulp on the
+//! ranges used (each function's test checks it against `std` over its range):
 //!
 //! * [`sin_cos`]: fdlibm's minimax kernels after reduction by multiples of π/2 (Cody–Waite,
-//!   three parts), |error| < 4e-16 for |x| < 1e5 (std beyond);
+//!   three parts), |error| < 4e-16 for |x| < 1e5 (the `libm` crate beyond);
 //! * [`atan2`]: reduction to |t| ≤ tan(π/12) and a degree-17 odd polynomial, |error| < 5e-16;
 //! * [`ln`]: exponent split and an atanh series in s = (m − 1)/(m + 1), relative error < 3e-16;
 //! * [`exp`]: reduction by multiples of ln 2 and a degree-11 polynomial, relative error < 4e-16.
+//!
+//! Everything else (and the kernels' rare out-of-range inputs) comes from the [`libm`] crate,
+//! the Rust port of musl's libm (errors < 1 ulp): pure Rust, basic IEEE operations only, the same
+//! code on every target (its only target-specific parts — sqrt, rint, fma — are correctly
+//! rounded instructions, so give the same bits). Our kernels stay in the hot loop because they
+//! are cheaper and vectorise over two lanes (instruction counts in the architecture notes).
+//!
+//! Fused multiply-add: none. Rust never contracts `a * b + c` into an FMA (whatever `-C
+//! target-cpu`), and `mul_add` is banned: it is exact wherever it exists, but without hardware FMA
+//! it is a software call ~20× slower, so the kernels are written with separate × and +.
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_6, LN_2, PI};
 
@@ -74,7 +89,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 #[inline]
 fn sin_cos_far(x: f64) -> (f64, f64) {
     if !x.is_finite() || x.abs() > 1e5 {
-        return x.sin_cos();
+        return libm::sincos(x);
     }
     let k = round(x * std::f64::consts::FRAC_2_PI);
     let r = ((x - k * PI_2_A) - k * PI_2_B) - k * PI_2_C;
@@ -115,17 +130,14 @@ fn atan_reduced<T: Lane>(t: T) -> T {
 /// atan(t) = π/6 + atan((√3 t − 1)/(t + √3)), formed from the two magnitudes with one division.
 #[inline]
 pub fn atan2(y: f64, x: f64) -> f64 {
-    if !(x.is_finite() && y.is_finite()) {
-        return y.atan2(x);
-    }
-    let (ax, ay) = (x.abs(), y.abs());
-    if ax == 0.0 && ay == 0.0 {
-        return y.atan2(x);
+    // y = ±0 (exact ±0 or ±π, the sign of π from the sign of y) and non-finite: libm
+    if !(x.is_finite() && y.is_finite()) || y == 0.0 {
+        return libm::atan2(y, x);
     }
     atan2_kernel(y, x)
 }
 
-/// [`atan2`] for finite (y, x) not both zero, in lane arithmetic (branches as selects).
+/// [`atan2`] for finite (y, x), y ≠ 0, in lane arithmetic (branches as selects).
 #[inline(always)]
 fn atan2_kernel<T: Lane>(y: T, x: T) -> T {
     const TINY: f64 = 5.421_010_862_427_522e-20; // 2^-64, exact
@@ -153,7 +165,7 @@ fn atan2_kernel<T: Lane>(y: T, x: T) -> T {
 #[inline]
 pub fn ln(x: f64) -> f64 {
     if x.is_nan() || !x.is_finite() || x < f64::MIN_POSITIVE {
-        return x.ln();
+        return libm::log(x);
     }
     let bits = x.to_bits();
     let mut e = ((bits >> 52) & 0x7ff) as i64 - 1023;
@@ -189,7 +201,7 @@ pub fn ln(x: f64) -> f64 {
 #[inline]
 pub fn exp(x: f64) -> f64 {
     if !x.is_finite() || x.abs() > 700.0 {
-        return x.exp();
+        return libm::exp(x);
     }
     exp_kernel(x)
 }
@@ -227,6 +239,78 @@ fn exp_kernel<T: Lane>(x: T) -> T {
     let er = c(1.0) + r * p;
     let scale = k.map(|k| f64::from_bits(((k as i64 + 1023) as u64) << 52));
     er * scale
+}
+
+/// Sine ([`sin_cos`]'s first half).
+#[inline]
+pub fn sin(x: f64) -> f64 {
+    sin_cos(x).0
+}
+
+/// Cosine ([`sin_cos`]'s second half).
+#[inline]
+pub fn cos(x: f64) -> f64 {
+    sin_cos(x).1
+}
+
+/// Arctangent in [−π/2, π/2] ([`atan2`]`(x, 1)`).
+#[inline]
+pub fn atan(x: f64) -> f64 {
+    atan2(x, 1.0)
+}
+
+/// Tangent (`libm::tan`, musl).
+#[inline]
+pub fn tan(x: f64) -> f64 {
+    libm::tan(x)
+}
+
+/// Arcsine in [−π/2, π/2], NaN outside [−1, 1] (`libm::asin`, musl).
+#[inline]
+pub fn asin(x: f64) -> f64 {
+    libm::asin(x)
+}
+
+/// Arccosine in [0, π], NaN outside [−1, 1] (`libm::acos`, musl).
+#[inline]
+pub fn acos(x: f64) -> f64 {
+    libm::acos(x)
+}
+
+/// eˣ − 1, accurate near 0 (`libm::expm1`, musl).
+#[inline]
+pub fn exp_m1(x: f64) -> f64 {
+    libm::expm1(x)
+}
+
+/// Base-10 logarithm (`libm::log10`, musl).
+#[inline]
+pub fn log10(x: f64) -> f64 {
+    libm::log10(x)
+}
+
+/// xʸ (`libm::pow`, musl; IEEE special cases as `f64::powf`).
+#[inline]
+pub fn powf(x: f64, y: f64) -> f64 {
+    libm::pow(x, y)
+}
+
+/// √(x² + y²) without undue overflow or underflow (`libm::hypot`, musl).
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    libm::hypot(x, y)
+}
+
+/// Cube root, correctly rounded (`libm::cbrt`, CORE-MATH).
+#[inline]
+pub fn cbrt(x: f64) -> f64 {
+    libm::cbrt(x)
+}
+
+/// Hyperbolic tangent (`libm::tanh`, musl).
+#[inline]
+pub fn tanh(x: f64) -> f64 {
+    libm::tanh(x)
 }
 
 /// The arithmetic of the hot loops, generic over one `f64` or two `f64` lanes ([`F2`]: the right
@@ -458,7 +542,7 @@ impl Lane for F2 {
     }
     #[inline(always)]
     fn atan2(self, x: Self) -> Self {
-        let ok = |y: f64, x: f64| x.is_finite() && y.is_finite() && (x != 0.0 || y != 0.0);
+        let ok = |y: f64, x: f64| x.is_finite() && y.is_finite() && y != 0.0;
         if ok(self.0[0], x.0[0]) && ok(self.0[1], x.0[1]) {
             atan2_kernel(self, x)
         } else {
@@ -477,6 +561,7 @@ impl Lane for F2 {
 }
 
 #[cfg(test)]
+#[allow(clippy::disallowed_methods)] // the reference values come from std (the platform libm)
 mod tests {
     use super::*;
 
@@ -522,5 +607,86 @@ mod tests {
         }
         assert_eq!(exp(0.0), 1.0);
         assert!(ln(-1.0).is_nan());
+    }
+
+    /// |a − b| in units in the last place of b.
+    fn ulps(a: f64, b: f64) -> f64 {
+        if a == b {
+            return 0.0;
+        }
+        let ulp = f64::from_bits(b.abs().to_bits() + 1) - b.abs();
+        (a - b).abs() / ulp
+    }
+
+    /// Geometric grid of `n` points over ±[lo, hi] and 0.
+    fn grid(lo: f64, hi: f64, n: usize) -> impl Iterator<Item = f64> {
+        let r = (hi / lo).powf(1.0 / n as f64);
+        (0..n)
+            .flat_map(move |i| {
+                let x = lo * r.powi(i as i32);
+                [x, -x]
+            })
+            .chain([0.0])
+    }
+
+    #[test]
+    fn libm_backed_functions_are_within_one_ulp_of_std() {
+        let check = |name: &str,
+                     f: fn(f64) -> f64,
+                     g: fn(f64) -> f64,
+                     xs: &mut dyn Iterator<Item = f64>| {
+            for x in xs {
+                let (a, b) = (f(x), g(x));
+                assert!(
+                    a.is_nan() && b.is_nan() || ulps(a, b) <= 1.0,
+                    "{name}({x:e}): {a:e} vs {b:e}"
+                );
+            }
+        };
+        check("tan", tan, f64::tan, &mut grid(1e-300, 1e4, 4000));
+        check("asin", asin, f64::asin, &mut grid(1e-300, 1.0, 4000));
+        check("acos", acos, f64::acos, &mut grid(1e-300, 1.0, 4000));
+        check("exp_m1", exp_m1, f64::exp_m1, &mut grid(1e-300, 700.0, 4000));
+        check("log10", log10, f64::log10, &mut grid(1e-300, 1e300, 4000));
+        check("cbrt", cbrt, f64::cbrt, &mut grid(1e-300, 1e300, 4000));
+        check("tanh", tanh, f64::tanh, &mut grid(1e-300, 30.0, 4000));
+        check("atan", atan, f64::atan, &mut grid(1e-300, 1e300, 4000));
+        check("sin", sin, f64::sin, &mut grid(1e-300, 1e4, 4000));
+        check("cos", cos, f64::cos, &mut grid(1e-300, 1e4, 4000));
+        for x in grid(1e-3, 1e3, 300) {
+            for y in grid(1e-3, 30.0, 60) {
+                let (a, b) = (powf(x.abs(), y), x.abs().powf(y));
+                assert!(ulps(a, b) <= 1.0, "powf({x:e}, {y:e}): {a:e} vs {b:e}");
+                let (a, b) = (hypot(x, y), x.hypot(y));
+                assert!(ulps(a, b) <= 1.0, "hypot({x:e}, {y:e}): {a:e} vs {b:e}");
+            }
+        }
+        assert!(asin(1.5).is_nan() && log10(-1.0).is_nan() && powf(-2.0, 0.5).is_nan());
+        assert_eq!((powf(0.0, 0.0), hypot(f64::INFINITY, f64::NAN)), (1.0, f64::INFINITY));
+    }
+
+    #[test]
+    fn kernels_fall_back_to_libm_outside_their_range() {
+        for x in [1e5 + 0.5, -3e7, 1e300, f64::INFINITY, f64::NAN] {
+            let (s, c) = sin_cos(x);
+            let (ls, lc) = libm::sincos(x);
+            assert_eq!((s.to_bits(), c.to_bits()), (ls.to_bits(), lc.to_bits()), "sin_cos({x})");
+            assert!(ulps(s, x.sin()) <= 1.0 || s.is_nan(), "sin({x})");
+        }
+        for x in [-745.0, -701.0, 701.0, 709.7, f64::NEG_INFINITY, f64::INFINITY] {
+            assert_eq!(exp(x).to_bits(), libm::exp(x).to_bits(), "exp({x})");
+            assert!(ulps(exp(x), x.exp()) <= 1.0, "exp({x})");
+        }
+        for x in [5e-324, 1e-310, 0.0, f64::INFINITY] {
+            assert_eq!(ln(x).to_bits(), libm::log(x).to_bits(), "ln({x})");
+            assert!(ulps(ln(x), x.ln()) <= 1.0, "ln({x})");
+        }
+        for (y, x) in
+            [(0.0, -0.0), (-0.0, -1.0), (f64::INFINITY, f64::NEG_INFINITY), (1.0, f64::NAN)]
+        {
+            assert_eq!(atan2(y, x).to_bits(), libm::atan2(y, x).to_bits(), "atan2({y}, {x})");
+            let b = y.atan2(x);
+            assert!(atan2(y, x).to_bits() == b.to_bits() || b.is_nan(), "atan2({y}, {x})");
+        }
     }
 }

@@ -1,7 +1,8 @@
 //! Random-number helpers shared by the wind model and the environment: standard normals by
 //! Box–Muller from any `RngCore`, consuming a fixed number of `next_u64` words per draw so that
 //! every consumer's stream position is independent of the values drawn (the determinism
-//! contract of `docs/architecture.md`). Uses only `ln`, `sqrt` and `sin_cos` of `std`.
+//! contract of `docs/architecture.md`). Uses `sqrt` and the portable `ln` and `sin_cos`
+//! ([`super::portable`]), so the draws are the same bits on every machine.
 
 use rand::RngCore;
 
@@ -15,7 +16,7 @@ fn open_uniform<R: RngCore + ?Sized>(rng: &mut R) -> f64 {
 pub fn standard_normal_pair<R: RngCore + ?Sized>(rng: &mut R) -> (f64, f64) {
     let u1 = open_uniform(rng);
     let u2 = open_uniform(rng);
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
+    let r = (-2.0 * super::portable::ln(u1)).sqrt();
+    let (s, c) = super::portable::sin_cos(2.0 * std::f64::consts::PI * u2);
     (r * c, r * s)
 }

@@ -49,7 +49,7 @@ impl GearboxServo {
             e = knee;
             t -= t_ramp;
         }
-        cmd - err.signum() * e * (-t / self.tau).exp()
+        cmd - err.signum() * e * crate::math::portable::exp(-t / self.tau)
     }
 }
 

@@ -171,12 +171,16 @@ impl BodyState {
     pub fn euler(&self) -> (f64, f64, f64) {
         let r = self.unit_att().to_rotation_matrix();
         let m = r.matrix();
-        let cos_pitch = m[(2, 1)].hypot(m[(2, 2)]);
-        let pitch = m[(2, 0)].atan2(cos_pitch);
+        let cos_pitch = crate::math::portable::hypot(m[(2, 1)], m[(2, 2)]);
+        let pitch = crate::math::portable::atan2(m[(2, 0)], cos_pitch);
         if cos_pitch < 1e-12 {
-            return (0.0, pitch, (-m[(0, 1)]).atan2(m[(1, 1)]));
+            return (0.0, pitch, crate::math::portable::atan2(-m[(0, 1)], m[(1, 1)]));
         }
-        (m[(2, 1)].atan2(m[(2, 2)]), pitch, m[(1, 0)].atan2(m[(0, 0)]))
+        (
+            crate::math::portable::atan2(m[(2, 1)], m[(2, 2)]),
+            pitch,
+            crate::math::portable::atan2(m[(1, 0)], m[(0, 0)]),
+        )
     }
 
     /// Heading (yaw) in rad, > 0 nose left of world +x; same as the third Euler angle.
@@ -432,7 +436,7 @@ mod tests {
         let att = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.1);
         let s = BodyState { att, ..BodyState::default() };
         let right_wing_w = s.att * Vector3::new(0.0, -1.0, 0.0);
-        assert!(right_wing_w.z < 0.0 && (right_wing_w.z + 0.1f64.sin()).abs() < 1e-15);
+        assert!(right_wing_w.z < 0.0 && (right_wing_w.z + crate::math::portable::sin(0.1)).abs() < 1e-15);
         let (roll, pitch, yaw) = s.euler();
         assert!((roll - 0.1).abs() < 1e-12 && pitch.abs() < 1e-12 && yaw.abs() < 1e-12);
         // Pitch > 0 is nose up: a rotation of -0.2 about +y (FLU) raises the nose.

@@ -39,7 +39,7 @@ mod tests {
             for _ in 0..n {
                 y = rk4(&y, dt, |y| [y[1], -y[0]]);
             }
-            (y[0] - 1f64.cos()).abs()
+            (y[0] - crate::math::portable::cos(1.0)).abs()
         };
         let ratio = err(20) / err(40);
         assert!((ratio - 16.0).abs() < 1.0, "order ratio {ratio}");

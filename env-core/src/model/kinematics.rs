@@ -173,16 +173,16 @@ pub struct HalfChain {
 impl HalfChain {
     /// Wing angle q4 [rad], tip up positive.
     pub fn wing_angle(&self) -> f64 {
-        self.e_wing[1].atan2(self.e_wing[0])
+        crate::math::portable::atan2(self.e_wing[1], self.e_wing[0])
     }
     /// Rocker angle q3 [rad] in (−π, π].
     pub fn rocker_angle(&self) -> f64 {
-        self.e_rocker[1].atan2(self.e_rocker[0])
+        crate::math::portable::atan2(self.e_rocker[1], self.e_rocker[0])
     }
     /// Seed's relative coupler angle q2 = θ2 − q1 [rad] in [0, 2π).
     pub fn coupler_relative_angle(&self) -> f64 {
-        let th2 = self.e_coupler[1].atan2(self.e_coupler[0]);
-        let q1 = self.crank[1].atan2(self.crank[0]);
+        let th2 = crate::math::portable::atan2(self.e_coupler[1], self.e_coupler[0]);
+        let q1 = crate::math::portable::atan2(self.crank[1], self.crank[0]);
         (th2 - q1).rem_euclid(std::f64::consts::TAU)
     }
 }
@@ -199,7 +199,7 @@ pub struct WingMotion {
 impl WingMotion {
     /// Wing-arm angle q_w [rad] (q4 right, q7 left), tip up positive.
     pub fn angle(&self) -> f64 {
-        self.dir[1].atan2(self.dir[0])
+        crate::math::portable::atan2(self.dir[1], self.dir[0])
     }
 }
 
@@ -352,7 +352,7 @@ impl LinkageGeometry {
     /// wing at offset `c` [m] (where q4' changes sign), found by bisection to ~1e-12 rad.
     pub fn reversal_angles(&self, c: f64, left: bool) -> (f64, f64) {
         let rate = |q1: f64| {
-            let k = self.pair(q1.cos(), q1.sin(), c);
+            let k = self.pair(crate::math::portable::cos(q1), crate::math::portable::sin(q1), c);
             if left {
                 k.left_wing().d[0]
             } else {
@@ -398,7 +398,7 @@ mod tests {
         let g = geom();
         for (q1d, q2, q3, q4, q7, dq4, dq7, s) in rows {
             let q1 = f64::to_radians(q1d);
-            let k = g.pair(q1.cos(), q1.sin(), 5e-3);
+            let k = g.pair(crate::math::portable::cos(q1), crate::math::portable::sin(q1), 5e-3);
             let r = &k.right;
             let q2m = r.coupler_relative_angle().to_degrees();
             let q2err = ((q2m - q2 + 180.0).rem_euclid(360.0) - 180.0).abs();
@@ -445,7 +445,7 @@ mod tests {
                 for i in 0..24 {
                     let q1 = 0.1 + i as f64 * 0.27;
                     let h = 1e-4;
-                    let at = |q: f64| g.pair(q.cos(), q.sin(), c);
+                    let at = |q: f64| g.pair(crate::math::portable::cos(q), crate::math::portable::sin(q), c);
                     let k0 = at(q1);
                     let (kp, km) = (at(q1 + h), at(q1 - h));
                     for (w0, wp, wm) in [
@@ -482,17 +482,17 @@ mod tests {
         for c in [-4e-3, 1e-3, 5e-3] {
             for i in 0..36 {
                 let q1 = i as f64 * 10f64.to_radians();
-                let k = g.pair(q1.cos(), q1.sin(), c);
-                let m = g.pair(q1.cos(), q1.sin(), -c);
+                let k = g.pair(crate::math::portable::cos(q1), crate::math::portable::sin(q1), c);
+                let m = g.pair(crate::math::portable::cos(q1), crate::math::portable::sin(q1), -c);
                 assert_eq!(k.left_wing(), m.right_wing());
             }
         }
         // single crank pin: q7(q1) = q4(π − q1) at c = 0, waveforms differ mid-stroke
         let s = LinkageGeometry { gearbox: GearboxReading::Single, ..geom() };
         let q1 = 0.7f64;
-        let k = s.pair(q1.cos(), q1.sin(), 0.0);
+        let k = s.pair(crate::math::portable::cos(q1), crate::math::portable::sin(q1), 0.0);
         let q = std::f64::consts::PI - q1;
-        let r = s.pair(q.cos(), q.sin(), 0.0);
+        let r = s.pair(crate::math::portable::cos(q), crate::math::portable::sin(q), 0.0);
         assert!((k.left_wing().angle() - r.right_wing().angle()).abs() < 1e-14);
         assert!((k.left_wing().angle() - k.right_wing().angle()).abs() > 1e-3);
     }

@@ -60,7 +60,10 @@ impl Mechanism {
                 + m.m4 * geom.l4 * geom.l4 / 3.0
                 + m.slider * geom.l4 * geom.l4,
             i_arm_wing: m.m5 * geom.l5 * geom.l5 / 3.0 + m.wing_inertia,
-            dihedral: (p.wing.root_dihedral.cos(), p.wing.root_dihedral.sin()),
+            dihedral: (
+                crate::math::portable::cos(p.wing.root_dihedral),
+                crate::math::portable::sin(p.wing.root_dihedral),
+            ),
             geom,
             m,
             j_const,
@@ -150,13 +153,13 @@ mod tests {
         let (mut lo, mut hi) = (f64::MAX, f64::MIN);
         for i in 0..720 {
             let q = i as f64 * std::f64::consts::TAU / 720.0;
-            let k = g.pair(q.cos(), q.sin(), 0.0);
+            let k = g.pair(crate::math::portable::cos(q), crate::math::portable::sin(q), 0.0);
             let ci = m.inertia(&k, [0.0, -9.81]);
             lo = lo.min(ci.j - jr);
             hi = hi.max(ci.j - jr);
             let h = 1e-5;
-            let kp = g.pair((q + h).cos(), (q + h).sin(), 0.0);
-            let km = g.pair((q - h).cos(), (q - h).sin(), 0.0);
+            let kp = g.pair(crate::math::portable::cos(q + h), crate::math::portable::sin(q + h), 0.0);
+            let km = g.pair(crate::math::portable::cos(q - h), crate::math::portable::sin(q - h), 0.0);
             let fd = (m.inertia(&kp, [0.0, -9.81]).j - m.inertia(&km, [0.0, -9.81]).j) / (2.0 * h);
             assert!(
                 (fd - ci.dj).abs() < 1e-10 + 1e-6 * ci.dj.abs(),

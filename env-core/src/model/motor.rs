@@ -107,7 +107,8 @@ mod tests {
         // stall torque with friction fully on: extrapolate from 3 rad/s with the EMF damping
         let p = Motor::default();
         let w = 3.0;
-        let emf_damping = p.gear_efficiency * (p.gear_ratio * m.kt()).powi(2) / p.resistance;
+        let emf_damping =
+            p.gear_efficiency * (p.gear_ratio * m.kt()) * (p.gear_ratio * m.kt()) / p.resistance;
         let stall = m.output(1.0, w).crank_torque + emf_damping * w;
         assert!((stall - 9.658e-2).abs() < 1e-5, "{stall}");
         let mut lo = 0.0;

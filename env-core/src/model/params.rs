@@ -628,8 +628,8 @@ impl Params {
         }
         // The four-bar must assemble for every crank angle and gearbox offset (Grashof
         // crank-rocker with the crank as shortest link).
-        let d_max = ((l.y_c_mm).powi(2) + l.h_c_mm.powi(2)).sqrt() + l.l1_mm;
-        let d_min = (((l.y_c_mm).powi(2) + l.h_c_mm.powi(2)).sqrt() - l.l1_mm).abs();
+        let d_max = (l.y_c_mm * l.y_c_mm + l.h_c_mm * l.h_c_mm).sqrt() + l.l1_mm;
+        let d_min = ((l.y_c_mm * l.y_c_mm + l.h_c_mm * l.h_c_mm).sqrt() - l.l1_mm).abs();
         if d_max > l.l2_mm + l.l3_mm || d_min < (l.l2_mm - l.l3_mm).abs() {
             return Err(ConfigError::Invalid {
                 field: "linkage".into(),

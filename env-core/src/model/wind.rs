@@ -137,8 +137,8 @@ impl Turbulence {
         let h_ft = if altitude_m.is_nan() { lo } else { (altitude_m / FT).clamp(lo, hi) };
         let d = 0.177 + 0.000823 * h_ft;
         let sigma_w = 0.1 * w20_kt * KNOT;
-        let sigma_uv = sigma_w / d.powf(0.4);
-        let l_uv = h_ft / d.powf(1.2) * FT;
+        let sigma_uv = sigma_w / crate::math::portable::powf(d, 0.4);
+        let l_uv = h_ft / crate::math::portable::powf(d, 1.2) * FT;
         Some(DrydenParams { sigma: [sigma_uv, sigma_uv, sigma_w], length: [l_uv, l_uv, h_ft * FT] })
     }
 }
@@ -169,7 +169,8 @@ impl Gust {
         if !(s >= 0.0 && s <= self.duration_s) {
             return Vector3::zeros();
         }
-        let f = 0.5 * (1.0 - (2.0 * std::f64::consts::PI * s / self.duration_s).cos());
+        let f =
+            0.5 * (1.0 - crate::math::portable::cos(2.0 * std::f64::consts::PI * s / self.duration_s));
         Vector3::from(self.amplitude_w) * f
     }
 }
@@ -254,10 +255,10 @@ fn draw_normals<R: RngCore + ?Sized>(rng: &mut R) -> [f64; 5] {
 /// non-dimensional step `b = V dt / L`. State `z` (stationary covariance I), output
 /// `(z1 + √3 z2)/2`; returns `(Φ, [l11, l21, l22])` with `L Lᵀ = I − Φ Φᵀ` (Cholesky).
 fn transverse_coeffs(b: f64) -> ([[f64; 2]; 2], [f64; 3]) {
-    let e = (-b).exp();
+    let e = crate::math::portable::exp(-b);
     let phi = [[e * (1.0 + b), e * b], [-e * b, e * (1.0 - b)]];
     let x = 2.0 * b;
-    let e2 = (-x).exp();
+    let e2 = crate::math::portable::exp(-x);
     // q11 = 1 − e^{−x}(1 + x + x²/2) = e^{−x} Σ_{k≥3} x^k/k!  (series avoids cancellation)
     let q11 = if x < 1.0 {
         let (mut term, mut sum) = (x * x * x / 6.0, 0.0);
@@ -270,7 +271,7 @@ fn transverse_coeffs(b: f64) -> ([[f64; 2]; 2], [f64; 3]) {
         1.0 - e2 * (1.0 + x + 0.5 * x * x)
     };
     let q12 = 0.5 * x * x * e2;
-    let q22 = -(-x).exp_m1() + e2 * (x - 0.5 * x * x);
+    let q22 = -crate::math::portable::exp_m1(-x) + e2 * (x - 0.5 * x * x);
     let l11 = q11.max(0.0).sqrt();
     let l21 = if l11 > 0.0 { q12 / l11 } else { 0.0 };
     let l22 = (q22 - l21 * l21).max(0.0).sqrt();
@@ -373,10 +374,10 @@ impl Wind {
                 let m = StepMemo {
                     key,
                     params: p,
-                    u: ((-b_u).exp(), (-(-2.0 * b_u).exp_m1()).sqrt()),
+                    u: (crate::math::portable::exp(-b_u), (-crate::math::portable::exp_m1(-2.0 * b_u)).sqrt()),
                     v: transverse_coeffs(vdt / p.length[1]),
                     w: transverse_coeffs(vdt / p.length[2]),
-                    heading: psi.sin_cos(),
+                    heading: crate::math::portable::sin_cos(psi),
                 };
                 self.memo = Some(m);
                 m
@@ -412,7 +413,8 @@ impl Wind {
             return self.air_velocity_from(t, None, (0.0, 1.0));
         }
         let psi = if heading.is_finite() { heading } else { 0.0 };
-        self.air_velocity_from(t, self.config.turbulence.params(altitude).as_ref(), psi.sin_cos())
+        let trig = crate::math::portable::sin_cos(psi);
+        self.air_velocity_from(t, self.config.turbulence.params(altitude).as_ref(), trig)
     }
 
     /// [`Self::air_velocity_w`] with the altitude's Dryden parameters (`None`: turbulence off)
@@ -489,7 +491,11 @@ mod tests {
             for frac in [0.5, 1.0, 2.0] {
                 let k = (frac * t_c / dt).round() as usize;
                 let s = k as f64 * dt * 5.0 / len[c]; // V tau / L
-                let expect = if c == 0 { (-s).exp() } else { (1.0 - 0.5 * s) * (-s).exp() };
+                let expect = if c == 0 {
+                    crate::math::portable::exp(-s)
+                } else {
+                    (1.0 - 0.5 * s) * crate::math::portable::exp(-s)
+                };
                 let rho = acov(&x, c, k) / var;
                 assert!((rho - expect).abs() < 0.025, "comp {c} lag {k}: {rho} vs {expect}");
             }
@@ -578,7 +584,7 @@ mod tests {
         };
         let w = Wind::new(cfg).unwrap();
         // t = 1.25: first gust at its peak, second 0.05 s (a tenth of its duration) in.
-        let f = 0.5 * (1.0 - (2.0 * std::f64::consts::PI * 0.1).cos());
+        let f = 0.5 * (1.0 - crate::math::portable::cos(2.0 * std::f64::consts::PI * 0.1));
         let v = w.air_velocity_w(1.25, 0.0, 2.0);
         assert!((v - Vector3::new(3.0, -1.0 - f, 2.0 + 2.0 * f)).norm() < 1e-12);
         assert_eq!(w.air_velocity_w(2.0, 0.0, 2.0), Vector3::new(3.0, 0.0, 0.0));

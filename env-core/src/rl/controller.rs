@@ -154,7 +154,7 @@ impl Baseline {
         self.z_int = (self.z_int + ez * self.control_dt).clamp(-2.0, 2.0);
         let du = g.k_z * ez - g.k_vz * vz
             + g.k_i * self.z_int
-            + g.k_bank * (1.0 / phi.cos().max(0.2) - 1.0);
+            + g.k_bank * (1.0 / crate::math::portable::cos(phi).max(0.2) - 1.0);
         let thr = (self.trim_throttle + du.clamp(-0.35, 0.35)).clamp(0.0, 1.0);
         [c_mm / 5.0, 2.0 * thr - 1.0]
     }

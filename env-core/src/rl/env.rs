@@ -681,7 +681,7 @@ impl Env {
             self.emit_raw(&last, obs);
         } else {
             let mut snap = self.measure(t);
-            let f = 1.0 - (-self.control_dt() / MEAN_TAU).exp();
+            let f = -crate::math::portable::exp_m1(-self.control_dt() / MEAN_TAU);
             let m = &mut self.ema;
             let s = &snap.mean;
             m.climb_rate += f * (s.climb_rate - m.climb_rate);

@@ -1,6 +1,7 @@
 //! Shared helpers of the integration tests (each test binary uses a subset).
 #![allow(dead_code)]
 
+use aifm_core::fastmath;
 use aifm_core::params::Params;
 use aifm_core::tethered::{CycleMeans, TetheredBed, TetheredConfig, TetheredDrive, TetheredSample};
 
@@ -121,8 +122,8 @@ pub fn uniform_inflow(
     aifm_core::aero::StripInflow {
         u,
         theta_a,
-        cos_theta_a: theta_a.cos(),
-        sin_theta_a: theta_a.sin(),
+        cos_theta_a: fastmath::cos(theta_a),
+        sin_theta_a: fastmath::sin(theta_a),
         thrust_dir: nalgebra::Vector3::x(),
         lift_dir: normal,
         pitch_rate: 0.0,

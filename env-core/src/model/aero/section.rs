@@ -252,7 +252,7 @@ impl SectionModel {
             c1: 0.5 * aspect_ratio / (2.32 + aspect_ratio),
             c2: 0.181 + 0.772 / aspect_ratio,
             downwash: 2.0 / (2.0 + aspect_ratio),
-            log10_nu: a.nu.log10(),
+            log10_nu: crate::math::portable::log10(a.nu),
             c2_sq: (0.181 + 0.772 / aspect_ratio) * (0.181 + 0.772 / aspect_ratio),
             c1_c2: 0.5 * aspect_ratio / (2.32 + aspect_ratio) * (0.181 + 0.772 / aspect_ratio),
             two_pi_eta: 2.0 * PI * a.eta_s,

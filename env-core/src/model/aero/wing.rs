@@ -269,7 +269,7 @@ impl WingModel {
                 r,
                 chord,
                 dr: 0.5 * w.semi_span * wt[i],
-                log10_c_over_nu: chord.log10() - section.log10_nu(),
+                log10_c_over_nu: crate::math::portable::log10(chord) - section.log10_nu(),
                 laminar_cdf: 2.656 * (p.aero.nu / chord).sqrt(),
             };
             twist_gain[i] = match w.twist {
@@ -290,8 +290,8 @@ impl WingModel {
             theta_w: w.theta_w,
             twist: w.twist,
             y_e: p.linkage.y_e_mm * 1e-3,
-            cos_dih: w.root_dihedral.cos(),
-            sin_dih: w.root_dihedral.sin(),
+            cos_dih: crate::math::portable::cos(w.root_dihedral),
+            sin_dih: crate::math::portable::sin(w.root_dihedral),
         }
     }
 
@@ -525,7 +525,7 @@ mod tests {
             let (x, w) = gauss_legendre(n);
             for deg in 0..(2 * n) {
                 let exact = if deg % 2 == 1 { 0.0 } else { 2.0 / (deg as f64 + 1.0) };
-                let q: f64 = (0..n).map(|i| w[i] * x[i].powi(deg as i32)).sum();
+                let q: f64 = (0..n).map(|i| w[i] * (0..deg).fold(1.0, |p, _| p * x[i])).sum();
                 assert!((q - exact).abs() < 1e-14, "n={n} deg={deg}: {q} vs {exact}");
             }
             for i in 1..n {
