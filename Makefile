@@ -7,7 +7,7 @@ VENV  ?= .venv
 VPY   := $(VENV)/bin/python
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: help test lint fmt bench demo train golden clean venv develop pytest
+.PHONY: help test lint fmt bench demo train golden clean venv develop pytest determinism
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -32,6 +32,14 @@ develop: venv ## build the extension (release) into the venv
 lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets --features aifm-core/cli -- -D warnings
+	@# env-core/clippy.toml bans the platform libm's transcendental functions: clippy must reject
+	@# each banned method planted in env-core/src/clippy_canary.rs (one error per clippy.toml entry)
+	@bans=$$(grep -c 'path = ' env-core/clippy.toml); \
+	found=$$($(CARGO) clippy -q -p aifm-core --lib -- --cfg aifm_clippy_canary -D warnings 2>&1 \
+	    | grep -o 'use of a disallowed method `[^`]*`' | sort -u | wc -l); \
+	if [ "$$found" -ne "$$bans" ]; then \
+	    echo "clippy rejected $$found of the $$bans methods banned in env-core/clippy.toml"; exit 1; \
+	fi; echo "clippy rejects all $$bans banned methods planted in env-core (clippy_canary.rs)"
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --features aifm-core/cli --no-deps -q
 	$(VENV)/bin/ruff check python tests bench
 	$(VENV)/bin/ruff format --check python tests bench
@@ -39,9 +47,27 @@ lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 pytest: develop ## the Python tests
 	AIFM_UPSTREAM_RAY=1 $(VPY) -m pytest -q tests
 
-test: lint ## lint, every Rust test (release) and every Python test
+test: lint ## lint, every Rust test (release), the determinism runs and every Python test
 	$(CARGO) test --workspace --release
+	$(MAKE) determinism
 	$(MAKE) pytest
+
+# The golden digests and full episodes (docs/architecture.md, "Determinism domain"), run again
+# (a) with glibc forced onto its generic libm routines (after proving that the tunable took
+# effect) and (b) from a `-C target-cpu=native` build in its own target dir (LTO off to keep the
+# build short: Rust never contracts to FMA nor reorders float operations, so bits do not depend
+# on it). Both must give the committed digests.
+GENERIC_LIBM := glibc.cpu.hwcaps=-AVX2,-FMA,-AVX
+DET_TESTS := --test golden --test golden_flight --test determinism
+determinism: ## golden digests + full episodes under glibc's generic libm and from a target-cpu=native build
+	@if getconf GNU_LIBC_VERSION >/dev/null 2>&1; then \
+	    GLIBC_TUNABLES=$(GENERIC_LIBM) $(CARGO) test --release -p aifm-core --test determinism -- \
+	        --ignored --exact glibc_generic_routines_are_in_use --nocapture && \
+	    GLIBC_TUNABLES=$(GENERIC_LIBM) $(CARGO) test --release -p aifm-core $(DET_TESTS); \
+	else echo "not glibc: the generic-libm run is skipped"; fi
+	RUSTFLAGS="-C target-cpu=native" CARGO_TARGET_DIR=$(CURDIR)/target/native \
+	CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
+	    $(CARGO) test --release -p aifm-core $(DET_TESTS)
 
 fmt: ## format the code
 	$(CARGO) fmt --all
@@ -70,7 +96,7 @@ demo: ## the seed paper's tethered study, written under runs/tethered/
 	@echo "CSV and JSON written under $(RUNS)/tethered/"
 
 golden: ## regenerate the golden digests (commit them with a reason)
-	AIFM_BLESS=1 $(CARGO) test --release -p aifm-core --test golden --test golden_flight
+	AIFM_BLESS=1 $(CARGO) test --release -p aifm-core --test golden --test golden_flight --test determinism
 
 clean:
 	$(CARGO) clean

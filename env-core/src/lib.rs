@@ -26,6 +26,8 @@
 //! right amplitude).
 
 pub mod analysis;
+#[cfg(aifm_clippy_canary)]
+pub mod clippy_canary;
 pub mod error;
 pub mod math;
 pub mod model;
