@@ -8,8 +8,10 @@
 //!
 //! Any intended change of the physics or numerics changes the digest: regenerate it with
 //! `make golden` (`AIFM_BLESS=1 cargo test --release -p aifm-core --test golden`) and commit it
-//! with the reason. The digest is of this build's f64 arithmetic and the platform's libm
-//! (sin, cos, exp, ...), so it is tied to the target it was blessed on.
+//! with the reason. Every transcendental function goes through the portable `math::portable` (the
+//! platform libm is banned in env-core), so the digest is the same on every machine: `make
+//! determinism` checks it under glibc's generic libm routines and from a `-C target-cpu=native`
+//! build (`docs/architecture.md`, "Determinism domain").
 
 mod common;
 

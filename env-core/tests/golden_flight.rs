@@ -23,8 +23,9 @@
 //! feedback policies, whose actions read the observations).
 //!
 //! Regenerate with `AIFM_BLESS=1 cargo test --release -p aifm-core --test golden_flight` (part
-//! of `make golden`) and commit the digests with the reason; like the tethered digest they are
-//! tied to the target (f64 arithmetic, libm) they were blessed on.
+//! of `make golden`) and commit the digests with the reason; like the tethered digest they do
+//! not depend on the machine or libm (`make determinism`; `docs/architecture.md`,
+//! "Determinism domain").
 
 mod common;
 
