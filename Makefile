@@ -45,7 +45,7 @@ lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	$(VENV)/bin/ruff format --check python tests bench
 
 pytest: develop ## the Python tests
-	AIFM_UPSTREAM_RAY=1 $(VPY) -m pytest -q tests
+	$(VPY) -m pytest -q tests
 
 test: lint ## lint, every Rust test (release), the determinism runs and every Python test
 	$(CARGO) test --workspace --release

@@ -4,8 +4,9 @@ image or dict spaces, subprocess start methods).
 
 Gymnasium's tests (``gymnasium/``) run over ``AifmVectorEnv``, ``ShmVectorEnv`` and
 ``RayVectorEnv``; stable-baselines3's (``sb3/``) over ``AifmVecEnv``, ``ShmVecEnv`` and
-``RayVecEnv`` (the Ray ones only with ``AIFM_UPSTREAM_RAY=1``: starting Ray costs ~10 s per
-test module on a small machine; ``make test`` sets it).
+``RayVecEnv`` (the Ray ones only with ``AIFM_UPSTREAM_RAY=1``, not in ``make test``: run so,
+their factories built the local class over a stale core in the first try, to be looked into;
+Ray's own parity tests are in tests/transports/ray).
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ def replay_log(batch: Any, log: list[tuple[Any, ...]]) -> None:
     ``("steps", actions)`` with ``actions`` of shape (T, n, 2), in order."""
     for op in log:
         if op[0] == "reset":
-            batch.reset(op[1], op[2], op[3])
+            batch.reset(op[1], op[2], *([op[3]] if op[3] is not None else []))
         elif op[0] == "steps":
             for a in op[1]:
                 batch.step(np.ascontiguousarray(a))
@@ -89,7 +89,8 @@ class BatchWorker:
         options: list[tuple[float | None, float | None]] | None = None,
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The observations and the task targets (``BatchEnv.targets``) after the reset."""
-        return self.batch.reset(seeds, mask, options), self.batch.targets()
+        extra = [] if options is None else [options]  # no options: the two-argument call
+        return self.batch.reset(seeds, mask, *extra), self.batch.targets()
 
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """``BatchEnv.step``, plus ``targets`` when an env was reset (autoreset): the targets
