@@ -436,7 +436,10 @@ mod tests {
         let att = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.1);
         let s = BodyState { att, ..BodyState::default() };
         let right_wing_w = s.att * Vector3::new(0.0, -1.0, 0.0);
-        assert!(right_wing_w.z < 0.0 && (right_wing_w.z + crate::math::portable::sin(0.1)).abs() < 1e-15);
+        assert!(
+            right_wing_w.z < 0.0
+                && (right_wing_w.z + crate::math::portable::sin(0.1)).abs() < 1e-15
+        );
         let (roll, pitch, yaw) = s.euler();
         assert!((roll - 0.1).abs() < 1e-12 && pitch.abs() < 1e-12 && yaw.abs() < 1e-12);
         // Pitch > 0 is nose up: a rotation of -0.2 about +y (FLU) raises the nose.

@@ -445,7 +445,9 @@ mod tests {
                 for i in 0..24 {
                     let q1 = 0.1 + i as f64 * 0.27;
                     let h = 1e-4;
-                    let at = |q: f64| g.pair(crate::math::portable::cos(q), crate::math::portable::sin(q), c);
+                    let at = |q: f64| {
+                        g.pair(crate::math::portable::cos(q), crate::math::portable::sin(q), c)
+                    };
                     let k0 = at(q1);
                     let (kp, km) = (at(q1 + h), at(q1 - h));
                     for (w0, wp, wm) in [

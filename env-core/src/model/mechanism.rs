@@ -158,8 +158,10 @@ mod tests {
             lo = lo.min(ci.j - jr);
             hi = hi.max(ci.j - jr);
             let h = 1e-5;
-            let kp = g.pair(crate::math::portable::cos(q + h), crate::math::portable::sin(q + h), 0.0);
-            let km = g.pair(crate::math::portable::cos(q - h), crate::math::portable::sin(q - h), 0.0);
+            let kp =
+                g.pair(crate::math::portable::cos(q + h), crate::math::portable::sin(q + h), 0.0);
+            let km =
+                g.pair(crate::math::portable::cos(q - h), crate::math::portable::sin(q - h), 0.0);
             let fd = (m.inertia(&kp, [0.0, -9.81]).j - m.inertia(&km, [0.0, -9.81]).j) / (2.0 * h);
             assert!(
                 (fd - ci.dj).abs() < 1e-10 + 1e-6 * ci.dj.abs(),

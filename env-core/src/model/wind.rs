@@ -169,8 +169,8 @@ impl Gust {
         if !(s >= 0.0 && s <= self.duration_s) {
             return Vector3::zeros();
         }
-        let f =
-            0.5 * (1.0 - crate::math::portable::cos(2.0 * std::f64::consts::PI * s / self.duration_s));
+        let f = 0.5
+            * (1.0 - crate::math::portable::cos(2.0 * std::f64::consts::PI * s / self.duration_s));
         Vector3::from(self.amplitude_w) * f
     }
 }
@@ -374,7 +374,10 @@ impl Wind {
                 let m = StepMemo {
                     key,
                     params: p,
-                    u: (crate::math::portable::exp(-b_u), (-crate::math::portable::exp_m1(-2.0 * b_u)).sqrt()),
+                    u: (
+                        crate::math::portable::exp(-b_u),
+                        (-crate::math::portable::exp_m1(-2.0 * b_u)).sqrt(),
+                    ),
                     v: transverse_coeffs(vdt / p.length[1]),
                     w: transverse_coeffs(vdt / p.length[2]),
                     heading: crate::math::portable::sin_cos(psi),
