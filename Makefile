@@ -20,7 +20,8 @@ $(VENV)/.installed: pyproject.toml
 	UV_CACHE_DIR=$(abspath $(VENV))/.uv-cache UV_LINK_MODE=hardlink \
 	$(VENV)/bin/uv pip install -q --python $(VPY) "maturin>=1.5,<2" "pytest>=8" "hypothesis>=6" "ruff>=0.5" "numpy>=1.24" \
 	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
-	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50"
+	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50" \
+	    "onnx>=1.16" "onnxruntime>=1.17" "safetensors>=0.4" "minari[hdf5]>=0.5"
 	touch $@
 
 venv: $(VENV)/.installed ## create the project venv with every Python dependency

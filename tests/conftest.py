@@ -1,6 +1,7 @@
 """Shared fixtures (the three environment ids, a home for SB3's default log folder) and the
 markers given by folder: tests/transports/shm are ``shm``, tests/transports/ray ``ray``,
-tests/training and tests/evaluation ``slow`` (``pytest -m "not slow and not ray"``)."""
+tests/training and tests/evaluation ``slow`` (``pytest -m "not slow and not ray"``); tiny
+trained runs of PPO, SAC and TD3 (the export tests)."""
 
 from __future__ import annotations
 
@@ -39,3 +40,35 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for folder, marker in MARKERS_BY_FOLDER.items():
             if rel.startswith(folder + "/"):
                 item.add_marker(marker)
+# a few thousand steps: the weights and the VecNormalize statistics are no longer the initial
+# ones (PPO updates; SAC/TD3 learn after 256 steps)
+TINY_RUNS = {
+    "ppo": ({"n_steps": 128, "batch_size": 128, "n_epochs": 2}, 2048, 4),
+    "sac": ({"learning_starts": 256, "buffer_size": 4096, "batch_size": 64}, 1024, 2),
+    "td3": ({"learning_starts": 256, "buffer_size": 4096, "batch_size": 64}, 1024, 2),
+}
+
+
+@pytest.fixture(scope="session", params=list(TINY_RUNS))
+def tiny_run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run folder of ``aifm train`` on AIFM/Heading-v0 (PPO, SAC, TD3), seed 5, no
+    evaluations (its model is ``model.zip``)."""
+    from aifm.train import train
+
+    algo = request.param
+    hp, steps, n_envs = TINY_RUNS[algo]
+    out = tmp_path_factory.mktemp(algo) / "run"
+    train(
+        algo,
+        "AIFM/Heading-v0",
+        n_envs=n_envs,
+        timesteps=steps,
+        seed=5,
+        out=out,
+        hyperparams=hp,
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+        verbose=0,
+    )
+    return out

@@ -11,6 +11,7 @@ __all__ = [
     "ResetMaskError",
     "ResetMaskTypeError",
     "ResetNeeded",
+    "MissingDependency",
 ]
 
 
@@ -48,3 +49,8 @@ class ResetMaskTypeError(ConfigError, TypeError, AssertionError):
 
 class ResetNeeded(AifmError, RuntimeError):
     """``step`` was called before ``reset`` or after the episode ended."""
+
+
+class MissingDependency(AifmError, ImportError):
+    """An optional package a feature needs is not installed; the message names the extra
+    (``pip install 'aifm[export]'``)."""

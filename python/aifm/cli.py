@@ -7,6 +7,9 @@
     aifm evaluate RUN_DIR [--compare pid] [--episodes 100] [--seed S] [--out DIR] ...
     aifm evaluate --controller pid --env ID [--episodes 100] [--seed S] ...
     aifm evaluate ... --ray [ADDRESS] [--ray-actors N]
+    aifm evaluate --onnx FILE [--env ID] [--episodes 100] ...
+    aifm export   RUN_DIR --format onnx|flat --out FILE [--model best|final|FILE]
+    aifm record   --controller pid|RUN_DIR|FILE.onnx --env ID --episodes N --out DATASET_ID
     aifm rllib    [--env AIFM/Heading-v0] [--config training_configs/rllib_ppo.yml] ...
     aifm serve    --num-envs N [--env ID] [--workers W] [--run-id ID] ...
     aifm sim tethered [--offsets=5,0,-5] [--speed 5] [--frequency 4 | --throttle U] ...
@@ -160,6 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="evaluate a classical controller instead of a run: pid",
     )
+    e.add_argument(
+        "--onnx",
+        default=None,
+        metavar="FILE",
+        help="evaluate a policy exported by aifm export --format onnx (onnxruntime; "
+        "pip install 'aifm[export]')",
+    )
     e.add_argument("--env", default=None, help=f"env id (needed with --controller; {envs})")
     e.add_argument(
         "--compare",
@@ -221,6 +231,35 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--ray-actors", type=_pos_int, default=None, help="Ray actors (default: one per CPU)"
     )
+
+    x = sub.add_parser(
+        "export",
+        help="export a run's deterministic policy (ONNX, or flat weights for the Rust core)",
+        description="Write the run's deterministic actor with its observation normalisation "
+        "and action clipping folded in (docs/training.md; pip install 'aifm[export]').",
+    )
+    x.add_argument("run_dir", metavar="RUN_DIR", help="run folder made by aifm train")
+    x.add_argument(
+        "--format",
+        default="onnx",
+        choices=("onnx", "flat"),
+        help="onnx (onnxruntime and any ONNX runtime) or flat (safetensors weights for "
+        "aifm_core::rl::policy); default onnx",
+    )
+    x.add_argument("--out", required=True, metavar="FILE", help="file to write")
+    x.add_argument(
+        "--model", default="best", help="best (default), final, or a model .zip in the run"
+    )
+
+    from .datasets import add_record_arguments
+
+    rec = sub.add_parser(
+        "record",
+        help="record episodes of a controller as a Minari dataset (pip install 'aifm[export]')",
+        description="Fly a controller on seeds SEED..SEED+EPISODES-1 and write a Minari "
+        "dataset with the env spec (minari.load_dataset(ID).recover_environment()).",
+    )
+    add_record_arguments(rec, envs)
 
     r = sub.add_parser(
         "rllib",
@@ -413,9 +452,11 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
     check_ray_options(
         a.ray, a.ray_actors, a.num_threads, ("--ray", "--ray-actors", "--num-threads")
     )
+    if a.onnx is not None and (a.run_dir is not None or a.controller is not None):
+        raise AifmError("give one of RUN_DIR, --controller and --onnx")
     settings = EvalSettings(
         run_dir=a.run_dir,
-        controller=a.controller,
+        controller=a.onnx if a.onnx is not None else a.controller,
         env_id=a.env,
         episodes=a.episodes,
         seed=a.seed,
@@ -432,6 +473,13 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         ray_actors=a.ray_actors,
     )
     evaluate(settings)
+    return 0
+
+
+def _cmd_export(a: argparse.Namespace) -> int:
+    from .export import export
+
+    print(export(a.run_dir, a.out, a.format, a.model))
     return 0
 
 
@@ -516,6 +564,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_evaluate(a)
         if a.command == "serve":
             return _cmd_serve(a)
+        if a.command == "export":
+            return _cmd_export(a)
+        if a.command == "record":
+            from .datasets import record_from_args
+
+            return record_from_args(a)
         if a.command == "rllib":
             return _cmd_rllib(a)
         if a.command == "sim":

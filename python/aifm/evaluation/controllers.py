@@ -29,6 +29,7 @@ __all__ = [
     "BASELINE_NAMES",
     "BaselineController",
     "PolicyController",
+    "act_in_blocks",
     "load_run",
     "make_controller",
 ]
@@ -101,17 +102,23 @@ class PolicyController:
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic actions, computed in zero-padded blocks of :data:`POLICY_BLOCK` rows:
-        a BLAS matrix product gives different bits for a row depending on how many rows it is
-        computed with, so fixed-size blocks make each episode's actions independent of the
-        batch it is evaluated in (local, distributed, any ``batch``)."""
-        x = self.normalize(obs)
-        n, b = len(x), POLICY_BLOCK
-        pad = (-n) % b
-        if pad:
-            x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=x.dtype)])
-        parts = [self.model.predict(x[s : s + b], deterministic=True)[0] for s in range(0, n, b)]
-        return np.asarray(np.concatenate(parts)[:n], dtype=np.float32)
+        """Deterministic actions, computed in blocks (:func:`act_in_blocks`)."""
+        return act_in_blocks(
+            lambda x: self.model.predict(x, deterministic=True)[0], self.normalize(obs)
+        )
+
+
+def act_in_blocks(predict: Any, x: np.ndarray) -> np.ndarray:
+    """``predict`` on zero-padded blocks of :data:`POLICY_BLOCK` rows of ``x``, as float32: a
+    BLAS matrix product gives different bits for a row depending on how many rows it is
+    computed with, so fixed-size blocks make each episode's actions independent of the batch
+    it is evaluated in (local, distributed, any ``batch``)."""
+    n, b = len(x), POLICY_BLOCK
+    pad = (-n) % b
+    if pad:
+        x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=x.dtype)])
+    parts = [predict(x[s : s + b]) for s in range(0, n, b)]
+    return np.asarray(np.concatenate(parts)[:n], dtype=np.float32)
 
 
 def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
@@ -141,9 +148,18 @@ def make_controller(
             raise ConfigError("--controller pid needs --env (e.g. --env AIFM/Heading-v0)")
         ctl = BaselineController(env_id, env_kwargs)
         return ctl, env_id, dict(env_kwargs or {}), {"controller": "pid"}
+    if s.endswith(".onnx"):  # a policy written by `aifm export --format onnx`
+        from ..export.onnx import OnnxController
+
+        octl = OnnxController(s)
+        if env_id is not None and env_id != octl.env_id:
+            raise ConfigError(f"{s} is a policy for {octl.env_id}, not {env_id}")
+        kw = {**octl.env_kwargs, **dict(env_kwargs or {})}
+        return octl, octl.env_id, kw, {"controller": octl.name, "onnx": s}
     if not Path(s).is_dir():
         raise ConfigError(
-            f"controller {s!r} is neither 'pid' nor a run folder ({s} does not exist)"
+            f"controller {s!r} is neither 'pid', an .onnx file nor a run folder "
+            f"({s} does not exist)"
         )
     if is_rllib_run(s):
         try:  # the RLlib back end: needs Ray and torch
