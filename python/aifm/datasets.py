@@ -3,7 +3,8 @@
 A controller (``pid``, a run folder of ``aifm train`` or an ``.onnx`` file of ``aifm export``,
 as for ``aifm evaluate``) flies one episode per seed ``seed, seed + 1, ...`` (default
 :data:`RECORD_SEED`, apart from the training, validation and held-out evaluation seeds) in a
-``gymnasium.make(env_id, **env_kwargs)`` env wrapped in ``minari.DataCollector``. The dataset
+``gymnasium.make(env_id, **env_kwargs)`` env, written with ``minari.create_dataset_from_buffers``
+(``minari.DataCollector`` would need jax for its step buffers). The dataset
 holds, per episode, the observations (float32, one more than the steps), actions (float32),
 rewards (float64), terminations and truncations as the env returned them, and the reset seed;
 its metadata hold the env spec with the env kwargs, so ``minari.load_dataset(ID)
@@ -88,30 +89,48 @@ def record(
                 "--force to replace it"
             )
         minari.delete_dataset(dataset_id)
-    env = minari.DataCollector(
-        gymnasium.make(eid, **kw), record_infos=False, data_format=data_format
-    )
+    from minari.data_collector import EpisodeBuffer
+
+    from . import __version__
+
+    env = gymnasium.make(eid, **kw)
     try:
+        buffers = []
         for k in range(episodes):
             obs, _ = env.reset(seed=seed + k)
             ctl.start(1)
+            ep: dict[str, list[Any]] = {"obs": [obs], "act": [], "rew": [], "term": [], "trunc": []}
             done = False
             while not done:
                 action = np.asarray(ctl.act(obs[None]), dtype=np.float32)[0]
-                obs, _, term, trunc, _ = env.step(action)
+                obs, rew, term, trunc, _ = env.step(action)
+                for key, v in zip(ep, (obs, action, rew, term, trunc), strict=True):
+                    ep[key].append(v)
                 done = term or trunc
-        from . import __version__
-
+            buffers.append(
+                EpisodeBuffer(
+                    id=k,
+                    seed=seed + k,
+                    observations=np.stack(ep["obs"]),
+                    actions=np.stack(ep["act"]),
+                    rewards=[float(r) for r in ep["rew"]],
+                    terminations=[bool(t) for t in ep["term"]],
+                    truncations=[bool(t) for t in ep["trunc"]],
+                )
+            )
         with warnings.catch_warnings():  # minari asks for authors, e-mails and links
             warnings.filterwarnings("ignore", message=r".*is set to None", category=UserWarning)
-            return env.create_dataset(
+            return minari.create_dataset_from_buffers(
                 dataset_id=dataset_id,
+                buffer=buffers,
+                env=env,
                 algorithm_name=str(desc.get("controller", ctl.name)),
                 description=description
                 or (
                     f"{ctl.name} on {eid} ({setting}): {episodes} episodes, reset seeds "
                     f"{seed}..{seed + episodes - 1}; recorded by aifm {__version__}"
                 ),
+                data_format=data_format,
                 requirements=[f"aifm=={__version__}"],
             )
     finally:
