@@ -13,7 +13,8 @@
 //!   flapping drive, aerodynamics, rigid body, wind and turbulence, the free-flying vehicle,
 //!   the RK4 integrator;
 //! * [`analysis`]: offline studies: the tethered test bed and study, trim, Floquet modes;
-//! * [`rl`]: tasks, realism, one environment, the batch on a thread pool, PID baselines;
+//! * [`rl`]: tasks, realism, one environment, the batch on a thread pool, PID baselines, and
+//!   [`rl::policy`]: dependency-free inference of an exported MLP policy;
 //!
 //! and [`error`]: typed configuration errors shared by all of them.
 //!

@@ -18,6 +18,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyType};
 
 mod batch;
+mod policy;
 mod shm;
 
 /// Raise the `aifm._errors` class `name` with `msg` (falls back to `Exception` if the pure
@@ -472,6 +473,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<Baseline>()?;
     m.add_class::<batch::BatchEnv>()?;
+    m.add_class::<policy::MlpPolicy>()?;
     m.add_function(wrap_pyfunction!(batch::bench_batch, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config_json, m)?)?;

@@ -6,10 +6,12 @@
 //! * [`realism`]: domain randomisation, sensor noise, delays and biases;
 //! * [`env`]: one environment (`reset`, `step`);
 //! * [`batch`]: N environments stepped in parallel into flat buffers;
-//! * [`controller`]: PID baselines for every task.
+//! * [`controller`]: PID baselines for every task;
+//! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust.
 
 pub mod batch;
 pub mod controller;
 pub mod env;
+pub mod policy;
 pub mod realism;
 pub mod task;
