@@ -64,7 +64,6 @@ def test_onnx_actions_equal_sb3_predict_on_1000_real_observations(
     assert got.dtype == np.float32 and got.shape == (1000, 2)
     err = np.abs(got - want).max()
     assert err <= 1e-5, f"max |onnx - sb3| = {err:.2e}"
-    # the policy is not trivial: its actions vary and (PPO) some reach the clip
     assert np.ptp(want, axis=0).min() > 1e-5  # the tiny TD3 run nearly saturates at -1
     assert np.all(np.abs(got) <= 1.0)
 
