@@ -40,6 +40,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for folder, marker in MARKERS_BY_FOLDER.items():
             if rel.startswith(folder + "/"):
                 item.add_marker(marker)
+
+
 # a few thousand steps: the weights and the VecNormalize statistics are no longer the initial
 # ones (PPO updates; SAC/TD3 learn after 256 steps)
 TINY_RUNS = {

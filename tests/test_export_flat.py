@@ -1,5 +1,5 @@
 """``aifm export --format flat`` and the core's dependency-free inference
-(``aifm_core::policy``, through ``aifm._core.MlpPolicy``): the same actions as onnxruntime
+(``aifm_core::rl::policy``, through ``aifm._core.MlpPolicy``): the same actions as onnxruntime
 within 1e-6 for PPO (tanh, clip), SAC (ReLU, tanh squash) and TD3 runs, the documented
 tensors, and clear errors."""
 

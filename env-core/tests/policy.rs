@@ -1,4 +1,4 @@
-//! `aifm_core::policy::MlpPolicy` on the committed fixture, a PPO heading policy exported by
+//! `aifm_core::rl::policy::MlpPolicy` on the committed fixture, a PPO heading policy exported by
 //! `aifm export --format flat` (`tests/fixtures/make_policy_fixture.py` made both files):
 //! its actions match onnxruntime's on 1 000 real observations within 1e-6, it flies the
 //! heading task inside the Rust env as the ONNX policy flew it in Python (successes within
@@ -10,7 +10,7 @@
 //! Numbers are printed (`cargo test --release --test policy -- --nocapture`).
 
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
-use aifm_core::policy::{MlpPolicy, Output, PolicyError};
+use aifm_core::rl::policy::{MlpPolicy, Output, PolicyError};
 use aifm_core::task::TaskKind;
 use safetensors::tensor::SafeTensors;
 

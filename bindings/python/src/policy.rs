@@ -1,5 +1,5 @@
 //! `aifm._core.MlpPolicy`: the core's dependency-free inference of an exported policy
-//! (`aifm_core::policy`, file written by `aifm export --format flat`), for checking it against
+//! (`aifm_core::rl::policy`, file written by `aifm export --format flat`), for checking it against
 //! onnxruntime and flying it from Python.
 
 use aifm_core::rl::policy::{MlpPolicy as CorePolicy, PolicyError};
