@@ -184,7 +184,17 @@ fn motor_power_balance_over_a_cycle() {
             kt * mo.no_load_current * fastmath::tanh(s.q1_rate / 0.5) * mo.gear_ratio * s.q1_rate
         });
         let crank = time_mean(&s, |s| s.crank_torque * s.q1_rate);
-        let gear = crank * (1.0 - mo.gear_efficiency) / mo.gear_efficiency;
+        // gear loss = motor shaft power − crank power, required ≥ 0 at every sample (η forward,
+        // 1/η back-driven): not an identity of the model's η
+        let shaft = |s: &aifm_core::tethered::TetheredSample| {
+            let tau_m = kt * (s.current - mo.no_load_current * (s.q1_rate / 0.5).tanh());
+            tau_m * mo.gear_ratio * s.q1_rate
+        };
+        for x in &s {
+            let loss = shaft(x) - x.crank_torque * x.q1_rate;
+            assert!(loss >= -1e-12, "c={c}: gear loss {loss:e} W < 0 at q1 = {}", x.q1);
+        }
+        let gear = time_mean(&s, |s| shaft(s) - s.crank_torque * s.q1_rate);
         let battery = time_mean(&s, |s| s.battery_power);
         let aero = time_mean(&s, |s| s.aero_power);
         // the change of mechanism kinetic energy over the sampled cycle (≈ 0 when periodic)

@@ -295,7 +295,10 @@ fn forced_divergence_ends_with_a_finite_observation() {
                     vec![Gust { start_s: 0.1, duration_s: 0.2, amplitude_w: [0.0, 0.0, 1e4] }]
             }
             // a 100 V battery on the tethered bed: the crank runs away at full throttle
-            TaskKind::Tethered => cfg.params.motor.battery_voltage = 100.0,
+            TaskKind::Tethered => {
+                cfg.params.motor.battery_ocv = aifm_core::params::BatteryOcv::Constant;
+                cfg.params.motor.battery_voltage = 100.0;
+            }
         }
         let mut env = make(cfg);
         let mut obs = vec![0f32; env.obs_dim()];

@@ -61,7 +61,6 @@ fn sample(
     u: &Controls,
     t: f64,
     prev_heading: Option<f64>,
-    vbat: f64,
 ) -> Sample {
     let mut a = [0.0; 13];
     a.copy_from_slice(&x[..13]);
@@ -78,7 +77,7 @@ fn sample(
         speed: b.vel_w.norm(),
         roll,
         heading,
-        power: u.throttle * vbat * d.motor.current,
+        power: d.motor.battery_power,
         energy: x[IENERGY],
     }
 }
@@ -97,11 +96,10 @@ fn fly(
     u: impl Fn(f64) -> Controls,
 ) -> Record {
     let dt = p.numerics.dt;
-    let vbat = p.motor.battery_voltage;
     let n = (duration / dt).round() as usize;
     let mut x = *x0;
     let mut s = Vec::with_capacity(n + 1);
-    s.push(sample(v, &x, &u(0.0), 0.0, None, vbat));
+    s.push(sample(v, &x, &u(0.0), 0.0, None));
     let mut diverged = false;
     for k in 0..n {
         let t = k as f64 * dt;
@@ -113,7 +111,7 @@ fn fly(
             break;
         }
         let h = s.last().map(|q: &Sample| q.heading);
-        s.push(sample(v, &x, &u(t + dt), t + dt, h, vbat));
+        s.push(sample(v, &x, &u(t + dt), t + dt, h));
     }
     Record { s, diverged }
 }

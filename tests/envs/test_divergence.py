@@ -24,7 +24,7 @@ BLOW_UP: dict[str, dict[str, Any]] = {
             "wind": {"gusts": [{"start_s": 0.1, "duration_s": 0.2, "amplitude_w": [0.0, 0.0, 1e4]}]}
         }
     },
-    "tethered": {"params": {"motor": {"battery_voltage": 100.0}}},
+    "tethered": {"params": {"motor": {"battery_ocv": "constant", "battery_voltage": 100.0}}},
 }
 FULL = np.array([0.0, 1.0], dtype=np.float32)
 

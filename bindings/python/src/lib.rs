@@ -113,6 +113,9 @@ pub(crate) fn snapshot_dict<'py>(
     d.set_item("current_a", s.current)?;
     d.set_item("battery_power_w", s.battery_power)?;
     d.set_item("energy_j", s.energy)?;
+    d.set_item("battery_current_a", s.battery_current)?;
+    d.set_item("battery_voltage_v", s.battery_voltage)?;
+    d.set_item("state_of_charge", s.state_of_charge)?;
     d.set_item("roll_moment_nm", s.roll_moment)?;
     d.set_item("yaw_moment_nm", s.yaw_moment)?;
     let m = PyDict::new(py);

@@ -17,7 +17,7 @@ pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Layout tag: a service attribute checked at connect. It changes whenever a header or the
 /// payload layout changes (a changed header also gets a new `V<k>` suffix of its type name).
-pub const LAYOUT_TAG: &str = "act24-obs48-ctl32-sec64-t6-m12-g2";
+pub const LAYOUT_TAG: &str = "act24-obs48-ctl32-sec64-t6-m14-g2";
 
 /// Alignment of every section of an observation payload (bytes).
 pub const SECTION_ALIGN: usize = 64;
@@ -25,7 +25,7 @@ pub const SECTION_ALIGN: usize = 64;
 /// Row stride of the reward-term section (f64 per env).
 pub const TERMS_STRIDE: usize = 6;
 /// Row stride of the metrics section (f64 per env).
-pub const METRICS_STRIDE: usize = 12;
+pub const METRICS_STRIDE: usize = 14;
 /// Row stride of the targets section (f64 per env): the core's number of task targets.
 pub const TARGETS_STRIDE: usize = 2;
 /// Action entries per env.

@@ -325,6 +325,9 @@ fn state_json(env: &Env) -> Value {
         "current_a": s.current,
         "battery_power_w": s.battery_power,
         "energy_j": s.energy,
+        "battery_current_a": s.battery_current,
+        "battery_voltage_v": s.battery_voltage,
+        "state_of_charge": s.state_of_charge,
         "roll_moment_nm": s.roll_moment,
         "yaw_moment_nm": s.yaw_moment,
         "cycle_mean": {

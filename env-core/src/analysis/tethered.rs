@@ -198,6 +198,8 @@ pub struct TetheredBed {
     t: f64,
     y: [f64; NS],
     energy: f64,
+    /// Charge drawn from the battery by [`Self::step`] [C].
+    charge: f64,
 }
 
 impl TetheredBed {
@@ -233,6 +235,7 @@ impl TetheredBed {
             t: 0.0,
             y,
             energy: 0.0,
+            charge: 0.0,
         })
     }
 
@@ -251,9 +254,11 @@ impl TetheredBed {
         self.cfg.offset = c.clamp(-self.servo.travel(), self.servo.travel());
     }
 
+    /// The crank drive; a throttle runs from the battery at its present state of charge (held
+    /// over a physics step; the cycle studies do not discharge it).
     fn drive(&self) -> Drive {
         match self.cfg.drive {
-            TetheredDrive::Throttle(u) => Drive::Throttle(u),
+            TetheredDrive::Throttle(u) => Drive::Battery { duty: u, v_oc: self.battery_ocv() },
             TetheredDrive::Frequency(_) => Drive::PrescribedSpeed,
         }
     }
@@ -350,10 +355,10 @@ impl TetheredBed {
         d
     }
 
-    /// Advance by one physics step: crank, gearbox and the battery energy (the output
+    /// Advance by one physics step: crank, gearbox, the battery energy and charge (the output
     /// integrals used by [`Self::run_cycles`] advance with `step_with_means`).
     pub fn step(&mut self) {
-        let y = [self.y[0], self.y[1], self.y[2], self.energy];
+        let y = [self.y[0], self.y[1], self.y[2], self.energy, self.charge];
         let drive = self.drive();
         let y = rk4(&y, self.dt, |s| {
             // only the crank equation: bit-identical to `evaluate_with(..).crank_acc`
@@ -366,10 +371,13 @@ impl TetheredBed {
                 Vector3::zeros(),
                 &mut self.inflow(),
             );
-            [s[1], o.crank_acc, self.servo.rate(s[2], self.cfg.offset), o.motor.battery_power]
+            let m = o.motor;
+            let dc = self.servo.rate(s[2], self.cfg.offset);
+            [s[1], o.crank_acc, dc, m.battery_power, m.battery_current]
         });
         self.y[..3].copy_from_slice(&y[..3]);
         self.energy = y[3];
+        self.charge = y[4];
         self.t += self.dt;
     }
 
@@ -384,6 +392,16 @@ impl TetheredBed {
     /// Battery energy used by [`Self::step`] since construction [J].
     pub fn energy(&self) -> f64 {
         self.energy
+    }
+
+    /// Battery state of charge in [0, 1].
+    pub fn state_of_charge(&self) -> f64 {
+        self.model.motor.state_of_charge(self.charge)
+    }
+
+    /// Battery open-circuit voltage [V].
+    pub fn battery_ocv(&self) -> f64 {
+        self.model.motor.open_circuit_voltage(self.state_of_charge())
     }
 
     /// Physics step [s].

@@ -29,8 +29,15 @@ use crate::model::params::Params;
 /// How the crank is driven.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Drive {
-    /// Motor at throttle (ESC duty) u ∈ [0, 1].
+    /// Motor at throttle (ESC duty) u ∈ [0, 1], the battery at its reset state of charge.
     Throttle(f64),
+    /// Motor at ESC duty `duty` ∈ [0, 1] from a battery of open-circuit voltage `v_oc` [V].
+    Battery {
+        /// ESC duty in [0, 1].
+        duty: f64,
+        /// Battery open-circuit voltage [V].
+        v_oc: f64,
+    },
     /// Crank held at its current speed (q̈1 = 0) by whatever torque it takes.
     PrescribedSpeed,
     /// Motor disconnected: no torque on the crank (free coasting; energy tests).
@@ -222,14 +229,18 @@ impl FlappingModel {
         let q0 = r0.hinge * rm.d[0] + l0.hinge * lm.d[0];
         let added_inertia = -(r0.hinge_qdd * rm.d[0] + l0.hinge_qdd * lm.d[0]);
         let rest = 0.5 * inertia.dj * q1_rate * q1_rate + inertia.dv;
-        let (crank_acc, crank_torque, motor) = match drive {
-            Drive::Throttle(u) => {
-                let m = self.motor.output(u, q1_rate);
+        let motor = match drive {
+            Drive::Throttle(u) => Some(self.motor.output(u, q1_rate)),
+            Drive::Battery { duty, v_oc } => Some(self.motor.output_at(duty, q1_rate, v_oc)),
+            Drive::PrescribedSpeed | Drive::Coast => None,
+        };
+        let (crank_acc, crank_torque, motor) = match (motor, drive) {
+            (Some(m), _) => {
                 let acc = (m.crank_torque + q0 - rest) / (inertia.j + added_inertia);
                 (acc, m.crank_torque, m)
             }
-            Drive::PrescribedSpeed => (0.0, rest - q0, MotorOutput::default()),
-            Drive::Coast => {
+            (None, Drive::PrescribedSpeed) => (0.0, rest - q0, MotorOutput::default()),
+            (None, _) => {
                 ((q0 - rest) / (inertia.j + added_inertia), 0.0, MotorOutput::default())
             }
         };

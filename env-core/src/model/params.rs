@@ -276,7 +276,45 @@ impl Default for Aero {
     }
 }
 
-/// DC motor, gear and battery (physics.md §3.4).
+/// How the ESC (motor driver) passes current (`docs/model.md` "Drivetrain, ESC and battery").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Esc {
+    /// Brushed low-side MOSFET with a freewheel diode (Crazyflie 2.x class), or a brushless ESC
+    /// with braking off: the winding current is ≥ 0 and the motor coasts at duty 0. Default.
+    Unidirectional,
+    /// Complementary PWM ("damped light", active freewheeling: BLHeli_S/32, AM32): the current
+    /// reverses when the back-EMF exceeds u·V_bat, limited to `motor.max_regen_current`.
+    ActiveFreewheel,
+    /// The v0 drive: an ideal bidirectional voltage source u·V_bat with no current limit (kept
+    /// for comparison; not a physical ESC).
+    Ideal,
+}
+
+/// Where the gear loss goes when the crank back-drives the motor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GearLoss {
+    /// Loss ≥ 0 in both power-flow directions: τ_crank = N τ_m η^tanh(P/P_th) with P the motor
+    /// shaft power (η forward, 1/η back-driven, smooth through P = 0). Default.
+    Directional,
+    /// The v0 convention τ_crank = η N τ_m for either sign of power (creates power when
+    /// back-driven; kept for comparison).
+    Symmetric,
+}
+
+/// Open-circuit voltage of the battery.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BatteryOcv {
+    /// 1-cell LiPo resting voltage against state of charge (Ampow chart, `docs/model.md`). Default.
+    Lipo1s,
+    /// A constant `motor.battery_voltage` at any state of charge (the v0 battery).
+    Constant,
+}
+
+/// DC motor, gear, ESC and battery (physics.md §3.4; `docs/model.md` "Drivetrain, ESC and
+/// battery").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Motor {
@@ -286,16 +324,35 @@ pub struct Motor {
     pub resistance: f64,
     /// No-load current i0 [A] (bearing, iron and ESC friction). 0.08.
     pub no_load_current: f64,
-    /// Battery open-circuit voltage [V] (1S LiPo nominal). 3.7.
-    pub battery_voltage: f64,
-    /// Battery internal resistance [Ω]; 0 = ideal source. 0.
-    pub battery_resistance: f64,
     /// Crank : motor speed reduction N. 50.
     pub gear_ratio: f64,
-    /// Gear efficiency η_g applied to the motor torque. 0.80.
+    /// Gear efficiency η_g (forward; 1/η_g back-driven with [`GearLoss::Directional`]). 0.80.
     pub gear_efficiency: f64,
-    /// If false the ESC cannot regenerate: current is clamped at ≥ 0.
-    pub regenerative: bool,
+    /// Gear loss model. `directional`.
+    pub gear_loss: GearLoss,
+    /// Shaft power P_th [W] over which the gear efficiency turns from η to 1/η (tanh width;
+    /// the Simscape Driveline power-threshold blend). 0.02.
+    pub gear_loss_smoothing_w: f64,
+    /// ESC current model. `unidirectional`.
+    pub esc: Esc,
+    /// Largest reverse winding current of [`Esc::ActiveFreewheel`] [A]. 0.2.
+    pub max_regen_current: f64,
+    /// Current [A] over which the ESC's current limits are smoothed (ε of
+    /// ½(i + √(i² + ε²)); keeps the right-hand side smooth for RK4). 0.005.
+    pub current_smoothing: f64,
+    /// ESC duty slew limit [1/s] applied at the control rate (the ArduPilot `THR_SLEWRATE`
+    /// default, 100 %/s); 0 = unlimited (the v0 instant throttle). 1.0.
+    pub duty_slew_per_s: f64,
+    /// Battery open-circuit voltage model. `lipo1s`.
+    pub battery_ocv: BatteryOcv,
+    /// Battery open-circuit voltage [V] of [`BatteryOcv::Constant`]. 3.7.
+    pub battery_voltage: f64,
+    /// Battery internal resistance R_b [Ω] (GMB371042 105 mAh cell: ≤ 0.38 Ω at 1 kHz). 0.38.
+    pub battery_resistance: f64,
+    /// Battery capacity [mAh] (GMB371042, 1S 105 mAh). 105.
+    pub battery_capacity_mah: f64,
+    /// State of charge at reset, in [0, 1] (0.5: mid-pack, 3.84 V open circuit). 0.5.
+    pub battery_soc0: f64,
 }
 
 impl Default for Motor {
@@ -304,16 +361,39 @@ impl Default for Motor {
             kv_rpm_per_v: 7000.0,
             resistance: 2.0,
             no_load_current: 0.08,
-            battery_voltage: 3.7,
-            battery_resistance: 0.0,
             gear_ratio: 50.0,
             gear_efficiency: 0.80,
-            regenerative: true,
+            gear_loss: GearLoss::Directional,
+            gear_loss_smoothing_w: 0.02,
+            esc: Esc::Unidirectional,
+            max_regen_current: 0.2,
+            current_smoothing: 0.005,
+            duty_slew_per_s: 1.0,
+            battery_ocv: BatteryOcv::Lipo1s,
+            battery_voltage: 3.7,
+            battery_resistance: 0.38,
+            battery_capacity_mah: 105.0,
+            battery_soc0: 0.5,
         }
     }
 }
 
 impl Motor {
+    /// The v0 drive, for comparison: ideal bidirectional ESC with an instant duty, symmetric
+    /// gear efficiency and an ideal 3.7 V battery. As a configuration: `{"esc": "ideal",
+    /// "gear_loss": "symmetric", "duty_slew_per_s": 0, "battery_ocv": "constant",
+    /// "battery_resistance": 0}`.
+    pub fn v0() -> Self {
+        Self {
+            esc: Esc::Ideal,
+            gear_loss: GearLoss::Symmetric,
+            duty_slew_per_s: 0.0,
+            battery_ocv: BatteryOcv::Constant,
+            battery_resistance: 0.0,
+            ..Self::default()
+        }
+    }
+
     /// Torque constant k_t = back-EMF constant k_e [N m/A] = [V s/rad].
     pub fn kt(&self) -> f64 {
         60.0 / (2.0 * std::f64::consts::PI * self.kv_rpm_per_v)
@@ -690,8 +770,14 @@ impl Params {
         check("motor.no_load_current", mo.no_load_current, 0.0, 10.0)?;
         check("motor.battery_voltage", mo.battery_voltage, 0.1, 100.0)?;
         check("motor.battery_resistance", mo.battery_resistance, 0.0, 100.0)?;
+        check("motor.battery_capacity_mah", mo.battery_capacity_mah, 1.0, 1e5)?;
+        check("motor.battery_soc0", mo.battery_soc0, 0.0, 1.0)?;
         check("motor.gear_ratio", mo.gear_ratio, 1.0, 1e4)?;
-        check("motor.gear_efficiency", mo.gear_efficiency, 0.01, 1.0)?;
+        check("motor.gear_efficiency", mo.gear_efficiency, 0.5, 1.0)?;
+        check("motor.gear_loss_smoothing_w", mo.gear_loss_smoothing_w, 1e-6, 10.0)?;
+        check("motor.max_regen_current", mo.max_regen_current, 0.0, 100.0)?;
+        check("motor.current_smoothing", mo.current_smoothing, 1e-6, 1.0)?;
+        check("motor.duty_slew_per_s", mo.duty_slew_per_s, 0.0, 1e6)?;
         let ac = &self.actuator;
         check("actuator.travel_mm", ac.travel_mm, 0.0, 6.0)?;
         check("actuator.time_constant", ac.time_constant, 1e-4, 10.0)?;

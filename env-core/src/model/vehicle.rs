@@ -2,7 +2,8 @@
 //!
 //! State (flat, [`NX`] values): body position, velocity (world frame, z up), attitude quaternion
 //! (body→world), body rates (FLU), then crank angle q1 and rate q̇1, gearbox offset c [m], the
-//! lagged wing downwash at the tail ε [rad] and the battery energy used [J].
+//! lagged wing downwash at the tail ε [rad], the battery energy used [J] and the charge drawn
+//! from the battery [C] (which sets the state of charge and so the open-circuit voltage).
 //!
 //! Per derivative evaluation (physics.md §2.9, §3; `research/flight_dynamics.md` §1a):
 //! * each wing strip is fed by its own local inflow `wind − (v + ω × p)` (spanwise part removed),
@@ -34,7 +35,7 @@ use crate::model::motor::MotorOutput;
 use crate::model::params::Params;
 
 /// Length of the flat vehicle state.
-pub const NX: usize = 18;
+pub const NX: usize = 19;
 /// Index of q1 in the flat state.
 pub const IQ1: usize = 13;
 /// Index of q̇1.
@@ -45,6 +46,8 @@ pub const IC: usize = 15;
 pub const IEPS: usize = 16;
 /// Index of the battery energy used [J].
 pub const IENERGY: usize = 17;
+/// Index of the charge drawn from the battery since reset [C].
+pub const ICHARGE: usize = 18;
 
 /// Control inputs held over a physics step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -200,6 +203,18 @@ impl Vehicle {
         &self.flap
     }
 
+    /// Battery state of charge in [0, 1] at state `x`.
+    pub fn state_of_charge(&self, x: &[f64; NX]) -> f64 {
+        self.flap.motor.state_of_charge(x[ICHARGE])
+    }
+
+    /// Battery open-circuit voltage [V] at state `x`.
+    #[inline]
+    pub fn battery_ocv(&self, x: &[f64; NX]) -> f64 {
+        let m = &self.flap.motor;
+        m.open_circuit_voltage(m.state_of_charge(x[ICHARGE]))
+    }
+
     /// The gearbox servo.
     pub fn servo(&self) -> &GearboxServo {
         &self.servo
@@ -274,7 +289,7 @@ impl Vehicle {
             q1,
             q1d,
             c,
-            Drive::Throttle(u.throttle),
+            Drive::Battery { duty: u.throttle, v_oc: self.battery_ocv(x) },
             [-g_b.y, g_b.z],
             self.hinge - cg,
             &mut BodyInflow { rel_air, w_b },
@@ -382,6 +397,7 @@ impl Vehicle {
         dx[IEPS] = (2.0 * diag.wing_cl / (std::f64::consts::PI * self.aspect_ratio) - x[IEPS])
             / self.downwash_lag;
         dx[IENERGY] = diag.motor.battery_power;
+        dx[ICHARGE] = diag.motor.battery_current;
         (dx, diag)
     }
 

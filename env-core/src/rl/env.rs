@@ -628,7 +628,14 @@ impl Env {
         self.action_queue[self.queue_head] = a;
         self.queue_head = (self.queue_head + 1) % n;
         let applied = self.action_queue[self.queue_head % n];
-        let throttle = 0.5 * (applied[1] + 1.0);
+        // the ESC takes the duty at the control rate, slew-limited (`motor.duty_slew_per_s`)
+        let command = 0.5 * (applied[1] + 1.0);
+        let slew = self.nominal.motor.duty_slew_per_s * self.control_dt();
+        let throttle = if slew > 0.0 {
+            self.throttle + (command - self.throttle).clamp(-slew, slew)
+        } else {
+            command
+        };
         self.throttle = throttle;
         self.applied_offset = applied[0];
         let mut diverged = false;
@@ -773,6 +780,7 @@ impl Env {
             Plant::Tethered(bed) => {
                 let s = bed.sample();
                 let (q, w, c) = bed.crank_state();
+                let m = bed.evaluate(q, w, c).motor;
                 let (cmd, travel) = bed.offset_command();
                 let tc = &self.cfg.tethered;
                 Snapshot {
@@ -789,6 +797,9 @@ impl Env {
                     current: s.current,
                     battery_power: s.battery_power,
                     energy: bed.energy(),
+                    battery_current: m.battery_current,
+                    battery_voltage: m.battery_voltage,
+                    state_of_charge: bed.state_of_charge(),
                     roll_moment: s.moment[0],
                     yaw_moment: s.moment[2],
                     mean: CycleMean {
@@ -831,6 +842,9 @@ impl Env {
                     current: d.motor.current,
                     battery_power: d.motor.battery_power,
                     energy: x[IENERGY],
+                    battery_current: d.motor.battery_current,
+                    battery_voltage: d.motor.battery_voltage,
+                    state_of_charge: vehicle.state_of_charge(x),
                     roll_moment: flap.right.moment.x + flap.left.moment.x,
                     yaw_moment: flap.right.moment.z + flap.left.moment.z,
                     mean: CycleMean {

@@ -72,7 +72,7 @@ pub const OBS: [ObsField; 21] = concat(
 /// Reward term names.
 pub const TERMS: [&str; 4] = ["altitude", "airspeed", "attitude", "smoothness"];
 /// Metric names (the task's own, then [`FLIGHT_METRICS`]).
-pub const METRICS: [&str; 8] = concat(
+pub const METRICS: [&str; 10] = concat(
     ["rmse_altitude_m", "rmse_airspeed_m_s", "max_altitude_error_m", "final_altitude_error_m"],
     FLIGHT_METRICS,
 );

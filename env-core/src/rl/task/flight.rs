@@ -15,8 +15,14 @@ pub(crate) fn check_altitude_band(field: &str, band: f64) -> Result<(), ConfigEr
 }
 
 /// The metrics every free-flight task reports after its own ([`FlightState::finish`]).
-pub const FLIGHT_METRICS: [&str; 4] =
-    ["mean_abs_action_change", "energy_used_j", "crashed", "episode_time_s"];
+pub const FLIGHT_METRICS: [&str; 6] = [
+    "mean_abs_action_change",
+    "energy_used_j",
+    "final_state_of_charge",
+    "final_battery_voltage_v",
+    "crashed",
+    "episode_time_s",
+];
 
 /// `a` followed by `b`, for the observation and metric tables (`N` must be `A + B`).
 pub(crate) const fn concat<T: Copy, const A: usize, const B: usize, const N: usize>(
@@ -109,6 +115,8 @@ impl FlightState {
         let common = [
             self.action_change.mean_or(0.0),
             s.energy,
+            s.state_of_charge,
+            s.battery_voltage,
             if self.crashed { 1.0 } else { 0.0 },
             s.time,
         ];

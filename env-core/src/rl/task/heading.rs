@@ -93,7 +93,7 @@ pub const OBS: [ObsField; 23] = concat(
 /// Reward term names.
 pub const TERMS: [&str; 4] = ["heading", "altitude", "attitude", "smoothness"];
 /// Metric names (the task's own, then [`FLIGHT_METRICS`]).
-pub const METRICS: [&str; 11] = concat(
+pub const METRICS: [&str; 13] = concat(
     [
         "final_heading_error_deg",
         "settling_time_s",

@@ -22,7 +22,7 @@ pub const MAX_OBS: usize = 32;
 /// Largest number of reward terms.
 pub const MAX_TERMS: usize = 6;
 /// Largest number of episode metrics.
-pub const MAX_METRICS: usize = 12;
+pub const MAX_METRICS: usize = 14;
 /// Number of task targets of every task (`Env::targets`).
 pub const MAX_TARGETS: usize = 2;
 
@@ -139,6 +139,12 @@ pub struct Snapshot {
     pub battery_power: f64,
     /// Battery energy used since reset [J].
     pub energy: f64,
+    /// Battery current [A].
+    pub battery_current: f64,
+    /// Battery terminal voltage [V] (open-circuit voltage less the internal-resistance sag).
+    pub battery_voltage: f64,
+    /// Battery state of charge in [0, 1].
+    pub state_of_charge: f64,
     /// Instantaneous wing roll moment [N m].
     pub roll_moment: f64,
     /// Instantaneous wing yaw moment [N m].

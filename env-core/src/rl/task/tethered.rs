@@ -137,13 +137,15 @@ pub const OBS: [ObsField; 12] = [
 /// Reward term names.
 pub const TERMS: [&str; 3] = ["frequency", "yaw_moment", "smoothness"];
 /// Metric names.
-pub const METRICS: [&str; 7] = [
+pub const METRICS: [&str; 9] = [
     "rmse_frequency_hz",
     "rmse_yaw_moment_nm",
     "final_frequency_error_hz",
     "final_yaw_moment_error_nm",
     "mean_abs_action_change",
     "energy_used_j",
+    "final_state_of_charge",
+    "final_battery_voltage_v",
     "episode_time_s",
 ];
 
@@ -277,6 +279,8 @@ impl TetheredTask {
             s.mean.yaw_moment - m_t,
             self.action_change.mean_or(f64::INFINITY),
             s.energy,
+            s.state_of_charge,
+            s.battery_voltage,
             s.time,
         ];
         metrics[..v.len()].copy_from_slice(&v);
