@@ -78,8 +78,22 @@ fn gear_loss_extremes(motor: Motor) -> (f64, usize, usize) {
         n += 1;
     };
     fly(&p, &v, &x0, 0.3, |_| u0, &mut check);
-    fly(&p, &v, &x0, 1.0, |t| if (t / 0.125).floor() as i64 % 2 == 0 { 0.75 } else { 0.47 }, &mut check);
-    fly(&p, &v, &x0, 1.0, |t| if (t / CONTROL_DT).round() as i64 % 2 == 0 { 0.75 } else { 0.47 }, &mut check);
+    fly(
+        &p,
+        &v,
+        &x0,
+        1.0,
+        |t| if (t / 0.125).floor() as i64 % 2 == 0 { 0.75 } else { 0.47 },
+        &mut check,
+    );
+    fly(
+        &p,
+        &v,
+        &x0,
+        1.0,
+        |t| if (t / CONTROL_DT).round() as i64 % 2 == 0 { 0.75 } else { 0.47 },
+        &mut check,
+    );
     (min_loss, back, n)
 }
 
@@ -104,8 +118,22 @@ fn battery_current_extremes(motor: Motor) -> (f64, f64) {
         sum += m.battery_current;
         n += 1;
     };
-    fly(&p, &v, &x0, 1.0, |t| if (t / CONTROL_DT).round() as i64 % 2 == 0 { 0.75 } else { 0.47 }, &mut check);
-    fly(&p, &v, &x0, 0.6, |t| if (t / 0.1).floor() as i64 % 2 == 0 { 0.75 } else { 0.0 }, &mut check);
+    fly(
+        &p,
+        &v,
+        &x0,
+        1.0,
+        |t| if (t / CONTROL_DT).round() as i64 % 2 == 0 { 0.75 } else { 0.47 },
+        &mut check,
+    );
+    fly(
+        &p,
+        &v,
+        &x0,
+        0.6,
+        |t| if (t / 0.1).floor() as i64 % 2 == 0 { 0.75 } else { 0.0 },
+        &mut check,
+    );
     (min_i, sum / n as f64)
 }
 
@@ -162,7 +190,9 @@ fn voltage_sag_and_state_of_charge_set_the_flapping_frequency() {
 
 #[test]
 fn esc_duty_is_slew_limited_at_the_control_rate() {
-    for (slew, kind) in [(1.0, TaskKind::Heading), (0.0, TaskKind::Heading), (1.0, TaskKind::Tethered)] {
+    for (slew, kind) in
+        [(1.0, TaskKind::Heading), (0.0, TaskKind::Heading), (1.0, TaskKind::Tethered)]
+    {
         let mut cfg = EnvConfig::for_task(kind);
         cfg.params.motor.duty_slew_per_s = slew;
         let mut env = Env::new(cfg).expect("valid configuration");
@@ -187,4 +217,25 @@ fn esc_duty_is_slew_limited_at_the_control_rate() {
             last = u;
         }
     }
+}
+
+#[test]
+fn v1_drive_trims_with_more_battery_power_than_v0() {
+    let (_, _, u1, _) = trimmed(Motor::default());
+    let mut p = Params::free_flight();
+    let t1 = trim(&p, Some(5.0)).expect("v1 trim");
+    p.motor = Motor::v0();
+    let t0 = trim(&p, Some(5.0)).expect("v0 trim");
+    println!(
+        "trim at 5 m/s: v1 throttle {:.4} f {:.4} Hz P {:.4} W; v0 throttle {:.4} f {:.4} Hz \
+         P {:.4} W",
+        t1.throttle, t1.frequency, t1.power, t0.throttle, t0.frequency, t0.power
+    );
+    assert_eq!(u1, t1.throttle);
+    // the back-driven part of each cycle now loses power in the gear instead of creating it,
+    // and R_b dissipates: more battery power for the same flight (+0.9 %)
+    assert!(t1.power > t0.power * 1.005, "{} vs {}", t1.power, t0.power);
+    // the mid-pack cell (3.84 V open circuit, ≈ 3.79 V under load) needs less duty than 3.7 V
+    assert!(t1.throttle < t0.throttle);
+    assert!((t1.frequency / t0.frequency - 1.0).abs() < 0.03, "same flight, similar rate");
 }

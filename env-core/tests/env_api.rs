@@ -352,7 +352,9 @@ fn same_bits(a: &[Vec<f32>], b: &[Vec<f32>]) -> bool {
 #[test]
 fn realism_options_change_the_outputs_deterministically() {
     for kind in TASKS {
-        let base = EnvConfig::for_task(kind);
+        let mut base = EnvConfig::for_task(kind);
+        // the exact actuator-delay check below needs the command applied as is (no ESC slew)
+        base.params.motor.duty_slew_per_s = 0.0;
         let acts = gentle_actions(&make(base.clone()), 5, 100);
         let (nominal, nominal_thr) = obs_run(&base, 21, &acts);
         let options: Vec<(&str, EnvConfig)> = vec![

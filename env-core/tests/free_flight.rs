@@ -8,7 +8,7 @@
 use aifm_core::body::BodyState;
 use aifm_core::fastmath;
 use aifm_core::floquet::{self, FloquetOptions, ModeKind, ReducedState};
-use aifm_core::params::Params;
+use aifm_core::params::{Motor, Params};
 use aifm_core::trim::{trim, Trim};
 use aifm_core::vehicle::{Controls, Vehicle, IENERGY, NX};
 use nalgebra::{DVector, Vector3};
@@ -55,13 +55,7 @@ impl Record {
     }
 }
 
-fn sample(
-    v: &Vehicle,
-    x: &[f64; NX],
-    u: &Controls,
-    t: f64,
-    prev_heading: Option<f64>,
-) -> Sample {
+fn sample(v: &Vehicle, x: &[f64; NX], u: &Controls, t: f64, prev_heading: Option<f64>) -> Sample {
     let mut a = [0.0; 13];
     a.copy_from_slice(&x[..13]);
     let b = BodyState::from_array(&a);
@@ -122,9 +116,10 @@ fn hold(throttle: f64, c_mm: f64) -> impl Fn(f64) -> Controls {
 
 #[test]
 fn trim_converges_and_matches_the_prototype() {
-    // free-flight design (spec §3.1: 0.6340, −7.970°, 4.785 Hz, 5.54°) at the default 5 ms step
+    // free-flight design (spec §3.1: 0.6340, −7.970°, 4.785 Hz, 5.54°) at the default 5 ms step;
+    // the prototype ran the v0 drive (ideal 3.7 V source, symmetric gear efficiency)
     let t0 = std::time::Instant::now();
-    let (_, tr, _) = trimmed(Params::free_flight());
+    let (_, tr, _) = trimmed(Params { motor: Motor::v0(), ..Params::free_flight() });
     println!(
         "free flight: throttle {:.4} i_t {:.3}° f {:.4} Hz mean pitch {:.3}° section pitch {:.3}° V {:.4} P {:.4} W residual {:.1e} ({:?})",
         tr.throttle,
@@ -149,7 +144,7 @@ fn trim_converges_and_matches_the_prototype() {
 
     // paper preset (spec §3.1: 0.6027, −4.222°, 4.545 Hz, 4.65°), at 5 ms (see the
     // physics-step test: its own 10 ms default is too coarse for free flight)
-    let mut p = Params::paper();
+    let mut p = Params { motor: Motor::v0(), ..Params::paper() };
     p.numerics.dt = 0.005;
     let (_, tr, _) = trimmed(p);
     println!(

@@ -10,7 +10,7 @@
 
 mod common;
 
-use aifm_core::params::Params;
+use aifm_core::params::{Motor, Params};
 use aifm_core::tethered::{CycleMeans, TetheredDrive, TetheredSample};
 use common::*;
 
@@ -186,7 +186,8 @@ fn motor_driven_matches_dyn_out() {
         (0.0, 3.984, 1.140e-2, 3.803e-3, 0.150, 0.300),
         (5.0, 3.940, 1.233e-2, 4.312e-3, 0.159, 0.319),
     ];
-    let p = Params::paper();
+    // the reference is the v0 drive (ideal 3.7 V source, symmetric η, instant duty)
+    let p = Params { motor: Motor::v0(), ..Params::paper() };
     for (c, f, peak, mean, i, pw) in table {
         let (m, _) = motor(&p, 5.0, THROTTLE, c);
         println!("{}", row("motor", &m));
@@ -224,8 +225,8 @@ fn motor_driven_roll_moment_has_the_opposite_sign_of_the_constant_speed_case() {
 fn motor_driven_at_four_hertz_matches_perf_limit() {
     // research/perf_limit.md §6 (Rust prototype, motor driven, throttle trimmed to 4.00 Hz):
     // L = 0.1365 N at c = 0 and 0.1339 N at ±5 (7–8 % below the constant-speed table),
-    // M_x = +7.2e-4 and M_z = +1.95e-3 N m at c = +5
-    let p = Params::paper();
+    // M_x = +7.2e-4 and M_z = +1.95e-3 N m at c = +5; the v0 drive, as the reference ran
+    let p = Params { motor: Motor::v0(), ..Params::paper() };
     let (u0, m0) = trim_throttle(&p, 0.0, 4.0);
     let (u5, m5) = trim_throttle(&p, 5.0, 4.0);
     println!("{} (throttle {u0:.5})", row("motor 4.00 Hz", &m0));

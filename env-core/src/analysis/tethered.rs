@@ -155,7 +155,10 @@ impl CycleMeans {
 }
 
 /// Number of integrated outputs appended to the state.
-const NOUT: usize = 13;
+const NOUT: usize = 14;
+/// Index in the bed state of the charge drawn from the battery [C] (the last output integral,
+/// carried from step to step: the battery discharges during cycle studies too).
+const ICHARGE: usize = 3 + NOUT - 1;
 /// State length: q1, q̇1, c, then the output integrals.
 const NS: usize = 3 + NOUT;
 
@@ -350,6 +353,7 @@ impl TetheredBed {
             s.aero_power,
             s.separated_fraction,
             1.0,
+            o.motor.battery_current,
         ];
         d[3..].copy_from_slice(&outs);
         d
@@ -378,6 +382,7 @@ impl TetheredBed {
         self.y[..3].copy_from_slice(&y[..3]);
         self.energy = y[3];
         self.charge = y[4];
+        self.y[ICHARGE] = self.charge;
         self.t += self.dt;
     }
 
@@ -423,6 +428,7 @@ impl TetheredBed {
     fn step_with_means(&mut self) {
         let y = self.y;
         self.y = rk4(&y, self.dt, |s| self.derivative(s));
+        self.charge = self.y[ICHARGE];
         self.t += self.dt;
     }
 

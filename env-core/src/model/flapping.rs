@@ -240,9 +240,7 @@ impl FlappingModel {
                 (acc, m.crank_torque, m)
             }
             (None, Drive::PrescribedSpeed) => (0.0, rest - q0, MotorOutput::default()),
-            (None, _) => {
-                ((q0 - rest) / (inertia.j + added_inertia), 0.0, MotorOutput::default())
-            }
+            (None, _) => ((q0 - rest) / (inertia.j + added_inertia), 0.0, MotorOutput::default()),
         };
         let right = r0.at(crank_acc);
         let left = l0.at(crank_acc);

@@ -251,7 +251,8 @@ mod tests {
                 // what the ESC passes (u V_bat i) minus what the winding takes (e i + i² R): zero
                 // while the circuit equation holds, the freewheel diode's share when clamped
                 let p_esc = o.battery_power - (p_shaft + p_copper + p_friction);
-                let i_src = (u * v_oc - m.kt() * wm) / (p.resistance + u * u * p.battery_resistance);
+                let i_src =
+                    (u * v_oc - m.kt() * wm) / (p.resistance + u * u * p.battery_resistance);
                 if esc == Esc::Ideal || i_src > 0.05 {
                     assert!(p_esc.abs() < 1e-4, "{esc:?} {u} {w}: {p_esc}");
                 }
