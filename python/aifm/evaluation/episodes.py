@@ -278,6 +278,9 @@ _TRACE_SCALARS = (
     "current_a",
     "battery_power_w",
     "energy_j",
+    "battery_current_a",
+    "battery_voltage_v",
+    "state_of_charge",
     "roll_moment_nm",
     "yaw_moment_nm",
 )
