@@ -291,8 +291,12 @@ fn forced_divergence_ends_with_a_finite_observation() {
         match kind {
             // an absurd 10 km/s vertical gust from t = 0.1 s
             TaskKind::Cruise | TaskKind::Heading => {
-                cfg.wind.gusts =
-                    vec![Gust { start_s: 0.1, duration_s: 0.2, amplitude_w: [0.0, 0.0, 1e4] }]
+                cfg.wind.gusts = vec![Gust {
+                    start_s: 0.1,
+                    duration_s: 0.2,
+                    amplitude_w: [0.0, 0.0, 1e4],
+                    ..Gust::default()
+                }]
             }
             // a 100 V battery on the tethered bed: the crank runs away at full throttle
             TaskKind::Tethered => {

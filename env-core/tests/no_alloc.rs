@@ -99,8 +99,12 @@ fn config(task: TaskKind, realism: bool) -> EnvConfig {
         if task != TaskKind::Tethered {
             c.wind.steady_w = [0.5, -0.3, 0.0];
             c.wind.turbulence = Turbulence::Moderate;
-            c.wind.gusts =
-                vec![Gust { start_s: 0.05, duration_s: 0.1, amplitude_w: [0.0, 0.8, -0.4] }];
+            c.wind.gusts = vec![Gust {
+                start_s: 0.05,
+                duration_s: 0.1,
+                amplitude_w: [0.0, 0.8, -0.4],
+                ..Gust::default()
+            }];
         }
     }
     c.validate().expect("valid test configuration");

@@ -143,22 +143,40 @@ impl Turbulence {
     }
 }
 
-/// Discrete 1-cosine gust: `v = A/2 (1 − cos(2π (t − t0)/d))` for `t0 ≤ t ≤ t0 + d`, else 0.
+/// Time profile of a discrete gust.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GustShape {
+    /// MIL-F-8785C §3.7.3 discrete gust: `A/2 (1 − cos(π s/d))` rising over `0 ≤ s ≤ d`
+    /// (s = t − t0), then held at A. Default.
+    #[default]
+    MilRamp,
+    /// The v0 full 1 − cosine: `A/2 (1 − cos(2π s/d))` over `0 ≤ s ≤ d`, back to 0 after it.
+    FullCosine,
+}
+
+/// Discrete gust in the world frame, a function of time since its start (the vehicle flies
+/// into it at its airspeed V, so the standard's gust length is d_m = V·d).
+/// [`GustShape::MilRamp`]: `v = A/2 (1 − cos(π s/d))` for `0 ≤ s ≤ d`, `A` after it, 0
+/// before; [`GustShape::FullCosine`]: `v = A/2 (1 − cos(2π s/d))` for `0 ≤ s ≤ d`, else 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Gust {
     /// Start time t0, s (finite, ≥ 0).
     pub start_s: f64,
-    /// Duration d, s (finite, > 0).
+    /// Duration d, s (finite, > 0): the rise time of the MIL ramp, the whole full cosine.
     pub duration_s: f64,
-    /// Peak air velocity A in the world frame, m/s (reached at t0 + d/2).
+    /// Gust amplitude A in the world frame, m/s (the held value of the MIL ramp, the peak of
+    /// the full cosine at t0 + d/2).
     pub amplitude_w: [f64; 3],
+    /// Time profile. `mil_ramp`.
+    pub shape: GustShape,
 }
 
 impl Default for Gust {
-    /// A 1 s gust starting at t = 0 with zero amplitude (a harmless placeholder).
+    /// A 1 s MIL ramp starting at t = 0 with zero amplitude (a harmless placeholder).
     fn default() -> Self {
-        Self { start_s: 0.0, duration_s: 1.0, amplitude_w: [0.0; 3] }
+        Self { start_s: 0.0, duration_s: 1.0, amplitude_w: [0.0; 3], shape: GustShape::MilRamp }
     }
 }
 
@@ -166,11 +184,22 @@ impl Gust {
     /// Air velocity of this gust at time `t` (s), world frame, m/s.
     pub fn velocity_w(&self, t: f64) -> Vector3<f64> {
         let s = t - self.start_s;
-        if !(s >= 0.0 && s <= self.duration_s) {
+        if !(s >= 0.0) {
             return Vector3::zeros();
         }
-        let f = 0.5
-            * (1.0 - crate::math::portable::cos(2.0 * std::f64::consts::PI * s / self.duration_s));
+        let f = match self.shape {
+            GustShape::MilRamp if s >= self.duration_s => 1.0,
+            GustShape::MilRamp => {
+                0.5 * (1.0 - crate::math::portable::cos(std::f64::consts::PI * s / self.duration_s))
+            }
+            GustShape::FullCosine if s > self.duration_s => 0.0,
+            GustShape::FullCosine => {
+                0.5 * (1.0
+                    - crate::math::portable::cos(
+                        2.0 * std::f64::consts::PI * s / self.duration_s,
+                    ))
+            }
+        };
         Vector3::from(self.amplitude_w) * f
     }
 }
@@ -571,8 +600,13 @@ mod tests {
     }
 
     #[test]
-    fn gust_shape_is_exact() {
-        let g = Gust { start_s: 1.0, duration_s: 0.5, amplitude_w: [0.0, -1.0, 2.0] };
+    fn full_cosine_gust_shape_is_exact() {
+        let g = Gust {
+            start_s: 1.0,
+            duration_s: 0.5,
+            amplitude_w: [0.0, -1.0, 2.0],
+            shape: GustShape::FullCosine,
+        };
         assert_eq!(g.velocity_w(1.0), Vector3::zeros());
         assert!((g.velocity_w(1.25) - Vector3::new(0.0, -1.0, 2.0)).norm() < 1e-15);
         assert!(g.velocity_w(1.5).norm() < 1e-15);
@@ -591,6 +625,33 @@ mod tests {
         let v = w.air_velocity_w(1.25, 0.0, 2.0);
         assert!((v - Vector3::new(3.0, -1.0 - f, 2.0 + 2.0 * f)).norm() < 1e-12);
         assert_eq!(w.air_velocity_w(2.0, 0.0, 2.0), Vector3::new(3.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn mil_discrete_gust_rises_as_half_a_cosine_over_its_length_then_holds() {
+        // MIL-F-8785C §3.7.3: v = (v_m/2)(1 − cos(π x/d_m)) for 0 ≤ x ≤ d_m, v_m beyond
+        let g =
+            Gust { start_s: 1.0, duration_s: 0.4, amplitude_w: [0.0, 0.0, 2.0], ..Gust::default() };
+        assert_eq!(g.shape, GustShape::MilRamp, "the default shape");
+        assert_eq!(g.velocity_w(0.999), Vector3::zeros());
+        assert_eq!(g.velocity_w(1.0).z, 0.0);
+        for k in 0..=40 {
+            let s = k as f64 * 0.01;
+            let want = 1.0 - crate::math::portable::cos(std::f64::consts::PI * s / 0.4);
+            assert!((g.velocity_w(1.0 + s).z - want).abs() < 1e-15, "s = {s}");
+        }
+        assert!((g.velocity_w(1.2).z - 1.0).abs() < 1e-15, "half the length: v_m/2");
+        // held at v_m after the ramp, for the rest of the episode
+        for t in [1.4, 1.41, 5.0, 1e4] {
+            assert_eq!(g.velocity_w(t), Vector3::new(0.0, 0.0, 2.0));
+        }
+        assert_eq!(g.velocity_w(f64::NAN), Vector3::zeros());
+        // the v0 shape returns to zero
+        let v0 = Gust { shape: GustShape::FullCosine, ..g.clone() };
+        assert_eq!(v0.velocity_w(1.5), Vector3::zeros());
+        let parsed: Gust = serde_json::from_str(r#"{"duration_s": 0.4, "shape": "full_cosine"}"#)
+            .expect("the shape is a config value");
+        assert_eq!(parsed.shape, GustShape::FullCosine);
     }
 
     #[test]
