@@ -60,7 +60,8 @@ fn fly(
 /// Gear loss [W] from the motor's own torque (not from the model's loss): motor shaft power
 /// k_t (i − i0 sgn q̇1) N q̇1 less the power reaching the crank.
 fn gear_loss(p: &Motor, m: &MotorOutput, crank_rate: f64) -> (f64, f64) {
-    let tau_m = p.kt() * (m.current - p.no_load_current * (crank_rate / 0.5).tanh());
+    let tau_m =
+        p.kt() * (m.current - p.no_load_current * aifm_core::fastmath::tanh(crank_rate / 0.5));
     let shaft = tau_m * p.gear_ratio * crank_rate;
     (shaft, shaft - m.crank_torque * crank_rate)
 }

@@ -187,7 +187,7 @@ fn motor_power_balance_over_a_cycle() {
         // gear loss = motor shaft power − crank power, required ≥ 0 at every sample (η forward,
         // 1/η back-driven): not an identity of the model's η
         let shaft = |s: &aifm_core::tethered::TetheredSample| {
-            let tau_m = kt * (s.current - mo.no_load_current * (s.q1_rate / 0.5).tanh());
+            let tau_m = kt * (s.current - mo.no_load_current * fastmath::tanh(s.q1_rate / 0.5));
             tau_m * mo.gear_ratio * s.q1_rate
         };
         for x in &s {

@@ -56,6 +56,12 @@ fn config(task: TaskKind) -> EnvConfig {
     c.max_episode_steps = EPISODE_STEPS;
     c.sensors = SensorConfig { noise_scale: 1.0, bias_scale: 1.0, ..c.sensors };
     c.wind.turbulence = Turbulence::Light;
+    if task == TaskKind::Cruise {
+        // the v0 drive (ideal ESC that brakes at duty 0, instant duty): the pumped policy's
+        // throttle flips crash it within the run, which the v1 drivetrain's coasting ESC does
+        // not; Heading covers the v1 drivetrain
+        c.params.motor = aifm_core::params::Motor::v0();
+    }
     if task == TaskKind::Heading {
         c.sensors.delay_steps = 1;
         c.actuator_delay_steps = 1;
@@ -283,7 +289,9 @@ fn free_flight_matches_the_golden_digests_alone_and_batched() {
         let digest = fold(&[&per_env[..], &long_way].concat());
         println!("{task:?}: digest {digest:016x}, per env {per_env:016x?}, ends {ends:?}");
         // the run covers what it claims: crashes, time limits, resets of the continued stream
-        assert!(ends.0 >= 1, "{task:?}: {} terminations", ends.0);
+        // (Heading flies the v1 drivetrain, under which the pumped policy no longer crashes
+        // within the run; its long-way episodes end in terminations)
+        assert!(heading || ends.0 >= 1, "{task:?}: {} terminations", ends.0);
         assert!(ends.1 >= 2 * (N - 1), "{task:?}: {} truncations", ends.1);
 
         for threads in [1, 2] {

@@ -176,7 +176,8 @@ impl MotorModel {
         let crank_torque = match p.gear_loss {
             GearLoss::Symmetric => p.gear_efficiency * p.gear_ratio * tau_m,
             GearLoss::Directional => {
-                let f = crate::math::portable::exp(self.ln_eta * smooth_sign(shaft * self.inv_p_th));
+                let f =
+                    crate::math::portable::exp(self.ln_eta * smooth_sign(shaft * self.inv_p_th));
                 f * p.gear_ratio * tau_m
             }
         };

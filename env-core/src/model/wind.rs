@@ -195,9 +195,7 @@ impl Gust {
             GustShape::FullCosine if s > self.duration_s => 0.0,
             GustShape::FullCosine => {
                 0.5 * (1.0
-                    - crate::math::portable::cos(
-                        2.0 * std::f64::consts::PI * s / self.duration_s,
-                    ))
+                    - crate::math::portable::cos(2.0 * std::f64::consts::PI * s / self.duration_s))
             }
         };
         Vector3::from(self.amplitude_w) * f
