@@ -360,7 +360,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         ``crank_rate_rad_s``, ``frequency_hz``, ``offset_m`` (> 0 toward the right wing),
         ``offset_command_m``, ``throttle`` (the applied, slew-limited ESC duty), ``current_a``
         (winding), ``battery_current_a``, ``battery_voltage_v`` (terminal, with the sag),
-        ``state_of_charge`` (0–1), ``battery_power_w``, ``energy_j``, ``roll_moment_nm``/``yaw_moment_nm`` (wings), ``cycle_mean`` (filtered signals) and
+        ``state_of_charge`` (0–1), ``battery_power_w``, ``energy_j``,
+        ``roll_moment_nm``/``yaw_moment_nm`` (wings), ``cycle_mean`` (filtered signals) and
         the task targets ``target_*`` (absolute: ``target_heading_rad`` is a world-frame
         heading like ``heading_rad``)."""
         return self._core.state()
