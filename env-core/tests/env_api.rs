@@ -291,11 +291,18 @@ fn forced_divergence_ends_with_a_finite_observation() {
         match kind {
             // an absurd 10 km/s vertical gust from t = 0.1 s
             TaskKind::Cruise | TaskKind::Heading => {
-                cfg.wind.gusts =
-                    vec![Gust { start_s: 0.1, duration_s: 0.2, amplitude_w: [0.0, 0.0, 1e4] }]
+                cfg.wind.gusts = vec![Gust {
+                    start_s: 0.1,
+                    duration_s: 0.2,
+                    amplitude_w: [0.0, 0.0, 1e4],
+                    ..Gust::default()
+                }]
             }
             // a 100 V battery on the tethered bed: the crank runs away at full throttle
-            TaskKind::Tethered => cfg.params.motor.battery_voltage = 100.0,
+            TaskKind::Tethered => {
+                cfg.params.motor.battery_ocv = aifm_core::params::BatteryOcv::Constant;
+                cfg.params.motor.battery_voltage = 100.0;
+            }
         }
         let mut env = make(cfg);
         let mut obs = vec![0f32; env.obs_dim()];
@@ -349,7 +356,9 @@ fn same_bits(a: &[Vec<f32>], b: &[Vec<f32>]) -> bool {
 #[test]
 fn realism_options_change_the_outputs_deterministically() {
     for kind in TASKS {
-        let base = EnvConfig::for_task(kind);
+        let mut base = EnvConfig::for_task(kind);
+        // the exact actuator-delay check below needs the command applied as is (no ESC slew)
+        base.params.motor.duty_slew_per_s = 0.0;
         let acts = gentle_actions(&make(base.clone()), 5, 100);
         let (nominal, nominal_thr) = obs_run(&base, 21, &acts);
         let options: Vec<(&str, EnvConfig)> = vec![
