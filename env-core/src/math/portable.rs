@@ -8,7 +8,7 @@
 //! banned in env-core (`env-core/clippy.toml`, `disallowed-methods`) and everything goes through
 //! this module (`docs/architecture.md`, "Determinism domain").
 //!
-//! The hot-loop kernels are our own, generic over one `f64` or two SIMD lanes ([`Lane`]). They use
+//! The hot-loop kernels are our own, generic over one `f64` or two SIMD lanes (`Lane`). They use
 //! only the basic IEEE operations and exact bit manipulation, and are accurate to a few ulp on the
 //! ranges used (each function's test checks it against `std` over its range):
 //!
