@@ -107,7 +107,7 @@ fn flat_policy_flies_heading_in_the_rust_env_as_onnx_did() {
 }
 
 #[test]
-fn act_does_not_allocate_and_errors_leave_the_action_unchanged() {
+fn errors_leave_the_action_unchanged_and_calls_share_no_state() {
     let mut p = MlpPolicy::load(POLICY).unwrap();
     let mut a = [7f32; 2];
     assert!(matches!(p.act(&[0.0; 22], &mut a), Err(PolicyError::Input(_))));
