@@ -184,7 +184,7 @@ impl Gust {
     /// Air velocity of this gust at time `t` (s), world frame, m/s.
     pub fn velocity_w(&self, t: f64) -> Vector3<f64> {
         let s = t - self.start_s;
-        if !(s >= 0.0) {
+        if s.is_nan() || s < 0.0 {
             return Vector3::zeros();
         }
         let f = match self.shape {
