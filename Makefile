@@ -21,7 +21,8 @@ $(VENV)/.installed: pyproject.toml
 	$(VENV)/bin/uv pip install -q --python $(VPY) "maturin>=1.5,<2" "pytest>=8" "hypothesis>=6" "ruff>=0.5" "numpy>=1.24" \
 	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
 	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50" \
-	    "onnx>=1.16" "onnxruntime>=1.17" "safetensors>=0.4" "minari[hdf5]>=0.5"
+	    "onnx>=1.16" "onnxruntime>=1.17" "safetensors>=0.4" "minari[hdf5]>=0.5" \
+	    "import-linter>=2.1" "mypy>=1.10" "types-PyYAML"
 	touch $@
 
 venv: $(VENV)/.installed ## create the project venv with every Python dependency
@@ -30,7 +31,7 @@ develop: venv ## build the extension (release) into the venv
 	cd $(CURDIR) && $(VENV)/bin/maturin develop --release -q
 	$(CARGO) build --release -p aifm-shm
 
-lint: venv ## rustfmt check, clippy with warnings as errors, ruff
+lint: develop ## rustfmt, clippy and rustdoc with warnings as errors; ruff; the Python layers (import-linter); mypy; stubtest of the built extension
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets --features aifm-core/cli -- -D warnings
 	@# env-core/clippy.toml bans the platform libm's transcendental functions: clippy must reject
@@ -44,6 +45,9 @@ lint: venv ## rustfmt check, clippy with warnings as errors, ruff
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --features aifm-core/cli --no-deps -q
 	$(VENV)/bin/ruff check python tests bench
 	$(VENV)/bin/ruff format --check python tests bench
+	$(VENV)/bin/lint-imports
+	$(VENV)/bin/mypy python/aifm
+	$(VPY) -m mypy.stubtest aifm._core
 
 pytest: develop ## the Python tests
 	$(VPY) -m pytest -q tests

@@ -1,5 +1,5 @@
 """Type stubs of the compiled core (``aifm._core``); checked against the module by
-``tests/test_stubs.py``."""
+``python -m mypy.stubtest aifm._core`` in ``make lint``."""
 
 from typing import Any
 

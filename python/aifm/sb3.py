@@ -69,6 +69,9 @@ class AifmVecEnv(VecEnv):
     ``set_wrapper_attr`` runs on a prototype env of the configuration.
     """
 
+    #: the Rust batch (``_core.BatchEnv``), or a transport's batch with the same methods
+    _batch: Any
+
     def __init__(
         self,
         env: str = "AIFM/Heading-v0",
@@ -256,7 +259,7 @@ class AifmVecEnv(VecEnv):
         return [fn(*method_args, **method_kwargs) for _ in idx]
 
     def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+        self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]], indices: VecEnvIndices = None
     ) -> list[bool]:
         return [False for _ in self._indices(indices)]
 

@@ -32,7 +32,9 @@ class Baseline:
                 "Baseline per env of a vector env"
             )
         trim = base.trim["throttle"] if base.trim else 0.55
-        self.obs_dim: int = int(base.observation_space.shape[0])
+        shape = base.observation_space.shape
+        assert shape is not None  # a Box
+        self.obs_dim: int = int(shape[0])
         self._ctl = _core.Baseline(base.task, trim, base.control_dt, self.obs_dim)
 
     def reset(self) -> None:

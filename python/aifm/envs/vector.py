@@ -321,6 +321,11 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     After :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
 
+    #: the Rust batch (``_core.BatchEnv``), or a transport's batch with the same methods
+    #: (:mod:`aifm.shm`, :mod:`aifm.ray`)
+    _batch: Any
+    _renderer: Renderer | None
+
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(
@@ -564,7 +569,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """The true state of env ``i`` in 0..num_envs-1 (see :meth:`aifm.AifmEnv.state`)."""
         return self._batch.state(check_int("env index i", i, 0, self.num_envs - 1))
 
-    def render(self) -> tuple[np.ndarray, ...] | None:
+    def render(self) -> tuple[np.ndarray, ...] | None:  # type: ignore[override]  # RenderFrame
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode='rgb_array'")
             return None

@@ -45,11 +45,10 @@ class BaselineController:
     def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None = None) -> None:
         self.name = "pid"
         self._proto = AifmEnv(task_of(env_id), **dict(env_kwargs or {}))
-        self._make = lambda: Baseline(self._proto)
         self._ctl: list[Any] = []
 
     def start(self, n: int) -> None:
-        self._ctl = [self._make() for _ in range(n)]
+        self._ctl = [Baseline(self._proto) for _ in range(n)]
         for c in self._ctl:
             c.reset()
 
@@ -143,6 +142,7 @@ def make_controller(
     """A controller from ``"pid"`` (needs ``env_id``) or a run folder. Returns the controller,
     the env id, its env kwargs and a description (model path, algo...)."""
     s = str(spec)
+    ctl: Controller
     if s.lower() in BASELINE_NAMES:
         if env_id is None:
             raise ConfigError("--controller pid needs --env (e.g. --env AIFM/Heading-v0)")

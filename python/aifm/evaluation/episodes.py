@@ -182,7 +182,7 @@ def run_episodes(
             rets = np.zeros(n)
             lens = np.zeros(n, dtype=np.int64)
             result: list[Episode | None] = [None] * n
-            rec = {i: [] for i in range(n) if start + i in record_set}
+            rec: dict[int, list[np.ndarray]] = {i: [] for i in range(n) if start + i in record_set}
             while active.any():
                 actions = np.asarray(controller.act(obs), dtype=np.float32)
                 if actions.shape != (n, 2):
@@ -194,7 +194,7 @@ def run_episodes(
                 rets[active] += rew[active]
                 lens[active] += 1
                 done = (term | trunc) & active
-                for i in np.flatnonzero(done):
+                for i in map(int, np.flatnonzero(done)):
                     metrics = {m: float(info[m][i]) for m in metric_names}
                     result[i] = Episode(
                         seed=chunk[i],
@@ -303,7 +303,7 @@ def replay(
         render_mode="rgb_array" if render else None,
         **dict(env_kwargs or {}),
     )
-    frames: list[np.ndarray] = []
+    frames: list[Any] = []
     rows: list[dict[str, Any]] = []
     rewards: list[float] = []
     try:

@@ -167,10 +167,10 @@ def _plan(s: EvalSettings) -> _Plan:
             raise ConfigError(f"cannot compare {c} (trained on {oeid}) on {eid}")
         controllers.append((other, odesc))
     labels: list[str] = []
-    for c, _ in controllers:
-        name, k = c.name, 2
+    for ctl_, _ in controllers:
+        name, k = ctl_.name, 2
         while name in labels:
-            name = f"{c.name}_{k}"
+            name = f"{ctl_.name}_{k}"
             k += 1
         labels.append(name)
     return _Plan(eid, kw, controllers, [primary, *s.compare], labels)

@@ -92,10 +92,10 @@ class BatchWorker:
         extra = [] if options is None else [options]  # no options: the two-argument call
         return self.batch.reset(seeds, mask, *extra), self.batch.targets()
 
-    def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
+    def step(self, actions: np.ndarray) -> dict[str, Any]:
         """``BatchEnv.step``, plus ``targets`` when an env was reset (autoreset): the targets
         travel with the step, not in a second round trip."""
-        out = self.batch.step(np.ascontiguousarray(actions, dtype=np.float32))
+        out: dict[str, Any] = self.batch.step(np.ascontiguousarray(actions, dtype=np.float32))
         if out["was_reset"].any() or out["done"].any():  # NEXT_STEP / SAME_STEP resets
             out["targets"] = self.batch.targets()
         return out

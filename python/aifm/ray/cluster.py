@@ -220,7 +220,7 @@ class ActorPool:
         self.start_timeout = check_seconds("start_timeout", start_timeout)
         init(address)
         try:
-            self._remote = ray.remote(cls).options(**opts)
+            self._remote: Any = ray.remote(cls).options(**opts)
         except (TypeError, ValueError) as e:
             raise ConfigError(f"actor_options: {e}") from e
         self.replaced = 0

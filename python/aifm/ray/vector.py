@@ -310,8 +310,8 @@ class _RayBatch:
         autoreset of each shard (targets change only there)."""
         if any(sh.targets is None for sh in self.shards):
             return {}
-        first = self.shards[0].targets
-        return {k: np.concatenate([sh.targets[k] for sh in self.shards]) for k in first}
+        parts = [sh.targets for sh in self.shards if sh.targets is not None]
+        return {k: np.concatenate([t[k] for t in parts]) for k in parts[0]}
 
     def pids(self) -> list[int]:
         self._check_open()

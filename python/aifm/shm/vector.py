@@ -320,9 +320,9 @@ class Launcher:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-        for k, p in enumerate(self.procs):
+        for k, proc in enumerate(self.procs):
             log = self._logs[k]
-            if p is not None and p.returncode == 0 and log is not None:
+            if proc is not None and proc.returncode == 0 and log is not None:
                 log.unlink(missing_ok=True)
         self.procs = [None] * len(self.plan)
         _LIVE_LAUNCHERS.discard(self)

@@ -165,7 +165,7 @@ def _constructor_defaults(cls: type[Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for klass in cls.__mro__:
         if "__init__" in klass.__dict__:
-            params = inspect.signature(klass.__init__).parameters
+            params = inspect.signature(klass.__dict__["__init__"]).parameters
             for n, p in params.items():
                 if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
                     out.setdefault(n, p.default)

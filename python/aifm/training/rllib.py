@@ -66,7 +66,7 @@ DEFAULT_CONFIG = "rllib_ppo.yml"
 SECTIONS = ("env_runners", "training", "rl_module", "learners", "resources")
 """Entry sections passed to the ``AlgorithmConfig`` method of the same name."""
 _PLAIN = ("algo", "env_config", "stop", "seed", "normalize")
-_FORCED_RUNNER = {"gym_env_vectorize_mode": "vector_entry_point"}
+_FORCED_RUNNER: dict[str, Any] = {"gym_env_vectorize_mode": "vector_entry_point"}
 
 
 def _default_path() -> Path:
@@ -288,7 +288,7 @@ def _train_and_evaluate(
         try:
             from tqdm import tqdm  # the bar is optional
 
-            total = stop.get("timesteps", stop.get("iterations"))
+            total = stop.get("timesteps", stop.get("iterations", 0))
             bar = tqdm(total=int(total), unit="step" if "timesteps" in stop else "iter")
         except ImportError:
             bar = None

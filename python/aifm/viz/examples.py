@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 
@@ -30,13 +31,13 @@ def example_frames(out_dir: str | Path, seed: int = 0) -> list[Path]:
         obs, _ = env.reset(seed=seed)
         ctl = Baseline(env)
         ctl.reset()
-        frame = env.render()
+        frame: Any = env.render()
         for _ in range(int(round(_EXAMPLE_SECONDS[task] * 50))):
             obs, *_ = env.step(ctl.act(obs))
             frame = env.render()  # every step, as a video recorder does
         p = out / f"frame_{task}.png"
         save_png(p, frame)
-        env.close()
+        env.close()  # type: ignore[no-untyped-call]  # Gymnasium's close is untyped
         paths.append(p)
     return paths
 

@@ -322,7 +322,9 @@ def figure7(
             f"Φ R/L {means.get('amplitude_right_deg', np.nan):.1f}/"
             f"{means.get('amplitude_left_deg', np.nan):.1f}°",
             f"mean L R/L {lr:.4f}/{ll:.4f} N" if lr is not None else "",
-            f"mean T R/L {1e3 * tr:.2f}/{1e3 * tl:.2f} mN" if tr is not None else "",
+            f"mean T R/L {1e3 * tr:.2f}/{1e3 * tl:.2f} mN"
+            if tr is not None and tl is not None
+            else "",
             f"mean M_x {1e3 * means.get('roll_moment_nm', np.nan):.3f} mN m",
             f"mean τ {1e3 * means.get('crank_torque_mean_nm', np.nan):.2f} mN m, "
             f"peak {1e3 * means.get('crank_torque_peak_nm', np.nan):.2f}",

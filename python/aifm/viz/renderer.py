@@ -353,9 +353,9 @@ class Renderer:
             R.line(view, pa[0], pa[1], pb[0], pb[1], MID, 3)
         wing_w = max(int(round(span / 22)), 2)
         for side, th in ((1.0, th_r), (-1.0, th_l)):
-            a = math.radians(th)
+            ang = math.radians(th)
             pa = P(side * root_u, root_v)
-            pb = P(side * (root_u + span * math.cos(a)), root_v + span * math.sin(a))
+            pb = P(side * (root_u + span * math.cos(ang)), root_v + span * math.sin(ang))
             R.line(view, pa[0], pa[1], pb[0], pb[1], INK, wing_w)
             R.fill_circle(view, pb[0], pb[1], wing_w * 0.9, INK)
         R.fill_circle(view, cx, cy, body_r, INK)
