@@ -1,15 +1,34 @@
 """Type stubs of the compiled core (``aifm._core``); checked against the module by
 ``python -m mypy.stubtest aifm._core`` in ``make lint``."""
 
-from typing import Any
+from typing import Any, Self, final
 
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "MlpPolicy",
+    "built_source_hash",
+    "Env",
+    "Baseline",
+    "BatchEnv",
+    "bench_batch",
+    "default_config_json",
+    "resolve_config_json",
+    "params_json",
+    "tethered_study",
+    "core_version",
+    "ShmClient",
+    "shm_serve",
+    "shm_cleanup",
+    "shm_protocol",
+]
+
+@final
 class Env:
     """One environment of the Rust core (use :class:`aifm.AifmEnv` for Gymnasium)."""
 
-    def __init__(self, task: str, config_json: str | None = None) -> None: ...
+    def __new__(cls, task: str, config_json: str | None = None) -> Self: ...
     @property
     def obs_dim(self) -> int: ...
     @property
@@ -54,19 +73,19 @@ class Env:
     def rng_state(self) -> tuple[list[int], str]: ...
     def set_rng_state(self, seed: list[int], pos: str) -> None: ...
 
+@final
 class Baseline:
     """The classical baseline controller of a task (observation → action)."""
 
-    def __init__(
-        self, task: str, trim_throttle: float, control_dt: float, obs_dim: int
-    ) -> None: ...
+    def __new__(cls, task: str, trim_throttle: float, control_dt: float, obs_dim: int) -> Self: ...
     def reset(self) -> None: ...
     def act(self, obs: npt.NDArray[np.float32]) -> tuple[float, float]: ...
 
+@final
 class MlpPolicy:
     """A flat policy file (``aifm export --format flat``) run by the core."""
 
-    def __init__(self, path: str) -> None: ...
+    def __new__(cls, path: str) -> Self: ...
     @property
     def obs_dim(self) -> int: ...
     @property
@@ -74,18 +93,19 @@ class MlpPolicy:
     def metadata(self, key: str) -> str | None: ...
     def act(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]: ...
 
+@final
 class BatchEnv:
     """N environments of one task stepped together on a thread pool (GIL released)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         task: str,
         num_envs: int,
         config_json: str | None = None,
         configs_json: list[str] | None = None,
         num_threads: int = 0,
         autoreset_mode: str = "same_step",
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def num_envs(self) -> int: ...
     @property
@@ -129,12 +149,13 @@ def built_source_hash() -> str:
     (``bindings/python/build.rs``); ``aifm.checkout_source_hash(root)`` computes the same
     from a checkout's files."""
 
+@final
 class ShmClient:
     """Learner side of the shared-memory transport: the shards of one run of ``aifm-server``
     (see :class:`aifm.shm.ShmVectorEnv` and ``docs/shm_protocol.md``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         run_id: str,
         shards: list[int] | None = None,
         wait: str = "hybrid",
@@ -143,7 +164,7 @@ class ShmClient:
         step_timeout: float = 60.0,
         connect_timeout: float = 5.0,
         copy_obs: bool = False,
-    ) -> None: ...
+    ) -> Self: ...
     def make(self, spec_json: str) -> list[str]: ...
     def spaces(self) -> list[str]: ...
     def reset(
