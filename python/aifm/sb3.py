@@ -135,7 +135,7 @@ class AifmVecEnv(VecEnv):
         ]
         return obs
 
-    def set_options(self, options: list[dict] | dict | None = None) -> None:
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
         """Options of the next :meth:`reset` (one dict for all envs or one per env):
         ``target_heading`` and ``initial_heading`` [rad], as :meth:`aifm.AifmEnv.reset`.
         Checked here: a bad key or value raises :class:`aifm.ConfigError` and keeps the
@@ -250,7 +250,7 @@ class AifmVecEnv(VecEnv):
         if method_name == "state":
             return [self._batch.state(i) for i in idx]
         if method_name == "get_wrapper_attr":
-            return self.get_attr(*method_args, indices=idx, **method_kwargs)
+            return self.get_attr(method_args[0], idx)
         if method_name == "set_wrapper_attr":
             name, value = method_args
             self.set_attr(name, value, indices=idx)

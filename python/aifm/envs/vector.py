@@ -448,7 +448,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return obs, infos
 
     @property
-    def np_random_seed(self) -> tuple[int, ...]:
+    def np_random_seed(self) -> tuple[int, ...]:  # type: ignore[override]  # per env, as Sync
         """The seed of each env (``SyncVectorEnv``'s ``np_random_seed``): the last seed it was
         reset with, or the one drawn from OS entropy for an env first reset without a seed
         (read before the first reset: the seeds that reset will draw). Autoresets continue
