@@ -7,21 +7,21 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    "MlpPolicy",
-    "built_source_hash",
-    "Env",
     "Baseline",
     "BatchEnv",
-    "bench_batch",
-    "default_config_json",
-    "resolve_config_json",
-    "params_json",
-    "tethered_study",
-    "core_version",
+    "Env",
+    "MlpPolicy",
     "ShmClient",
-    "shm_serve",
+    "bench_batch",
+    "built_source_hash",
+    "core_version",
+    "default_config_json",
+    "params_json",
+    "resolve_config_json",
     "shm_cleanup",
     "shm_protocol",
+    "shm_serve",
+    "tethered_study",
 ]
 
 @final

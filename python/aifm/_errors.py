@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 __all__ = [
-    "AifmError",
-    "ConfigError",
-    "TrimError",
     "ActionError",
     "ActionTypeError",
+    "AifmError",
+    "ConfigError",
+    "MissingDependency",
     "ResetMaskError",
     "ResetMaskTypeError",
     "ResetNeeded",
-    "MissingDependency",
+    "TrimError",
 ]
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ._errors import ConfigError, MissingDependency
 
-__all__ = ["RECORD_SEED", "SETTINGS", "record", "add_record_arguments", "record_from_args"]
+__all__ = ["RECORD_SEED", "SETTINGS", "add_record_arguments", "record", "record_from_args"]
 
 RECORD_SEED = 3_000_000
 """First seed of ``aifm record`` (training, validation and ``aifm evaluate`` use others)."""

@@ -182,7 +182,7 @@ class AifmVecEnv(VecEnv):
         rewards = out["rewards"].astype(np.float32)
         return out["obs"], rewards, done.copy(), infos
 
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed env ``i`` with ``seed + i`` at the next ``reset()`` (None: continue the
         streams); ``seed`` in 0..=2**64 - n_envs."""
         self._seeds = check_seeds(seed, self.num_envs)

@@ -13,7 +13,7 @@ def rollout(env_id: str, seed: int, n: int = 120, **kw: object) -> tuple[np.ndar
     o, r = [obs], []
     for _ in range(n):
         a = rng.uniform(-1, 1, 2).astype(np.float32)
-        obs, rew, term, trunc, info = env.step(a)
+        obs, rew, term, trunc, _info = env.step(a)
         o.append(obs)
         r.append(rew)
         if term or trunc:

@@ -60,7 +60,7 @@ def test_vector_envs_flag_divergence_and_autoreset(task: str) -> None:
     venv.reset(seed=4)
     actions = np.tile(FULL, (n, 1))
     for _ in range(200):
-        obs, rew, term, trunc, info = venv.step(actions)
+        obs, rew, term, _trunc, info = venv.step(actions)
         assert np.isfinite(obs).all() and np.isfinite(rew).all()
         if term.any():
             break

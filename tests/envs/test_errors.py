@@ -9,7 +9,7 @@ import pytest
 
 
 @pytest.mark.parametrize(
-    "action, match",
+    ("action", "match"),
     [
         (np.array([np.nan, 0.0], dtype=np.float32), "not finite"),
         (np.array([0.0, np.inf]), "not finite"),
@@ -54,7 +54,7 @@ def test_step_before_reset_and_after_the_end() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs, match",
+    ("kwargs", "match"),
     [
         (dict(foo=1), "foo"),
         (dict(params={"wing": {"beta_0": 1.0}}), r"params\.wing\.beta_0"),

@@ -61,5 +61,5 @@ def test_eval_callback_and_evaluate_policy_report_success(tmp_path) -> None:
     data = np.load(tmp_path / "evaluations.npz")
     assert data["results"].shape[0] >= 1
     assert "successes" in data.files
-    mean, std = evaluate_policy(model, evalenv, n_eval_episodes=4)
+    mean, _std = evaluate_policy(model, evalenv, n_eval_episodes=4)
     assert np.isfinite(mean) and mean > 0

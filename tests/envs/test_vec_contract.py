@@ -44,7 +44,7 @@ def domain() -> Iterator[None]:
         shm_vector._stop_all()
         try:
             aifm._core.shm_cleanup()
-        except Exception:  # noqa: BLE001 - best effort
+        except Exception:
             pass
         shutil.rmtree(root, ignore_errors=True)
         for f in Path("/dev/shm").glob(prefix + "*"):

@@ -56,7 +56,7 @@ def test_matches_sync_vector_env_bit_for_bit(mode: AutoresetMode, task: str) -> 
     assert ends >= n
 
 
-@pytest.mark.parametrize("n, threads", [(1, 1), (7, 2), (64, 2)])
+@pytest.mark.parametrize(("n", "threads"), [(1, 1), (7, 2), (64, 2)])
 def test_env_i_equals_a_single_env_with_seed_s_plus_i(n: int, threads: int) -> None:
     venv = AifmVectorEnv("heading", num_envs=n, num_threads=threads)
     obs, _ = venv.reset(seed=5)

@@ -87,7 +87,7 @@ def test_key_of_another_algorithm_is_rejected(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "entry, match",
+    ("entry", "match"),
     [
         ("  env_kwargs:\n    max_episode_step: 10\n", "max_episode_step"),
         ("  learning_rate: exp_3e-4\n", "schedule"),

@@ -19,7 +19,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-import _aifm_factories as factories  # noqa: E402
+import _aifm_factories as factories
 
 #: test name (or name[param-id] prefix) -> why it does not apply to aifm
 SKIP: dict[str, str] = {
@@ -136,7 +136,7 @@ def _shm_domain() -> object:
             vector._stop_all()
             try:
                 _core.shm_cleanup()
-            except Exception:  # noqa: BLE001 - best effort
+            except Exception:
                 pass
         shutil.rmtree(root, ignore_errors=True)
         for f in Path("/dev/shm").glob(prefix + "*"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 import struct
@@ -119,7 +120,7 @@ def test_render_returns_changing_rgb_frames(env_id: str) -> None:
         assert f.shape == (H, W, 3)
         assert _n_colours(f) >= 6  # background, ink, accent, greys, stroke envelope ...
         assert _is(f, ACCENT).any()  # the target is always drawn
-    for a, b in zip(frames, frames[1:], strict=False):
+    for a, b in itertools.pairwise(frames):
         assert not np.array_equal(a, b)
         # the wings flap: the rear view itself changes from step to step
         assert (_interior(a, rear) != _interior(b, rear)).any(axis=-1).sum() > 50
@@ -252,10 +253,10 @@ def test_draw_time_per_frame(env_id: str) -> None:
 # -------------------------------------------------------------------------- human mode
 def test_human_mode_updates_one_window_in_place(fake_pyplot: _FakePyplot) -> None:
     env = gym.make("AIFM/Heading-v0", render_mode="human")
-    obs, _ = env.reset(seed=0)
+    env.reset(seed=0)
     assert env.render() is None
     for _ in range(3):
-        obs, *_ = env.step(env.action_space.sample())  # step renders in human mode
+        _obs, *_ = env.step(env.action_space.sample())  # step renders in human mode
     assert len(fake_pyplot.figures) == 1
     assert fake_pyplot.figures[0].size_px == (W, H)
     frames = fake_pyplot.images[0]

@@ -40,15 +40,15 @@ from .registry import task_of
 
 __all__ = [
     "MODE_NAMES",
-    "AifmVectorEnv",
     "RESET_OPTIONS",
+    "AifmVectorEnv",
     "EnvAttrs",
     "SeedBook",
     "check_actions",
-    "check_reset_mask",
-    "check_reset_options",
     "check_num_envs",
     "check_num_threads",
+    "check_reset_mask",
+    "check_reset_options",
     "check_seeds",
     "describe",
     "max_threads",

@@ -30,13 +30,13 @@ import numpy as np
 from .._errors import ConfigError
 
 __all__ = [
-    "Actor",
-    "actor_from_run",
-    "actor_from_model",
-    "metadata",
+    "ACTION_LAYOUT",
     "ACTIVATIONS",
     "OUTPUTS",
-    "ACTION_LAYOUT",
+    "Actor",
+    "actor_from_model",
+    "actor_from_run",
+    "metadata",
 ]
 
 ACTIVATIONS = ("tanh", "relu")

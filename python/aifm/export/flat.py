@@ -35,7 +35,7 @@ import numpy as np
 from .._errors import MissingDependency
 from .actor import Actor, metadata
 
-__all__ = ["FORMAT", "save_flat", "flat_tensors"]
+__all__ = ["FORMAT", "flat_tensors", "save_flat"]
 
 FORMAT = "aifm-policy-flat/1"
 

@@ -36,15 +36,15 @@ from .._errors import ConfigError, MissingDependency
 from .actor import Actor, metadata
 
 __all__ = [
-    "OPSET",
-    "IR_VERSION",
-    "INPUT",
-    "OUTPUT",
     "FORMAT",
-    "to_onnx",
-    "save_onnx",
-    "read_metadata",
+    "INPUT",
+    "IR_VERSION",
+    "OPSET",
+    "OUTPUT",
     "OnnxController",
+    "read_metadata",
+    "save_onnx",
+    "to_onnx",
 ]
 
 OPSET = 17

@@ -33,7 +33,7 @@ from .cluster import ActorLost, init, shutdown
 from .evaluate import DistributedEvaluator, run_episodes
 from .vector import RayVectorEnv
 
-__all__ = [  # noqa: F822 - RayVecEnv comes from __getattr__ (needs stable-baselines3)
+__all__ = [
     "ActorLost",
     "DistributedEvaluator",
     "RayVecEnv",

@@ -26,7 +26,7 @@ from .vector import (
     server_command,
 )
 
-__all__ = [  # noqa: F822 - ShmVecEnv comes from __getattr__ (it needs stable-baselines3)
+__all__ = [
     "Launcher",
     "ProtocolMismatch",
     "ServerGone",

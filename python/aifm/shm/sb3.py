@@ -73,7 +73,7 @@ class ShmVecEnv(AifmVecEnv):
         )
         self._adopt(task, n_envs, render_mode, seed)
 
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Env ``i`` gets ``seed + i`` (``i`` its global index in the run) at the next
         ``reset()``."""
         off = self._batch.env_offset

@@ -56,16 +56,16 @@ from ..envs.registry import ENV_IDS, task_of
 from ..runs import ALGOS, algo_class, read_yaml
 
 __all__ = [
+    "ACTIVATIONS",
     "RESERVED_KEYS",
     "SCHEDULE_KEYS",
-    "ACTIVATIONS",
     "Hyperparams",
+    "build_model_kwargs",
     "config_dir",
     "default_config_file",
-    "load_hyperparams",
     "lint_entry",
     "lint_file",
-    "build_model_kwargs",
+    "load_hyperparams",
     "parse_overrides",
 ]
 

@@ -352,7 +352,7 @@ class _CsvLog:
     """``progress.csv``, one row per iteration, flushed as it goes."""
 
     def __init__(self, path: Path) -> None:
-        self._f = open(path, "w", newline="")  # noqa: SIM115 - closed by close()
+        self._f = open(path, "w", newline="")
         self._w: csv.DictWriter[str] | None = None
 
     def write(self, row: dict[str, float]) -> None:

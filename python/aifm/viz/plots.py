@@ -20,11 +20,11 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only; imported where plots are asked for (not by aifm itself)
 
-import matplotlib.pyplot as plt  # noqa: E402 - after the backend choice
-import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402 - Pillow comes with matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from PIL import Image
 
-__all__ = ["episode_plots", "learning_curve", "save_gif", "figure7"]
+__all__ = ["episode_plots", "figure7", "learning_curve", "save_gif"]
 
 _COLORS = ("#1f5fa8", "#e0601a", "#2a9d55", "#8a3ea8", "#b02a37")
 

@@ -66,7 +66,7 @@ def domain() -> Iterator[SimpleNamespace]:
         shm._stop_all()
         try:
             _core.shm_cleanup()
-        except Exception:  # noqa: BLE001 - best effort
+        except Exception:
             pass
         shutil.rmtree(root, ignore_errors=True)
         for f in Path("/dev/shm").glob(prefix + "*"):
@@ -108,7 +108,7 @@ def closing() -> Iterator[Callable[[Any], Any]]:
                 x.stop(timeout=2.0)
             else:
                 x.close()
-        except Exception:  # noqa: BLE001 - teardown of a possibly broken object
+        except Exception:
             pass
 
 
@@ -149,7 +149,7 @@ def same_step(r1: tuple, r2: tuple, t: int) -> None:
 
 
 @pytest.mark.parametrize(
-    "n, workers, per_worker, mode, task",
+    ("n", "workers", "per_worker", "mode", "task"),
     [
         (1, 1, 1, AutoresetMode.NEXT_STEP, "heading"),
         (1, 2, 1, AutoresetMode.SAME_STEP, "heading"),
@@ -203,7 +203,7 @@ def test_bit_identical_to_the_in_process_vector_env(
 
 
 @pytest.mark.parametrize(
-    "task, mode",
+    ("task", "mode"),
     [
         ("cruise", AutoresetMode.NEXT_STEP),
         ("tethered", AutoresetMode.SAME_STEP),
@@ -263,7 +263,7 @@ def test_disabled_autoreset_raises_like_the_in_process_env(closing) -> None:
 def test_observations_are_read_only_views_until_copied(closing) -> None:
     env = closing(ShmVectorEnv("heading", num_envs=3))
     env.reset(seed=0)
-    obs, rew, term, trunc, info = env.step(actions(3, 0))
+    obs, rew, _term, _trunc, _info = env.step(actions(3, 0))
     assert not obs.flags.writeable and type(obs.base).__name__ == "ShmChunk"
     assert rew.flags.writeable and type(rew.base).__name__ != "ShmChunk"
     kept = obs.copy()
