@@ -121,8 +121,10 @@ class AifmVecEnv(VecEnv):
         the first time without a seed is seeded from OS entropy (see
         :attr:`np_random_seed`). ``reset_infos[i]`` holds env ``i``'s ``target_*``."""
         self._check_open()
-        opts = [check_reset_options(o or None, f"options of env {i}") for i, o in
-                enumerate(self._options)]  # fmt: skip
+        opts = [
+            check_reset_options(o or None, f"options of env {i}")
+            for i, o in enumerate(self._options)
+        ]
         seeds = self._seed_book.resolve(list(self._seeds), None)
         per_env = None if all(o is None for o in opts) else [o or (None, None) for o in opts]
         obs = self._batch.reset(seeds, None, per_env)

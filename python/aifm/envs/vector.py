@@ -153,12 +153,9 @@ class SeedBook:
 #: Attributes of the envs that the batch shares and fixes at construction: ``get_attr``
 #: answers them for every env, ``set_attr`` refuses them.
 _SHARED_ATTRS = frozenset(
-    {
-        "task", "config", "trim", "obs_fields", "reward_terms", "metric_names",
-        "render_mode", "metadata", "spec", "observation_space", "action_space",
-        "np_random_seed", "np_random", "unwrapped",
-    }
-)  # fmt: skip
+    "task config trim obs_fields reward_terms metric_names render_mode metadata spec "
+    "observation_space action_space np_random_seed np_random unwrapped".split()
+)
 
 
 class EnvAttrs:
