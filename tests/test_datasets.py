@@ -75,7 +75,10 @@ def test_pid_dataset_equals_a_replay_of_the_same_seeds_bit_for_bit(env_id: str) 
     env.close()
 
 
-def test_record_cli_and_clear_errors(tmp_path: Path, _datasets_path: Path) -> None:
+def test_record_cli_and_clear_errors(
+    tmp_path: Path,
+    _datasets_path: Path,  # noqa: PT019 - its value is used below
+) -> None:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cmd = [sys.executable, "-m", "aifm", "record", "--controller", "pid", "--env",
            "AIFM/Heading-v0", "--episodes", "1", "--out", "aifm/heading-pid-v0"]  # fmt: skip

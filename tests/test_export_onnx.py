@@ -38,7 +38,7 @@ def _real_observations(run: Path, n: int = 1000) -> np.ndarray:
     """``n`` raw observations from episodes the run's policy flies (16 envs, held-out seeds)."""
     from aifm.vector import AifmVectorEnv
 
-    cfg, model, vecnorm = load_run(run)
+    _cfg, model, vecnorm = load_run(run)
     ctl = PolicyController.from_vecnormalize(model, vecnorm)
     venv = AifmVectorEnv("heading", num_envs=16)
     obs, _ = venv.reset(seed=TEST_SEED)

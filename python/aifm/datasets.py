@@ -134,7 +134,7 @@ def record(
                 requirements=[f"aifm=={__version__}"],
             )
     finally:
-        env.close()
+        env.close()  # type: ignore[no-untyped-call]  # Gymnasium's close is untyped
 
 
 def add_record_arguments(p: argparse.ArgumentParser, envs: str) -> None:
