@@ -69,6 +69,9 @@ class AifmVecEnv(VecEnv):
     ``set_wrapper_attr`` runs on a prototype env of the configuration.
     """
 
+    #: the Rust batch (``_core.BatchEnv``), or a transport's batch with the same methods
+    _batch: Any
+
     def __init__(
         self,
         env: str = "AIFM/Heading-v0",
@@ -118,8 +121,10 @@ class AifmVecEnv(VecEnv):
         the first time without a seed is seeded from OS entropy (see
         :attr:`np_random_seed`). ``reset_infos[i]`` holds env ``i``'s ``target_*``."""
         self._check_open()
-        opts = [check_reset_options(o or None, f"options of env {i}") for i, o in
-                enumerate(self._options)]  # fmt: skip
+        opts = [
+            check_reset_options(o or None, f"options of env {i}")
+            for i, o in enumerate(self._options)
+        ]
         seeds = self._seed_book.resolve(list(self._seeds), None)
         per_env = None if all(o is None for o in opts) else [o or (None, None) for o in opts]
         obs = self._batch.reset(seeds, None, per_env)
@@ -132,7 +137,7 @@ class AifmVecEnv(VecEnv):
         ]
         return obs
 
-    def set_options(self, options: list[dict] | dict | None = None) -> None:
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
         """Options of the next :meth:`reset` (one dict for all envs or one per env):
         ``target_heading`` and ``initial_heading`` [rad], as :meth:`aifm.AifmEnv.reset`.
         Checked here: a bad key or value raises :class:`aifm.ConfigError` and keeps the
@@ -179,7 +184,7 @@ class AifmVecEnv(VecEnv):
         rewards = out["rewards"].astype(np.float32)
         return out["obs"], rewards, done.copy(), infos
 
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed env ``i`` with ``seed + i`` at the next ``reset()`` (None: continue the
         streams); ``seed`` in 0..=2**64 - n_envs."""
         self._seeds = check_seeds(seed, self.num_envs)
@@ -247,7 +252,7 @@ class AifmVecEnv(VecEnv):
         if method_name == "state":
             return [self._batch.state(i) for i in idx]
         if method_name == "get_wrapper_attr":
-            return self.get_attr(*method_args, indices=idx, **method_kwargs)
+            return self.get_attr(method_args[0], idx)
         if method_name == "set_wrapper_attr":
             name, value = method_args
             self.set_attr(name, value, indices=idx)
@@ -256,7 +261,7 @@ class AifmVecEnv(VecEnv):
         return [fn(*method_args, **method_kwargs) for _ in idx]
 
     def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+        self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]], indices: VecEnvIndices = None
     ) -> list[bool]:
         return [False for _ in self._indices(indices)]
 

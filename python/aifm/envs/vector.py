@@ -40,15 +40,15 @@ from .registry import task_of
 
 __all__ = [
     "MODE_NAMES",
-    "AifmVectorEnv",
     "RESET_OPTIONS",
+    "AifmVectorEnv",
     "EnvAttrs",
     "SeedBook",
     "check_actions",
-    "check_reset_mask",
-    "check_reset_options",
     "check_num_envs",
     "check_num_threads",
+    "check_reset_mask",
+    "check_reset_options",
     "check_seeds",
     "describe",
     "max_threads",
@@ -153,12 +153,9 @@ class SeedBook:
 #: Attributes of the envs that the batch shares and fixes at construction: ``get_attr``
 #: answers them for every env, ``set_attr`` refuses them.
 _SHARED_ATTRS = frozenset(
-    {
-        "task", "config", "trim", "obs_fields", "reward_terms", "metric_names",
-        "render_mode", "metadata", "spec", "observation_space", "action_space",
-        "np_random_seed", "np_random", "unwrapped",
-    }
-)  # fmt: skip
+    "task config trim obs_fields reward_terms metric_names render_mode metadata spec "
+    "observation_space action_space np_random_seed np_random unwrapped".split()
+)
 
 
 class EnvAttrs:
@@ -321,6 +318,11 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     After :meth:`close`, ``reset`` and ``step`` raise :class:`aifm.ConfigError`.
     """
 
+    #: the Rust batch (``_core.BatchEnv``), or a transport's batch with the same methods
+    #: (:mod:`aifm.shm`, :mod:`aifm.ray`)
+    _batch: Any
+    _renderer: Renderer | None
+
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(
@@ -443,7 +445,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return obs, infos
 
     @property
-    def np_random_seed(self) -> tuple[int, ...]:
+    def np_random_seed(self) -> tuple[int, ...]:  # type: ignore[override]  # per env, as Sync
         """The seed of each env (``SyncVectorEnv``'s ``np_random_seed``): the last seed it was
         reset with, or the one drawn from OS entropy for an env first reset without a seed
         (read before the first reset: the seeds that reset will draw). Autoresets continue
@@ -564,7 +566,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """The true state of env ``i`` in 0..num_envs-1 (see :meth:`aifm.AifmEnv.state`)."""
         return self._batch.state(check_int("env index i", i, 0, self.num_envs - 1))
 
-    def render(self) -> tuple[np.ndarray, ...] | None:
+    def render(self) -> tuple[np.ndarray, ...] | None:  # type: ignore[override]  # RenderFrame
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode='rgb_array'")
             return None

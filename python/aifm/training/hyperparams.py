@@ -56,16 +56,16 @@ from ..envs.registry import ENV_IDS, task_of
 from ..runs import ALGOS, algo_class, read_yaml
 
 __all__ = [
+    "ACTIVATIONS",
     "RESERVED_KEYS",
     "SCHEDULE_KEYS",
-    "ACTIVATIONS",
     "Hyperparams",
+    "build_model_kwargs",
     "config_dir",
     "default_config_file",
-    "load_hyperparams",
     "lint_entry",
     "lint_file",
-    "build_model_kwargs",
+    "load_hyperparams",
     "parse_overrides",
 ]
 
@@ -165,7 +165,7 @@ def _constructor_defaults(cls: type[Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for klass in cls.__mro__:
         if "__init__" in klass.__dict__:
-            params = inspect.signature(klass.__init__).parameters
+            params = inspect.signature(klass.__dict__["__init__"]).parameters
             for n, p in params.items():
                 if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
                     out.setdefault(n, p.default)

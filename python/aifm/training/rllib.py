@@ -66,7 +66,7 @@ DEFAULT_CONFIG = "rllib_ppo.yml"
 SECTIONS = ("env_runners", "training", "rl_module", "learners", "resources")
 """Entry sections passed to the ``AlgorithmConfig`` method of the same name."""
 _PLAIN = ("algo", "env_config", "stop", "seed", "normalize")
-_FORCED_RUNNER = {"gym_env_vectorize_mode": "vector_entry_point"}
+_FORCED_RUNNER: dict[str, Any] = {"gym_env_vectorize_mode": "vector_entry_point"}
 
 
 def _default_path() -> Path:
@@ -288,7 +288,7 @@ def _train_and_evaluate(
         try:
             from tqdm import tqdm  # the bar is optional
 
-            total = stop.get("timesteps", stop.get("iterations"))
+            total = stop.get("timesteps", stop.get("iterations", 0))
             bar = tqdm(total=int(total), unit="step" if "timesteps" in stop else "iter")
         except ImportError:
             bar = None
@@ -352,7 +352,7 @@ class _CsvLog:
     """``progress.csv``, one row per iteration, flushed as it goes."""
 
     def __init__(self, path: Path) -> None:
-        self._f = open(path, "w", newline="")  # noqa: SIM115 - closed by close()
+        self._f = open(path, "w", newline="")
         self._w: csv.DictWriter[str] | None = None
 
     def write(self, row: dict[str, float]) -> None:

@@ -20,11 +20,11 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only; imported where plots are asked for (not by aifm itself)
 
-import matplotlib.pyplot as plt  # noqa: E402 - after the backend choice
-import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402 - Pillow comes with matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from PIL import Image
 
-__all__ = ["episode_plots", "learning_curve", "save_gif", "figure7"]
+__all__ = ["episode_plots", "figure7", "learning_curve", "save_gif"]
 
 _COLORS = ("#1f5fa8", "#e0601a", "#2a9d55", "#8a3ea8", "#b02a37")
 
@@ -322,7 +322,9 @@ def figure7(
             f"Φ R/L {means.get('amplitude_right_deg', np.nan):.1f}/"
             f"{means.get('amplitude_left_deg', np.nan):.1f}°",
             f"mean L R/L {lr:.4f}/{ll:.4f} N" if lr is not None else "",
-            f"mean T R/L {1e3 * tr:.2f}/{1e3 * tl:.2f} mN" if tr is not None else "",
+            f"mean T R/L {1e3 * tr:.2f}/{1e3 * tl:.2f} mN"
+            if tr is not None and tl is not None
+            else "",
             f"mean M_x {1e3 * means.get('roll_moment_nm', np.nan):.3f} mN m",
             f"mean τ {1e3 * means.get('crank_torque_mean_nm', np.nan):.2f} mN m, "
             f"peak {1e3 * means.get('crank_torque_peak_nm', np.nan):.2f}",
