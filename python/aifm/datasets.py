@@ -91,7 +91,7 @@ def record(
         minari.delete_dataset(dataset_id)
     from minari.data_collector import EpisodeBuffer
 
-    from . import __version__
+    from ._provenance import __version__
 
     env = gymnasium.make(eid, **kw)
     try:

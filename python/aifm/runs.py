@@ -31,6 +31,7 @@ YAML needs PyYAML (``pip install 'aifm[train]'``); loading a model needs stable-
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,7 @@ __all__ = [
     "RLLIB_MODULE_DIR",
     "algo_class",
     "is_rllib_run",
+    "load_run",
     "read_yaml",
     "rllib_run_files",
     "run_files",
@@ -177,3 +179,16 @@ def rllib_run_files(run_dir: str | Path) -> list[Path]:
         files.append(Path("obs_stats.npz"))
     files += sorted(f.relative_to(rd) for f in mdir.rglob("*") if f.is_file())
     return files
+
+
+def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
+    """Read a run folder (files as for :func:`run_files`): its configuration, the model and
+    its ``VecNormalize`` statistics (None if the run did not normalise)."""
+    cfg, model_path, norm_path = run_files(run_dir, which)
+    model = algo_class(cfg["algo"]).load(str(model_path), device="cpu")
+    vecnorm = None
+    if norm_path is not None:
+        with open(norm_path, "rb") as f:
+            vecnorm = pickle.load(f)
+    cfg["_model_path"] = str(model_path)
+    return cfg, model, vecnorm

@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +21,8 @@ from .._errors import ConfigError
 from ..envs.baseline import Baseline
 from ..envs.env import AifmEnv
 from ..envs.registry import task_of
-from ..runs import algo_class, is_rllib_run, run_files
-from .episodes import POLICY_BLOCK, Controller
+from ..runs import is_rllib_run, load_run
+from .episodes import Controller, act_in_blocks
 
 __all__ = [
     "BASELINE_NAMES",
@@ -105,32 +104,6 @@ class PolicyController:
         return act_in_blocks(
             lambda x: self.model.predict(x, deterministic=True)[0], self.normalize(obs)
         )
-
-
-def act_in_blocks(predict: Any, x: np.ndarray) -> np.ndarray:
-    """``predict`` on zero-padded blocks of :data:`POLICY_BLOCK` rows of ``x``, as float32: a
-    BLAS matrix product gives different bits for a row depending on how many rows it is
-    computed with, so fixed-size blocks make each episode's actions independent of the batch
-    it is evaluated in (local, distributed, any ``batch``)."""
-    n, b = len(x), POLICY_BLOCK
-    pad = (-n) % b
-    if pad:
-        x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=x.dtype)])
-    parts = [predict(x[s : s + b]) for s in range(0, n, b)]
-    return np.asarray(np.concatenate(parts)[:n], dtype=np.float32)
-
-
-def load_run(run_dir: str | Path, which: str = "best") -> tuple[dict[str, Any], Any, Any]:
-    """Read a run folder (files as for :func:`run_files`): its configuration, the model and
-    its ``VecNormalize`` statistics (None if the run did not normalise)."""
-    cfg, model_path, norm_path = run_files(run_dir, which)
-    model = algo_class(cfg["algo"]).load(str(model_path), device="cpu")
-    vecnorm = None
-    if norm_path is not None:
-        with open(norm_path, "rb") as f:
-            vecnorm = pickle.load(f)
-    cfg["_model_path"] = str(model_path)
-    return cfg, model, vecnorm
 
 
 def make_controller(

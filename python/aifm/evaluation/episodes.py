@@ -40,6 +40,7 @@ __all__ = [
     "VALIDATION_SEED",
     "Controller",
     "Episode",
+    "act_in_blocks",
     "check_eval_seeds",
     "is_signed_error",
     "progress_reporter",
@@ -59,6 +60,19 @@ POLICY_BLOCK = 32
 for a row depending on how many rows it is computed with, so policies act in zero-padded
 blocks of this size and an episode's actions do not depend on the batch it runs in
 (:meth:`aifm.evaluation.controllers.PolicyController.act`)."""
+
+
+def act_in_blocks(predict: Any, x: np.ndarray) -> np.ndarray:
+    """``predict`` on zero-padded blocks of :data:`POLICY_BLOCK` rows of ``x``, as float32: a
+    BLAS matrix product gives different bits for a row depending on how many rows it is
+    computed with, so fixed-size blocks make each episode's actions independent of the batch
+    it is evaluated in (local, distributed, any ``batch``)."""
+    n, b = len(x), POLICY_BLOCK
+    pad = (-n) % b
+    if pad:
+        x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), dtype=x.dtype)])
+    parts = [predict(x[s : s + b]) for s in range(0, n, b)]
+    return np.asarray(np.concatenate(parts)[:n], dtype=np.float32)
 
 
 class Controller(Protocol):

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError
+from ..runs import load_run
 
 __all__ = [
     "ACTION_LAYOUT",
@@ -217,8 +218,6 @@ def obs_names_of(env_id: str, env_kwargs: dict[str, Any]) -> list[str]:
 def actor_from_run(run_dir: str | Path, model: str = "best") -> Actor:
     """The :class:`Actor` of a run folder made by ``aifm train`` (``model``: ``best``,
     ``final`` or a ``.zip`` in the folder, as for ``aifm evaluate``)."""
-    from ..evaluation.controllers import load_run
-
     cfg, mdl, vecnorm = load_run(run_dir, model)
     env_id = str(cfg["env_id"])
     kw = dict(cfg.get("hyperparams", {}).get("env_kwargs") or {})
@@ -235,7 +234,7 @@ def actor_from_run(run_dir: str | Path, model: str = "best") -> Actor:
 
 def metadata(actor: Actor) -> dict[str, str]:
     """The descriptive metadata both exports carry (strings; see :mod:`aifm.export.onnx`)."""
-    from .. import __version__
+    from .._provenance import __version__
 
     norm = "none"
     if actor.obs_mean is not None:

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError, MissingDependency
+from ..evaluation.episodes import act_in_blocks
 from .actor import Actor, metadata
 
 __all__ = [
@@ -211,6 +212,4 @@ class OnnxController:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic actions in fixed blocks (:func:`aifm.evaluate.act_in_blocks`)."""
-        from ..evaluation.controllers import act_in_blocks
-
         return act_in_blocks(self.predict, np.asarray(obs, dtype=np.float32))
