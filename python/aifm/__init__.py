@@ -11,7 +11,11 @@ transports (:mod:`aifm.sb3`, :mod:`aifm.shm`), :mod:`aifm.runs`, :mod:`aifm.eval
 
 from __future__ import annotations
 
-from ._errors import (
+from ._provenance import __version__, warn_if_stale
+from .envs.baseline import Baseline
+from .envs.env import AifmEnv
+from .envs.registry import ENV_IDS, TASKS, default_config, register_envs
+from .errors import (
     ActionError,
     ActionTypeError,
     AifmError,
@@ -19,12 +23,9 @@ from ._errors import (
     ResetMaskError,
     ResetMaskTypeError,
     ResetNeeded,
+    ShmError,
     TrimError,
 )
-from ._provenance import __version__, warn_if_stale
-from .envs.baseline import Baseline
-from .envs.env import AifmEnv
-from .envs.registry import ENV_IDS, TASKS, default_config, register_envs
 
 __all__ = [
     "ENV_IDS",
@@ -38,6 +39,7 @@ __all__ = [
     "ResetMaskError",
     "ResetMaskTypeError",
     "ResetNeeded",
+    "ShmError",
     "TrimError",
     "__version__",
     "default_config",

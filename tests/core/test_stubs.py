@@ -33,6 +33,8 @@ def test_stubbed_signatures_match_the_module() -> None:
             assert list(sig.parameters) == _params(node), node.name
         if isinstance(node, ast.ClassDef):
             cls = getattr(core, node.name)
+            if issubclass(cls, BaseException):
+                continue  # the error tree: its bases are checked by tests/core/test_error_table.py
             members = {n for n in dir(cls) if not n.startswith("_")}
             stubbed = {m.name for m in node.body if isinstance(m, ast.FunctionDef)}
             assert stubbed - {"__init__"} == members, node.name

@@ -9,7 +9,8 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUnty
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::{config_err, env_err, error, parse_json, parse_mask, parse_task};
+use crate::errors::{raise, Kind};
+use crate::{config_err, env_err, parse_json, parse_mask, parse_task};
 
 /// N environments of one task stepped together on a thread pool.
 #[pyclass(module = "aifm._core", name = "BatchEnv")]
@@ -25,9 +26,9 @@ fn mode_of(py: Python<'_>, s: &str) -> PyResult<AutoresetMode> {
         "same_step" => Ok(AutoresetMode::SameStep),
         "next_step" => Ok(AutoresetMode::NextStep),
         "disabled" => Ok(AutoresetMode::Disabled),
-        _ => Err(error(
+        _ => Err(raise(
             py,
-            "ConfigError",
+            Kind::Config,
             format!("autoreset_mode {s:?}: expected \"same_step\", \"next_step\" or \"disabled\""),
         )),
     }
@@ -54,25 +55,25 @@ impl BatchEnv {
         let kind = parse_task(py, task)?;
         let mode = mode_of(py, autoreset_mode)?;
         if num_envs == 0 || num_envs > 1 << 20 {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("num_envs = {num_envs} must be in 1..=1048576"),
             ));
         }
         if num_threads > 1024 {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("num_threads = {num_threads} must be ≤ 1024"),
             ));
         }
         let configs: Vec<EnvConfig> = match configs_json {
             Some(list) => {
                 if list.len() != num_envs {
-                    return Err(error(
+                    return Err(raise(
                         py,
-                        "ConfigError",
+                        Kind::Config,
                         format!(
                             "configs has {} entries, expected num_envs = {num_envs}",
                             list.len()
@@ -82,7 +83,7 @@ impl BatchEnv {
                 let mut v = Vec::with_capacity(num_envs);
                 for (i, t) in list.iter().enumerate() {
                     let c = EnvConfig::with_overrides(kind, parse_json(py, Some(t))?)
-                        .map_err(|e| error(py, "ConfigError", format!("configs[{i}]: {e}")))?;
+                        .map_err(|e| raise(py, Kind::Config, format!("configs[{i}]: {e}")))?;
                     v.push(c);
                 }
                 v
@@ -158,14 +159,13 @@ impl BatchEnv {
         let n = self.batch.len();
         let shape = actions.shape().to_vec();
         if shape != [n, 2] {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ActionError",
+                Kind::Action,
                 format!("actions have shape {shape:?}, expected ({n}, 2)"),
             ));
         }
-        let a =
-            actions.as_slice().map_err(|e| error(py, "ActionError", format!("actions: {e}")))?;
+        let a = actions.as_slice().map_err(|e| raise(py, Kind::Action, format!("actions: {e}")))?;
         self.buf.metrics.fill(0.0);
         let mut out = self.buf.out();
         let batch = &mut self.batch;
@@ -190,9 +190,9 @@ impl BatchEnv {
     /// The true state of env `i` (same dict as `Env.state()`).
     fn state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
         if i >= self.batch.len() {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("env index {i} out of range 0..{}", self.batch.len()),
             ));
         }

@@ -1,7 +1,8 @@
 //! `aifm._core`: the Python face of `aifm-core`.
 //!
 //! The binding converts arguments, calls the core and maps its typed errors to the exception
-//! classes of `aifm._errors` (all under `aifm.AifmError`). It holds no physics and no defaults:
+//! classes of [`errors`] (all under `aifm.AifmError`, re-exported by `aifm.errors`). It holds
+//! no physics and no defaults:
 //! configurations arrive as JSON overrides of the core's task defaults, and every number comes
 //! from the core. The GIL is released while the core computes.
 
@@ -12,47 +13,34 @@ use aifm_core::params::Params;
 use aifm_core::task::{Snapshot, TaskKind, MAX_OBS};
 use aifm_core::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
 use numpy::{PyArray1, PyReadonlyArray1};
-use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
-use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyDict, PyList, PyType};
+use pyo3::types::{PyDict, PyList};
 
 mod batch;
+mod errors;
 mod shm;
 
-/// Raise the `aifm._errors` class `name` with `msg` (falls back to `Exception` if the pure
-/// Python part of the package is missing).
-pub(crate) fn error(py: Python<'_>, name: &'static str, msg: String) -> PyErr {
-    static MODULE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
-    let cls = MODULE
-        .get_or_try_init(py, || py.import("aifm._errors").map(|m| m.into_any().unbind()))
-        .and_then(|m| m.bind(py).getattr(name))
-        .and_then(|c| c.cast_into::<PyType>().map_err(PyErr::from));
-    match cls {
-        Ok(c) => PyErr::from_type(c, msg),
-        Err(_) => PyException::new_err(msg),
-    }
-}
+use errors::{raise, Kind};
 
 pub(crate) fn config_err(py: Python<'_>, e: ConfigError) -> PyErr {
-    error(py, "ConfigError", e.to_string())
+    raise(py, Kind::Config, e.to_string())
 }
 
 pub(crate) fn env_err(py: Python<'_>, e: EnvError) -> PyErr {
     match e {
         EnvError::Config(c) => config_err(py, c),
-        EnvError::Trim(t) => error(py, "TrimError", t.to_string()),
-        EnvError::Action(m) => error(py, "ActionError", m),
-        EnvError::NeedsReset(m) => error(py, "ResetNeeded", m.to_string()),
-        e @ EnvError::Buffer { .. } => error(py, "AifmError", e.to_string()),
+        EnvError::Trim(t) => raise(py, Kind::Trim, t.to_string()),
+        EnvError::Action(m) => raise(py, Kind::Action, m),
+        EnvError::NeedsReset(m) => raise(py, Kind::ResetNeeded, m.to_string()),
+        e @ EnvError::Buffer { .. } => raise(py, Kind::Aifm, e.to_string()),
     }
 }
 
 pub(crate) fn parse_task(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
     TaskKind::parse(task).ok_or_else(|| {
-        error(
+        raise(
             py,
-            "ConfigError",
+            Kind::Config,
             format!("unknown task {task:?}: expected \"tethered\", \"cruise\" or \"heading\""),
         )
     })
@@ -62,7 +50,7 @@ pub(crate) fn parse_json(py: Python<'_>, text: Option<&str>) -> PyResult<serde_j
     match text {
         None => Ok(serde_json::Value::Object(Default::default())),
         Some(t) => serde_json::from_str(t)
-            .map_err(|e| error(py, "ConfigError", format!("invalid JSON: {e}"))),
+            .map_err(|e| raise(py, Kind::Config, format!("invalid JSON: {e}"))),
     }
 }
 
@@ -75,7 +63,7 @@ pub(crate) fn parse_mask(
     mask.map(|a| {
         a.as_slice()
             .map(<[bool]>::to_vec)
-            .map_err(|e| error(py, "ActionError", format!("mask: {e}")))
+            .map_err(|e| raise(py, Kind::Action, format!("mask: {e}")))
     })
     .transpose()
 }
@@ -282,11 +270,10 @@ impl Env {
 
     /// Restore a state from [`Env::rng_state`].
     fn set_rng_state(&mut self, py: Python<'_>, seed: Vec<u8>, pos: &str) -> PyResult<()> {
-        let s: [u8; 32] = seed
-            .try_into()
-            .map_err(|_| error(py, "AifmError", "rng seed must be 32 bytes".into()))?;
+        let s: [u8; 32] =
+            seed.try_into().map_err(|_| raise(py, Kind::Aifm, "rng seed must be 32 bytes"))?;
         let p: u128 =
-            pos.parse().map_err(|_| error(py, "AifmError", format!("bad rng position {pos:?}")))?;
+            pos.parse().map_err(|_| raise(py, Kind::Aifm, format!("bad rng position {pos:?}")))?;
         self.env.set_rng_state(s, p);
         Ok(())
     }
@@ -312,14 +299,14 @@ impl Baseline {
     ) -> PyResult<Self> {
         let kind = parse_task(py, task)?;
         if !(trim_throttle.is_finite() && (0.0..=1.0).contains(&trim_throttle)) {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("trim_throttle = {trim_throttle} must be in [0, 1]"),
             ));
         }
         if !(control_dt.is_finite() && control_dt > 0.0) {
-            return Err(error(py, "ConfigError", format!("control_dt = {control_dt} must be > 0")));
+            return Err(raise(py, Kind::Config, format!("control_dt = {control_dt} must be > 0")));
         }
         Ok(Self { inner: CoreBaseline::new(kind, trim_throttle, control_dt), obs_dim })
     }
@@ -331,12 +318,11 @@ impl Baseline {
 
     /// Action (a0, a1) for an observation (float32 array of the task's layout).
     fn act(&mut self, py: Python<'_>, obs: PyReadonlyArray1<'_, f32>) -> PyResult<(f32, f32)> {
-        let o =
-            obs.as_slice().map_err(|e| error(py, "ConfigError", format!("observation: {e}")))?;
+        let o = obs.as_slice().map_err(|e| raise(py, Kind::Config, format!("observation: {e}")))?;
         if o.len() != self.obs_dim {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!(
                     "observation has {} entries, expected shape ({},) for this task",
                     o.len(),
@@ -405,17 +391,17 @@ fn tethered_study<'py>(
     };
     let drive = match (frequency, throttle) {
         (Some(_), Some(_)) => {
-            return Err(error(py, "ConfigError", "give frequency or throttle, not both".into()))
+            return Err(raise(py, Kind::Config, "give frequency or throttle, not both"))
         }
         (_, Some(u)) => TetheredDrive::Throttle(u),
         (Some(f), None) => TetheredDrive::Frequency(f),
         (None, None) => TetheredDrive::Frequency(4.0),
     };
     if cycles == 0 || cycles > 1000 {
-        return Err(error(py, "ConfigError", format!("cycles = {cycles} must be in 1..=1000")));
+        return Err(raise(py, Kind::Config, format!("cycles = {cycles} must be in 1..=1000")));
     }
     if !(settle.is_finite() && (0.0..=60.0).contains(&settle)) {
-        return Err(error(py, "ConfigError", format!("settle = {settle} must be in [0, 60] s")));
+        return Err(raise(py, Kind::Config, format!("settle = {settle} must be in [0, 60] s")));
     }
     let out = PyList::empty(py);
     for c in offsets_mm {
@@ -424,9 +410,9 @@ fn tethered_study<'py>(
         let mut bed = TetheredBed::new(&p, cfg).map_err(|e| config_err(py, e))?;
         let (means, samples) = py.detach(|| bed.run_cycles(settle, cycles));
         if samples.is_empty() {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("offset {c} mm: the crank did not complete {cycles} cycles"),
             ));
         }
@@ -468,6 +454,7 @@ fn built_source_hash() -> &'static str {
 /// The module.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
     m.add_function(wrap_pyfunction!(built_source_hash, m)?)?;
     m.add_class::<Env>()?;
     m.add_class::<Baseline>()?;

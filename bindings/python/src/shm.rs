@@ -39,8 +39,9 @@ use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
-use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyDict, PyType};
+use pyo3::types::PyDict;
+
+use crate::errors::{raise, Kind};
 
 type Svc = ipc_threadsafe::Service;
 type ObsSample = Sample<Svc, [u8], ObsHeader>;
@@ -65,22 +66,6 @@ enum CErr {
     Py(PyErr),
 }
 
-fn shm_class<'py>(py: Python<'py>, name: &str) -> Option<Bound<'py, PyType>> {
-    static MODULE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
-    MODULE
-        .get_or_try_init(py, || py.import("aifm.shm").map(|m| m.into_any().unbind()))
-        .ok()
-        .and_then(|m| m.bind(py).getattr(name).ok())
-        .and_then(|c| c.cast_into::<PyType>().ok())
-}
-
-fn shm_err(py: Python<'_>, name: &str, msg: String) -> PyErr {
-    match shm_class(py, name) {
-        Some(c) => PyErr::from_type(c, msg),
-        None => crate::error(py, "AifmError", msg),
-    }
-}
-
 impl CErr {
     fn message(&self) -> String {
         match self {
@@ -94,20 +79,20 @@ impl CErr {
 
     fn into_py(self, py: Python<'_>) -> PyErr {
         match self {
-            CErr::Gone(m) => shm_err(py, "ServerGone", m),
-            CErr::Timeout(m) => shm_err(py, "ShmTimeout", m),
-            CErr::Mismatch(m) => shm_err(py, "ProtocolMismatch", m),
-            CErr::Busy(m) => shm_err(py, "ShardBusy", m),
-            CErr::Shm(m) => shm_err(py, "ShmError", m),
+            CErr::Gone(m) => raise(py, Kind::ServerGone, m),
+            CErr::Timeout(m) => raise(py, Kind::ShmTimeout, m),
+            CErr::Mismatch(m) => raise(py, Kind::ProtocolMismatch, m),
+            CErr::Busy(m) => raise(py, Kind::ShardBusy, m),
+            CErr::Shm(m) => raise(py, Kind::Shm, m),
             CErr::Py(e) => e,
             CErr::Remote(code, m) => match code {
-                status::CONFIG => crate::error(py, "ConfigError", m),
-                status::ACTION => crate::error(py, "ActionError", m),
-                status::NEEDS_RESET => crate::error(py, "ResetNeeded", m),
-                status::TRIM => crate::error(py, "TrimError", m),
-                status::VERSION => shm_err(py, "ProtocolMismatch", m),
-                status::BUSY => shm_err(py, "ShardBusy", m),
-                _ => shm_err(py, "ShmError", format!("server error {}: {m}", status::name(code))),
+                status::CONFIG => raise(py, Kind::Config, m),
+                status::ACTION => raise(py, Kind::Action, m),
+                status::NEEDS_RESET => raise(py, Kind::ResetNeeded, m),
+                status::TRIM => raise(py, Kind::Trim, m),
+                status::VERSION => raise(py, Kind::ProtocolMismatch, m),
+                status::BUSY => raise(py, Kind::ShardBusy, m),
+                _ => raise(py, Kind::Shm, format!("server error {}: {m}", status::name(code))),
             },
         }
     }
@@ -1091,7 +1076,7 @@ fn zero_copy_obs<'py>(
     // observation section comes first
     let ptr = {
         let floats: &[f32] = bytemuck::try_cast_slice(&sample.payload()[..n * d * 4])
-            .map_err(|e| shm_err(py, "ShmError", format!("misaligned observations: {e:?}")))?;
+            .map_err(|e| raise(py, Kind::Shm, format!("misaligned observations: {e:?}")))?;
         floats.as_ptr()
     };
     let owner = Bound::new(py, ShmChunk { _sample: Mutex::new(Some(sample)) })?.into_any();
@@ -1129,9 +1114,9 @@ impl ShmClient {
     ) -> PyResult<Self> {
         set_log_level_from_env_or(LogLevel::Fatal);
         if !aifm_shm::protocol::valid_run_id(run_id) {
-            return Err(crate::error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("run id {run_id:?} must be 1-64 of [A-Za-z0-9_-]"),
             ));
         }
@@ -1140,9 +1125,9 @@ impl ShmClient {
             "event" => Wait::Event,
             "poll" => Wait::Poll,
             _ => {
-                return Err(crate::error(
+                return Err(raise(
                     py,
-                    "ConfigError",
+                    Kind::Config,
                     format!("wait={wait:?}: expected \"hybrid\", \"event\" or \"poll\""),
                 ))
             }
@@ -1151,17 +1136,17 @@ impl ShmClient {
             if v.is_finite() && v > 0.0 && v < 1e7 {
                 Ok(Duration::from_secs_f64(v))
             } else {
-                Err(crate::error(
+                Err(raise(
                     py,
-                    "ConfigError",
+                    Kind::Config,
                     format!("{name} = {v} must be a positive number of seconds"),
                 ))
             }
         };
         if !(spin_us.is_finite() && (0.0..=1e6).contains(&spin_us)) {
-            return Err(crate::error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("spin_us = {spin_us} must be in [0, 1e6]"),
             ));
         }
@@ -1174,7 +1159,7 @@ impl ShmClient {
             step_timeout,
             request_timeout: step_timeout.max(Duration::from_secs(300)),
         };
-        let cfg = Domain::from_env().config().map_err(|e| shm_err(py, "ShmError", e))?;
+        let cfg = Domain::from_env().config().map_err(|e| raise(py, Kind::Shm, e))?;
         let mut c = Self {
             conn: None,
             cfg,
@@ -1203,7 +1188,7 @@ impl ShmClient {
     /// envs), `autoreset_mode` and `num_threads` (per shard). Returns each shard's info JSON.
     fn make(&mut self, py: Python<'_>, spec_json: &str) -> PyResult<Vec<String>> {
         let spec: serde_json::Value = serde_json::from_str(spec_json)
-            .map_err(|e| crate::error(py, "ConfigError", format!("invalid JSON: {e}")))?;
+            .map_err(|e| raise(py, Kind::Config, format!("invalid JSON: {e}")))?;
         let conn = self.conn().map_err(|e| e.into_py(py))?;
         let base = conn.shards[0].env_offset;
         let mut bodies = Vec::new();
@@ -1211,9 +1196,9 @@ impl ShmClient {
             let mut one = spec.clone();
             if let Some(list) = spec.get("configs").and_then(|c| c.as_array()) {
                 if list.len() != self.num_envs {
-                    return Err(crate::error(
+                    return Err(raise(
                         py,
-                        "ConfigError",
+                        Kind::Config,
                         format!("configs has {} entries, expected {}", list.len(), self.num_envs),
                     ));
                 }
@@ -1263,15 +1248,13 @@ impl ShmClient {
         let n = self.num_envs;
         let shape = actions.shape().to_vec();
         if shape != [n, ACT_DIM] {
-            return Err(crate::error(
+            return Err(raise(
                 py,
-                "ActionError",
+                Kind::Action,
                 format!("actions have shape {shape:?}, expected ({n}, 2)"),
             ));
         }
-        let a = actions
-            .as_slice()
-            .map_err(|e| crate::error(py, "ActionError", format!("actions: {e}")))?;
+        let a = actions.as_slice().map_err(|e| raise(py, Kind::Action, format!("actions: {e}")))?;
         self.step_impl(py, a).map_err(|e| e.into_py(py))
     }
 
@@ -1294,9 +1277,9 @@ impl ShmClient {
     /// JSON of the true state of env `i` (the keys of `Env.state()`).
     fn state_json(&mut self, py: Python<'_>, i: usize) -> PyResult<String> {
         if i >= self.num_envs {
-            return Err(crate::error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("env index {i} out of range 0..{}", self.num_envs),
             ));
         }
@@ -1427,20 +1410,20 @@ pub fn shm_serve(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
     let mut full = vec!["aifm-server".to_string()];
     full.extend(argv);
     let args = aifm_shm::server::ServerArgs::try_parse_from(full)
-        .map_err(|e| crate::error(py, "ConfigError", e.to_string()))?;
-    py.detach(|| aifm_shm::server::run(args)).map_err(|e| shm_err(py, "ShmError", e))
+        .map_err(|e| raise(py, Kind::Config, e.to_string()))?;
+    py.detach(|| aifm_shm::server::run(args)).map_err(|e| raise(py, Kind::Shm, e))
 }
 
 /// Remove the resources of dead iceoryx2 processes of this user's aifm domain; returns the
 /// number of dead nodes cleaned.
 #[pyfunction]
 pub fn shm_cleanup(py: Python<'_>) -> PyResult<u64> {
-    let cfg = Domain::from_env().config().map_err(|e| shm_err(py, "ShmError", e))?;
+    let cfg = Domain::from_env().config().map_err(|e| raise(py, Kind::Shm, e))?;
     let node = NodeBuilder::new()
         .config(&cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
-        .map_err(|e| shm_err(py, "ShmError", format!("{e:?}")))?;
+        .map_err(|e| raise(py, Kind::Shm, format!("{e:?}")))?;
     Ok(node.try_cleanup_dead_nodes().cleanups)
 }
 

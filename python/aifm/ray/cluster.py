@@ -15,6 +15,7 @@ from .. import _core
 from .._errors import AifmError, ConfigError
 from .._provenance import core_sha256
 from .._validate import check_int, check_real
+from ..errors import ActorLost
 
 __all__ = [
     "ActorLost",
@@ -32,12 +33,6 @@ __all__ = [
 
 #: How long :func:`init` waits for a TCP answer from a ``host:port`` address [s].
 CONNECT_TIMEOUT = 5.0
-
-
-class ActorLost(AifmError):
-    """A Ray actor died and could not be replaced (replacements exhausted, or the history to
-    replay into a new actor was dropped: longer than ``replay_limit``, or a call interrupted
-    by Ctrl-C), or died while starting, or could not be placed in ``start_timeout``."""
 
 
 def init(address: str | None = None, **kwargs: Any) -> dict[str, Any]:

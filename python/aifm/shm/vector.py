@@ -44,12 +44,13 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from .. import _core
-from .._errors import AifmError, ConfigError
+from .._errors import ConfigError
 from .._validate import check_int
 from ..config import build_overrides, to_json
 from ..envs.registry import task_of
 from ..envs.shards import shard_sizes
 from ..envs.vector import MODE_NAMES, AifmVectorEnv, resolve_modes
+from ..errors import ProtocolMismatch, ServerGone, ShardBusy, ShmError, ShmTimeout
 
 __all__ = [
     "Launcher",
@@ -65,26 +66,6 @@ __all__ = [
     "plan_shards",
     "server_command",
 ]
-
-
-class ShmError(AifmError):
-    """A shared-memory transport error (protocol, connection, server-side failure)."""
-
-
-class ServerGone(ShmError):
-    """The server died or is not running; ``reset()`` reconnects (after a restart)."""
-
-
-class ShmTimeout(ShmError):
-    """A living server did not answer in time."""
-
-
-class ProtocolMismatch(ShmError):
-    """The server speaks another protocol version or message layout."""
-
-
-class ShardBusy(ShmError):
-    """The shard is used by another learner."""
 
 
 def new_run_id() -> str:
