@@ -7,15 +7,31 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "ActionError",
+    "ActionTypeError",
+    "ActorLost",
+    "AifmError",
     "Baseline",
     "BatchEnv",
+    "ConfigError",
     "Env",
+    "MissingDependency",
     "MlpPolicy",
+    "ProtocolMismatch",
+    "ResetMaskError",
+    "ResetMaskTypeError",
+    "ResetNeeded",
+    "ServerGone",
+    "ShardBusy",
     "ShmClient",
+    "ShmError",
+    "ShmTimeout",
+    "TrimError",
     "bench_batch",
     "built_source_hash",
     "core_version",
     "default_config_json",
+    "error_classes",
     "params_json",
     "resolve_config_json",
     "shm_cleanup",
@@ -23,6 +39,26 @@ __all__ = [
     "shm_serve",
     "tethered_study",
 ]
+
+# The exception tree (bindings/python/src/errors.rs; re-exported by aifm.errors).
+class AifmError(Exception): ...
+class ConfigError(AifmError, ValueError): ...
+class TrimError(ConfigError): ...
+class ActionError(AifmError, ValueError): ...
+class ActionTypeError(ActionError, TypeError): ...
+class ResetMaskError(ConfigError, AssertionError): ...
+class ResetMaskTypeError(ConfigError, TypeError, AssertionError): ...
+class ResetNeeded(AifmError, RuntimeError): ...
+class ShmError(AifmError): ...
+class ServerGone(ShmError): ...
+class ShmTimeout(ShmError): ...
+class ProtocolMismatch(ShmError): ...
+class ShardBusy(ShmError): ...
+class ActorLost(AifmError): ...
+class MissingDependency(AifmError, ImportError): ...
+
+def error_classes() -> list[type[AifmError]]:
+    """Every exception class of the binding's table, parents first."""
 
 @final
 class Env:

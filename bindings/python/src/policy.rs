@@ -6,10 +6,10 @@ use aifm_core::rl::policy::{MlpPolicy as CorePolicy, PolicyError};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::error;
+use crate::errors::{raise, Kind};
 
 fn policy_err(py: Python<'_>, e: PolicyError) -> PyErr {
-    error(py, "ConfigError", e.to_string())
+    raise(py, Kind::Config, e.to_string())
 }
 
 /// A flat policy file loaded by the core; `act` maps raw observations to actions.
@@ -52,14 +52,14 @@ impl MlpPolicy {
         let shape = obs.shape().to_vec();
         let (n_obs, n_act) = (self.inner.obs_dim(), self.inner.act_dim());
         if shape[1] != n_obs {
-            return Err(error(
+            return Err(raise(
                 py,
-                "ConfigError",
+                Kind::Config,
                 format!("observations have shape {shape:?}, expected (n, {n_obs})"),
             ));
         }
         let o =
-            obs.as_slice().map_err(|e| error(py, "ConfigError", format!("observations: {e}")))?;
+            obs.as_slice().map_err(|e| raise(py, Kind::Config, format!("observations: {e}")))?;
         let mut out = vec![0f32; shape[0] * n_act];
         for (row, a) in o.chunks_exact(n_obs).zip(out.chunks_exact_mut(n_act)) {
             self.inner.act(row, a).map_err(|e| policy_err(py, e))?;
