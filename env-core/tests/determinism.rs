@@ -26,7 +26,7 @@ use aifm_core::controller::Baseline;
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
 use aifm_core::realism::SensorConfig;
 use aifm_core::task::TaskKind;
-use aifm_core::wind::{Gust, Turbulence};
+use aifm_core::wind::{Gust, GustShape, Turbulence};
 use common::{check_golden, hashed_action, Fnv1a};
 
 /// Seed of every episode.
@@ -40,7 +40,12 @@ fn config(task: TaskKind) -> EnvConfig {
     c.actuator_delay_steps = 1;
     c.wind.turbulence = Turbulence::Moderate;
     c.wind.steady_w = [0.8, -0.5, 0.1];
-    c.wind.gusts = vec![Gust { start_s: 3.0, duration_s: 1.5, amplitude_w: [0.6, 1.2, -0.4] }];
+    c.wind.gusts = vec![Gust {
+        start_s: 3.0,
+        duration_s: 1.5,
+        amplitude_w: [0.6, 1.2, -0.4],
+        shape: GustShape::MilRamp,
+    }];
     c.randomization.enabled = true;
     c.randomization.inertia = 0.03;
     c

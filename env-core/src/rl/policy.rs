@@ -329,6 +329,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::disallowed_methods)] // compares against std's tanh on purpose
     fn tanh_matches_std_within_3e_16() {
         let mut worst: f64 = 0.0;
         for i in -40_000..=40_000 {
