@@ -1,10 +1,10 @@
 //! `aifm._core`: the Python face of `aifm-core`.
 //!
 //! The binding converts arguments, calls the core and maps its typed errors to the exception
-//! classes of [`errors`] (all under `aifm.AifmError`, re-exported by `aifm.errors`). It holds
-//! no physics and no defaults:
-//! configurations arrive as JSON overrides of the core's task defaults, and every number comes
-//! from the core. The GIL is released while the core computes.
+//! classes of the `errors` table (all under `aifm.AifmError`, re-exported by `aifm.errors`).
+//! It holds no physics and no defaults: configurations arrive as JSON overrides of the core's
+//! task defaults, and every number comes from the core. The GIL is released while the core
+//! computes.
 
 use aifm_core::controller::Baseline as CoreBaseline;
 use aifm_core::env::{target_key, Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
