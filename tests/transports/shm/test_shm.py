@@ -39,6 +39,7 @@ from aifm.shm import (
     ShmVectorEnv,
     plan_shards,
 )
+from aifm.shm import vector as shm_vector
 from gymnasium.vector import AutoresetMode
 
 HERE = Path(__file__).resolve().parent
@@ -63,7 +64,7 @@ def domain() -> Iterator[SimpleNamespace]:
     try:
         yield SimpleNamespace(root=root, prefix=prefix)
     finally:
-        shm._stop_all()
+        shm_vector._stop_all()
         try:
             _core.shm_cleanup()
         except Exception:
