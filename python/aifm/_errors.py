@@ -16,13 +16,13 @@ from .errors import (
 )
 
 __all__ = [
-    "AifmError",
-    "ConfigError",
-    "TrimError",
     "ActionError",
     "ActionTypeError",
+    "AifmError",
+    "ConfigError",
+    "MissingDependency",
     "ResetMaskError",
     "ResetMaskTypeError",
     "ResetNeeded",
-    "MissingDependency",
+    "TrimError",
 ]

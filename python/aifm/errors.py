@@ -45,19 +45,19 @@ from ._core import (
 )
 
 __all__ = [
-    "AifmError",
-    "ConfigError",
-    "TrimError",
     "ActionError",
     "ActionTypeError",
+    "ActorLost",
+    "AifmError",
+    "ConfigError",
+    "MissingDependency",
+    "ProtocolMismatch",
     "ResetMaskError",
     "ResetMaskTypeError",
     "ResetNeeded",
-    "ShmError",
     "ServerGone",
-    "ShmTimeout",
-    "ProtocolMismatch",
     "ShardBusy",
-    "ActorLost",
-    "MissingDependency",
+    "ShmError",
+    "ShmTimeout",
+    "TrimError",
 ]
