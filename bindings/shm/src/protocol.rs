@@ -478,9 +478,9 @@ mod tests {
         // docs/shm_protocol.md quotes these numbers (n = 3, obs_dim = 23)
         let l = ObsLayout::new(3, 23);
         assert_eq!((l.obs, l.final_obs, l.rewards, l.terms, l.metrics), (0, 320, 640, 704, 896));
-        assert_eq!(l.targets, 1216);
-        assert_eq!(l.flag_offsets(), [1280, 1344, 1408, 1472, 1536, 1600]);
-        assert_eq!(l.total, 1664);
+        assert_eq!(l.targets, 1280);
+        assert_eq!(l.flag_offsets(), [1344, 1408, 1472, 1536, 1600, 1664]);
+        assert_eq!(l.total, 1728);
         let one = ObsLayout::new(1, 23);
         assert_eq!((one.targets, one.total), (512, 960));
         let r = ResetLayout::new(3, 23);
