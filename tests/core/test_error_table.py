@@ -28,6 +28,7 @@ TREE = {
     "ProtocolMismatch": ("ShmError",),
     "ShardBusy": ("ShmError",),
     "ActorLost": ("AifmError",),
+    "MissingDependency": ("AifmError", "ImportError"),
 }
 
 
