@@ -90,8 +90,9 @@ def test_numpy_integers_are_accepted_and_threads_capped_like_the_local_env() -> 
             1,
             2,
         ]  # the larger shards last, as shm
-        # as AifmVectorEnv caps its threads at its envs, an actor caps them at its shard's
-        assert remote.num_threads == 2
+        # as AifmVectorEnv caps its threads at its envs, an actor caps them at its shard's;
+        # num_threads is the first actor's, whose shard (1 env, the larger shards last) caps it
+        assert remote.num_threads == 1
     finally:
         remote.close()
     with DistributedEvaluator(np.int64(1)) as pool:
