@@ -218,8 +218,10 @@ def test_masked_reset_per_env_configs_and_errors_match(
     configs = [{"max_episode_steps": 10 + i} for i in range(n)]
     env = closing(ShmVectorEnv(task, num_envs=n, workers=2, configs=configs, autoreset_mode=mode))
     ref = AifmVectorEnv(task, num_envs=n, num_threads=1, configs=configs, autoreset_mode=mode)
+    # the first reset must reset every env: a mask with a False entry is refused (an all-True
+    # mask is a full reset, as in Gymnasium: tests/envs/test_vec_contract.py)
     with pytest.raises(aifm.ResetNeeded):
-        env.reset(seed=0, options={"reset_mask": np.ones(n, dtype=bool)})
+        env.reset(seed=0, options={"reset_mask": np.arange(n) > 0})
     r1, r2 = env.reset(seed=4), ref.reset(seed=4)
     same(r1[0], r2[0], "reset")
     same(r1[1], r2[1], "reset infos")
