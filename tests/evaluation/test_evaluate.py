@@ -210,7 +210,8 @@ def test_clear_errors(tmp_path: Path) -> None:
     r = _cli("evaluate")
     assert r.returncode == 2 and "run folder" in r.stderr
     r = _cli("evaluate", "--controller", "lqr", "--env", "AIFM/Heading-v0")
-    assert r.returncode == 2 and "'lqr' is neither 'pid' nor a run folder" in r.stderr
+    assert r.returncode == 2
+    assert "'lqr' is neither 'pid', an .onnx file nor a run folder" in r.stderr
     r = _cli("evaluate", "--controller", "pid", "--env", "AIFM/Tethered-v0", "--episodes", "1",
              "--no-plots", "--no-video", "--out", "/proc/aifm-cannot-write")  # fmt: skip
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
