@@ -38,6 +38,7 @@ __all__ = [
     "shm_protocol",
     "shm_serve",
     "tethered_study",
+    "tethered_study_defaults",
 ]
 
 # The exception tree (bindings/python/src/errors.rs; re-exported by aifm.errors).
@@ -162,14 +163,17 @@ class BatchEnv:
 def default_config_json(task: str) -> str: ...
 def resolve_config_json(task: str, config_json: str | None = None) -> str: ...
 def params_json(preset: str, path: str | None = None) -> str: ...
+def tethered_study_defaults() -> str:
+    """The seed paper's study settings (``TetheredStudy::default``) as JSON."""
+
 def tethered_study(
-    offsets_mm: list[float],
-    speed: float = 5.0,
-    theta_a_deg: float = 4.0,
+    offsets_mm: list[float] | None = None,
+    speed: float | None = None,
+    theta_a_deg: float | None = None,
     frequency: float | None = None,
     throttle: float | None = None,
-    cycles: int = 4,
-    settle: float = 1.5,
+    cycles: int | None = None,
+    settle: float | None = None,
     params_json: str | None = None,
 ) -> list[tuple[str, dict[str, list[float]]]]: ...
 def bench_batch(

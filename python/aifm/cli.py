@@ -38,7 +38,7 @@ from .evaluation.evaluate import EvalSettings, check_ray_options, evaluate
 from .runs import ALGOS
 from .shm.serve import read_config_arg, serve
 from .shm.vector import domain
-from .sim import tethered_figure7
+from .sim import STUDY_DEFAULTS, tethered_figure7
 from .training.transports import TRANSPORTS
 
 __all__ = ["build_parser", "main", "shm_main"]
@@ -308,23 +308,42 @@ def build_parser() -> argparse.ArgumentParser:
         description="Body held fixed in a uniform airflow; writes figure7.png, "
         "means.json and per-offset CSV samples over the crank angle.",
     )
+    d = STUDY_DEFAULTS  # the core's TetheredStudy::default (the seed paper's study)
     th.add_argument(
         "--offsets",
         type=_floats,
-        default=[5.0, 0.0, -5.0],
+        default=None,
         metavar="C,C,...",
-        help="gearbox offsets [mm] (default 5,0,-5: the paper's column order); "
-        "write --offsets=-5,0,5 for negative first values",
+        help="gearbox offsets [mm] (default "
+        + ",".join(f"{c:g}" for c in d["offsets_mm"])
+        + ": the paper's column order); write --offsets=-5,0,5 for negative first values",
     )
-    th.add_argument("--speed", type=float, default=5.0, help="airflow speed U [m/s]")
-    th.add_argument("--theta-a", type=float, default=4.0, help="flapping-axis pitch [deg]")
+    th.add_argument(
+        "--speed", type=float, default=None, help=f"airflow speed U [m/s] (default {d['speed']:g})"
+    )
+    th.add_argument(
+        "--theta-a",
+        type=float,
+        default=None,
+        help=f"flapping-axis pitch [deg] (default {d['theta_a_deg']:g})",
+    )
     drive = th.add_mutually_exclusive_group()
     drive.add_argument(
-        "--frequency", type=float, default=None, help="constant crank frequency [Hz] (default 4)"
+        "--frequency",
+        type=float,
+        default=None,
+        help=f"constant crank frequency [Hz] (default {d['drive'].get('frequency', 0.0):g})",
     )
     drive.add_argument("--throttle", type=float, default=None, help="motor throttle in [0, 1]")
-    th.add_argument("--cycles", type=_pos_int, default=4, help="crank cycles after settling")
-    th.add_argument("--settle", type=float, default=1.5, help="settling time [s]")
+    th.add_argument(
+        "--cycles",
+        type=_pos_int,
+        default=None,
+        help=f"crank cycles after settling (default {d['cycles']})",
+    )
+    th.add_argument(
+        "--settle", type=float, default=None, help=f"settling time [s] (default {d['settle']:g})"
+    )
     th.add_argument(
         "--params", default=None, metavar="FILE", help="vehicle parameter overrides (TOML or JSON)"
     )

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,10 +22,15 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._errors import ConfigError
 from .config import read_config_file, to_json
 
-__all__ = ["tethered", "tethered_figure7"]
+__all__ = ["STUDY_DEFAULTS", "tethered", "tethered_figure7"]
+
+#: The seed paper's study settings, declared once in the core (``TetheredStudy::default``):
+#: ``offsets_mm`` (+5, 0, -5: the paper's column order), ``speed`` [m/s], ``theta_a_deg``,
+#: ``drive`` (``{"frequency": 4.0}``), ``cycles``, ``settle`` [s]. Every ``None`` argument
+#: below, and every default of ``aifm sim tethered``, is taken from here.
+STUDY_DEFAULTS: dict[str, Any] = json.loads(_core.tethered_study_defaults())
 
 
 def _params_json(params_file: str | Path | None) -> str | None:
@@ -36,52 +40,40 @@ def _params_json(params_file: str | Path | None) -> str | None:
 
 
 def tethered(
-    offsets_mm: Sequence[float] = (5.0, 0.0, -5.0),
-    speed: float = 5.0,
-    theta_a_deg: float = 4.0,
+    offsets_mm: Sequence[float] | None = None,
+    speed: float | None = None,
+    theta_a_deg: float | None = None,
     frequency: float | None = None,
     throttle: float | None = None,
-    cycles: int = 4,
-    settle: float = 1.5,
+    cycles: int | None = None,
+    settle: float | None = None,
     params_file: str | Path | None = None,
 ) -> list[tuple[float, dict[str, Any], dict[str, np.ndarray]]]:
     """Run the tethered study: per offset ``(c_mm, means, samples)``. ``means`` are the cycle
     means (amplitudes, per-wing lift and thrust [N], moments [N m], crank torque, frequency,
     power...); ``samples`` arrays over the crank angle (``crank_deg``, ``q4_deg``/``q7_deg``
     right/left wing angles, ``lift_right_n``... ``crank_torque_nm``), plus the wing-angle rates
-    ``q4_rate_deg_s``/``q7_rate_deg_s`` (dq/dq1 × the mean crank rate 2π f)."""
-    if frequency is not None and throttle is not None:
-        raise ConfigError("give --frequency or --throttle, not both")
-    offs = [float(c) for c in offsets_mm]
-    if not offs:
-        raise ConfigError("give at least one offset (e.g. --offsets=5,0,-5)")
-    if frequency is None and throttle is None:
-        frequency = 4.0
-    pj = _params_json(params_file)
-    travel = json.loads(_core.params_json("paper"))["actuator"]["travel_mm"]  # study's preset
-    if pj is not None:  # overridden by the file's keys
-        travel = json.loads(pj).get("actuator", {}).get("travel_mm", travel)
-    for c in offs:  # checked here to speak the user's unit (the core's message is in m)
-        if not (math.isfinite(c) and abs(c) <= travel):
-            raise ConfigError(
-                f"offset {c:g} mm is out of range: the gearbox travels ±{travel:g} mm "
-                "(actuator.travel_mm)"
-            )
+    ``q4_rate_deg_s``/``q7_rate_deg_s`` (dq/dq1 × the mean crank rate 2π f). ``None`` takes
+    :data:`STUDY_DEFAULTS`; the core checks every value (offsets within the actuator travel in
+    mm, ``cycles`` in 1..=1000, ``settle`` in [0, 60] s) and raises :class:`aifm.ConfigError`."""
+    offs = None if offsets_mm is None else [float(c) for c in offsets_mm]
     raw = _core.tethered_study(
         offs,
         speed,
         theta_a_deg,
         frequency,
         throttle,
-        int(cycles),
-        float(settle),
-        pj,
+        None if cycles is None else int(cycles),
+        None if settle is None else float(settle),
+        _params_json(params_file),
     )
     out = []
-    for c, (means_json, samples) in zip(offs, raw, strict=True):
+    for c, (means_json, samples) in zip(
+        STUDY_DEFAULTS["offsets_mm"] if offs is None else offs, raw, strict=True
+    ):
         means = json.loads(means_json)
         s = {k: np.asarray(v, dtype=np.float64) for k, v in samples.items()}
-        omega_deg = 360.0 * float(means.get("frequency_hz", frequency or 4.0))
+        omega_deg = 360.0 * float(means["frequency_hz"])
         for q in ("q4", "q7"):
             if f"{q}_deg" in s:
                 s[f"{q}_rate_deg_s"] = np.gradient(s[f"{q}_deg"], s["crank_deg"]) * omega_deg
@@ -91,25 +83,34 @@ def tethered(
 
 def tethered_figure7(
     out: str | Path = "runs/tethered",
-    offsets_mm: Sequence[float] = (5.0, 0.0, -5.0),
-    speed: float = 5.0,
-    theta_a_deg: float = 4.0,
+    offsets_mm: Sequence[float] | None = None,
+    speed: float | None = None,
+    theta_a_deg: float | None = None,
     frequency: float | None = None,
     throttle: float | None = None,
-    cycles: int = 4,
-    settle: float = 1.5,
+    cycles: int | None = None,
+    settle: float | None = None,
     params_file: str | Path | None = None,
 ) -> list[Path]:
     """Write ``figure7.png`` (the paper's 5 × 3 panel layout, one column per offset),
     ``means.json`` (cycle means per offset) and ``samples_c<c>mm.csv`` (one row per degree of
-    crank angle) under ``out``. Returns the files written."""
+    crank angle) under ``out``. Returns the files written. ``None`` takes
+    :data:`STUDY_DEFAULTS`."""
     from .viz.plots import figure7  # matplotlib: only for the figure
 
     res = tethered(offsets_mm, speed, theta_a_deg, frequency, throttle, cycles, settle, params_file)
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
-    drive = f"throttle {throttle}" if throttle is not None else f"{frequency or 4.0:g} Hz"
+    d = STUDY_DEFAULTS
+    speed = d["speed"] if speed is None else speed
+    theta_a_deg = d["theta_a_deg"] if theta_a_deg is None else theta_a_deg
+    cycles = d["cycles"] if cycles is None else cycles
+    settle = d["settle"] if settle is None else settle
+    if throttle is None and frequency is None:
+        frequency = d["drive"].get("frequency")
+        throttle = d["drive"].get("throttle")
+    drive = f"throttle {throttle}" if throttle is not None else f"{frequency:g} Hz"
     title = (
         f"aifm tethered model, U = {speed:g} m/s, θa = {theta_a_deg:g}°, {drive} "
         "(seed paper Fig. 7 layout)"

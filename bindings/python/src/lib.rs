@@ -6,12 +6,12 @@
 //! task defaults, and every number comes from the core. The GIL is released while the core
 //! computes.
 
+use aifm_core::analysis::tethered::{TetheredDrive, TetheredStudy};
 use aifm_core::controller::Baseline as CoreBaseline;
 use aifm_core::env::{target_key, Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
 use aifm_core::error::ConfigError;
 use aifm_core::params::Params;
 use aifm_core::task::{Snapshot, TaskKind, MAX_OBS};
-use aifm_core::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -372,20 +372,28 @@ fn params_json(py: Python<'_>, preset: &str, path: Option<std::path::PathBuf>) -
     Ok(serde_json::to_string(&p).unwrap_or_default())
 }
 
-/// Tethered test bed: cycle means per offset and the last cycle sampled every 1° of crank
-/// angle. Returns a list of (means_json, samples) with samples a dict of lists.
+/// The seed paper's tethered study settings (`TetheredStudy::default`) as JSON: `offsets_mm`,
+/// `speed`, `theta_a_deg`, `drive` (`{"frequency": Hz}` or `{"throttle": u}`), `cycles`, `settle`.
 #[pyfunction]
-#[pyo3(signature = (offsets_mm, speed=5.0, theta_a_deg=4.0, frequency=None, throttle=None, cycles=4, settle=1.5, params_json=None))]
+fn tethered_study_defaults() -> String {
+    serde_json::to_string(&TetheredStudy::default()).unwrap_or_default()
+}
+
+/// Tethered test bed: cycle means per offset and the last cycle sampled every 1° of crank
+/// angle. Returns a list of (means_json, samples) with samples a dict of lists. `None` takes
+/// the paper's setting (`tethered_study_defaults`).
+#[pyfunction]
+#[pyo3(signature = (offsets_mm=None, speed=None, theta_a_deg=None, frequency=None, throttle=None, cycles=None, settle=None, params_json=None))]
 #[allow(clippy::too_many_arguments)]
 fn tethered_study<'py>(
     py: Python<'py>,
-    offsets_mm: Vec<f64>,
-    speed: f64,
-    theta_a_deg: f64,
+    offsets_mm: Option<Vec<f64>>,
+    speed: Option<f64>,
+    theta_a_deg: Option<f64>,
     frequency: Option<f64>,
     throttle: Option<f64>,
-    cycles: usize,
-    settle: f64,
+    cycles: Option<usize>,
+    settle: Option<f64>,
     params_json: Option<&str>,
 ) -> PyResult<Bound<'py, PyList>> {
     let base = Params::paper();
@@ -393,33 +401,27 @@ fn tethered_study<'py>(
         Some(t) => base.overlay_json_str(t).map_err(|e| config_err(py, e))?,
         None => base,
     };
+    let d = TetheredStudy::default();
     let drive = match (frequency, throttle) {
         (Some(_), Some(_)) => {
             return Err(raise(py, Kind::Config, "give frequency or throttle, not both"))
         }
         (_, Some(u)) => TetheredDrive::Throttle(u),
         (Some(f), None) => TetheredDrive::Frequency(f),
-        (None, None) => TetheredDrive::Frequency(4.0),
+        (None, None) => d.drive,
     };
-    if cycles == 0 || cycles > 1000 {
-        return Err(raise(py, Kind::Config, format!("cycles = {cycles} must be in 1..=1000")));
-    }
-    if !(settle.is_finite() && (0.0..=60.0).contains(&settle)) {
-        return Err(raise(py, Kind::Config, format!("settle = {settle} must be in [0, 60] s")));
-    }
+    let study = TetheredStudy {
+        offsets_mm: offsets_mm.unwrap_or(d.offsets_mm),
+        speed: speed.unwrap_or(d.speed),
+        theta_a_deg: theta_a_deg.unwrap_or(d.theta_a_deg),
+        drive,
+        cycles: cycles.unwrap_or(d.cycles),
+        settle: settle.unwrap_or(d.settle),
+    };
+    let results = py.detach(|| study.run(&p)).map_err(|e| config_err(py, e))?;
     let out = PyList::empty(py);
-    for c in offsets_mm {
-        let cfg =
-            TetheredConfig { speed, theta_a: theta_a_deg.to_radians(), drive, offset: c * 1e-3 };
-        let mut bed = TetheredBed::new(&p, cfg).map_err(|e| config_err(py, e))?;
-        let (means, samples) = py.detach(|| bed.run_cycles(settle, cycles));
-        if samples.is_empty() {
-            return Err(raise(
-                py,
-                Kind::Config,
-                format!("offset {c} mm: the crank did not complete {cycles} cycles"),
-            ));
-        }
+    for r in results {
+        let (means, samples) = (r.means, r.samples);
         let s = PyDict::new(py);
         let q0 = samples[0].q1;
         s.set_item(
@@ -469,6 +471,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(resolve_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(params_json, m)?)?;
     m.add_function(wrap_pyfunction!(tethered_study, m)?)?;
+    m.add_function(wrap_pyfunction!(tethered_study_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
     m.add_class::<shm::ShmClient>()?;
     m.add_function(wrap_pyfunction!(shm::shm_serve, m)?)?;

@@ -60,6 +60,126 @@ impl Default for TetheredConfig {
     }
 }
 
+/// The seed paper's tethered study (its Figure 7): one [`TetheredBed`] per gearbox offset, the
+/// same airflow, drive and averaging for all. [`TetheredStudy::default`] is the paper's
+/// configuration, the one source of the defaults of `aifm-sim tethered`, `aifm sim tethered` and
+/// `aifm.sim.tethered`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TetheredStudy {
+    /// Gearbox offsets [mm] (> 0 toward the right wing), in the paper's column order: [SEED]
+    /// Fig. 7 shows c = +5, 0, −5 mm.
+    pub offsets_mm: Vec<f64>,
+    /// Airflow speed U [m/s]. [SEED] 5.
+    pub speed: f64,
+    /// Pitch of the flapping axis relative to U [deg]. [SEED] 4.
+    pub theta_a_deg: f64,
+    /// Crank drive. [SEED] a constant 4 Hz.
+    pub drive: TetheredDrive,
+    /// Whole crank cycles averaged after the settling time (1 ..= [`Self::MAX_CYCLES`]).
+    pub cycles: usize,
+    /// Settling time before averaging [s] (0 ..= [`Self::MAX_SETTLE_S`]).
+    pub settle: f64,
+}
+
+impl Default for TetheredStudy {
+    fn default() -> Self {
+        Self {
+            offsets_mm: vec![5.0, 0.0, -5.0],
+            speed: 5.0,
+            theta_a_deg: 4.0,
+            drive: TetheredDrive::Frequency(4.0),
+            cycles: 4,
+            settle: 1.5,
+        }
+    }
+}
+
+/// One offset's result of a [`TetheredStudy`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyResult {
+    /// The commanded offset [mm].
+    pub offset_mm: f64,
+    /// Means over the averaged cycles.
+    pub means: CycleMeans,
+    /// The last cycle sampled every 1° of crank angle from 90° to 450°.
+    pub samples: Vec<TetheredSample>,
+}
+
+impl TetheredStudy {
+    /// Most cycles a study averages.
+    pub const MAX_CYCLES: usize = 1000;
+    /// Longest settling time [s].
+    pub const MAX_SETTLE_S: f64 = 60.0;
+
+    /// Check the settings against the parameters (offsets within the actuator travel, cycles,
+    /// settling time, and everything [`TetheredBed::new`] checks) without running anything.
+    pub fn validate(&self, p: &Params) -> Result<(), ConfigError> {
+        if self.offsets_mm.is_empty() {
+            return Err(ConfigError::Invalid {
+                field: "offsets_mm".into(),
+                message: "give at least one gearbox offset (e.g. 5,0,-5)".into(),
+            });
+        }
+        if self.cycles == 0 || self.cycles > Self::MAX_CYCLES {
+            return Err(ConfigError::Invalid {
+                field: "cycles".into(),
+                message: format!(
+                    "{} is out of range: expected 1..={}",
+                    self.cycles,
+                    Self::MAX_CYCLES
+                ),
+            });
+        }
+        check("settle", self.settle, 0.0, Self::MAX_SETTLE_S)?;
+        let travel = p.actuator.travel_mm;
+        for &c in &self.offsets_mm {
+            if !(c.is_finite() && c.abs() <= travel) {
+                return Err(ConfigError::Invalid {
+                    field: "offsets_mm".into(),
+                    message: format!(
+                        "offset {c} mm is out of range: the gearbox travels ±{travel} mm \
+                         (actuator.travel_mm)"
+                    ),
+                });
+            }
+            TetheredBed::new(p, self.bed_config(c))?;
+        }
+        Ok(())
+    }
+
+    /// The bed settings of one offset [mm].
+    pub fn bed_config(&self, offset_mm: f64) -> TetheredConfig {
+        TetheredConfig {
+            speed: self.speed,
+            theta_a: self.theta_a_deg.to_radians(),
+            drive: self.drive,
+            offset: offset_mm * 1e-3,
+        }
+    }
+
+    /// Run the study: per offset, `settle` seconds then `cycles` whole crank cycles. A crank
+    /// that does not complete them within 60 s (throttle too low) is an error naming the offset.
+    pub fn run(&self, p: &Params) -> Result<Vec<StudyResult>, ConfigError> {
+        self.validate(p)?;
+        let mut out = Vec::with_capacity(self.offsets_mm.len());
+        for &c in &self.offsets_mm {
+            let mut bed = TetheredBed::new(p, self.bed_config(c))?;
+            let (means, samples) = bed.run_cycles(self.settle, self.cycles);
+            if samples.is_empty() {
+                return Err(ConfigError::Invalid {
+                    field: "drive".into(),
+                    message: format!(
+                        "offset {c} mm: the crank did not complete {} cycles in 60 s (throttle too low?)",
+                        self.cycles
+                    ),
+                });
+            }
+            out.push(StudyResult { offset_mm: c, means, samples });
+        }
+        Ok(out)
+    }
+}
+
 /// Instantaneous outputs of the bed.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct TetheredSample {
@@ -557,4 +677,32 @@ fn hermite_all(
         y[i] = hermite(y0[i], d0[i], y1[i], d1[i], h, s);
     }
     y
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_study_is_the_seed_papers_figure7() {
+        let s = TetheredStudy::default();
+        assert_eq!(s.offsets_mm, [5.0, 0.0, -5.0]); // columns c+5, c0, c-5 of Fig. 7
+        assert_eq!((s.speed, s.theta_a_deg, s.drive), (5.0, 4.0, TetheredDrive::Frequency(4.0)));
+    }
+
+    #[test]
+    fn a_study_is_checked_before_anything_runs() {
+        let p = Params::paper();
+        let bad = |f: fn(&mut TetheredStudy)| {
+            let mut s = TetheredStudy::default();
+            f(&mut s);
+            s.validate(&p).unwrap_err().to_string()
+        };
+        assert!(bad(|s| s.offsets_mm = vec![0.0, 50.0]).contains("offset 50 mm is out of range"));
+        assert!(bad(|s| s.offsets_mm.clear()).contains("at least one"));
+        assert!(bad(|s| s.cycles = 0).contains("cycles"));
+        assert!(bad(|s| s.settle = f64::NAN).contains("settle"));
+        assert!(bad(|s| s.drive = TetheredDrive::Throttle(1.5)).contains("throttle"));
+        assert!(TetheredStudy::default().validate(&p).is_ok());
+    }
 }

@@ -1,18 +1,19 @@
 //! `aifm-sim`: offline runs of the AIFM model (the seed paper's tethered study).
 //!
 //! ```text
-//! aifm-sim tethered --offsets=-5,0,5 [--speed 5] [--frequency 4 | --throttle 0.542]
+//! aifm-sim tethered [--offsets=5,0,-5] [--speed 5] [--frequency 4 | --throttle 0.542]
 //!                   [--cycles N] [--dt S] [--strips N] [--params FILE] [--csv DIR] [--json]
 //! ```
 //!
-//! Bad arguments print a message and exit with code 2.
+//! Bad arguments print a message and exit with code 2. Defaults are the seed paper's study
+//! ([`TetheredStudy::default`]).
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use aifm_core::analysis::tethered::{CycleMeans, TetheredDrive, TetheredSample, TetheredStudy};
 use aifm_core::params::Params;
-use aifm_core::tethered::{CycleMeans, TetheredBed, TetheredConfig, TetheredDrive, TetheredSample};
 use clap::{Args, Parser, Subcommand};
 
 const SIGNS: &str = "\
@@ -40,13 +41,14 @@ enum Command {
 #[derive(Args)]
 struct TetheredArgs {
     /// Gearbox offsets [mm], comma separated (within the actuator travel).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "-5,0,5")]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true,
+          default_values_t = TetheredStudy::default().offsets_mm)]
     offsets: Vec<f64>,
     /// Airflow speed U [m/s] (0 = the paper's bench).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = TetheredStudy::default().speed)]
     speed: f64,
     /// Pitch of the flapping axis relative to the airflow θ_a [deg].
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = TetheredStudy::default().theta_a_deg)]
     theta_a: f64,
     /// Prescribed constant flapping frequency [Hz] (default 4 unless --throttle is given).
     #[arg(long, conflicts_with = "throttle")]
@@ -55,10 +57,10 @@ struct TetheredArgs {
     #[arg(long)]
     throttle: Option<f64>,
     /// Whole crank cycles averaged after the settling time.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = TetheredStudy::default().cycles)]
     cycles: usize,
     /// Settling time before averaging [s].
-    #[arg(long, default_value_t = 1.5)]
+    #[arg(long, default_value_t = TetheredStudy::default().settle)]
     settle: f64,
     /// Physics time step [s] (default: the parameter file's numerics.dt).
     #[arg(long)]
@@ -121,48 +123,33 @@ fn tethered(a: TetheredArgs) -> ExitCode {
     let drive = match (a.frequency, a.throttle) {
         (_, Some(u)) => TetheredDrive::Throttle(u),
         (Some(f), None) => TetheredDrive::Frequency(f),
-        (None, None) => TetheredDrive::Frequency(4.0),
+        (None, None) => TetheredStudy::default().drive,
     };
-    if a.cycles == 0 || a.cycles > 1000 {
-        return fail(format!("--cycles {} is out of range: expected 1..=1000", a.cycles));
-    }
-    if !(a.settle.is_finite() && (0.0..=60.0).contains(&a.settle)) {
-        return fail(format!("--settle {} is out of range: expected 0..=60 s", a.settle));
-    }
-    if a.offsets.is_empty() {
-        return fail("--offsets needs at least one value");
-    }
-    let mut results = Vec::new();
-    for &c_mm in &a.offsets {
-        let cfg = TetheredConfig {
-            speed: a.speed,
-            theta_a: a.theta_a.to_radians(),
-            drive,
-            offset: c_mm * 1e-3,
-        };
-        let mut bed = match TetheredBed::new(&p, cfg) {
-            Ok(b) => b,
-            Err(e) => return fail(format!("offset {c_mm} mm: {e}")),
-        };
-        let (means, samples) = bed.run_cycles(a.settle, a.cycles);
-        if samples.is_empty() {
-            return fail(format!(
-                "offset {c_mm} mm: the crank did not complete {} cycles in 60 s (throttle too low?)",
-                a.cycles
-            ));
-        }
-        if let Some(dir) = &a.csv {
-            if let Err(e) = write_csv(dir, c_mm, &samples) {
+    let study = TetheredStudy {
+        offsets_mm: a.offsets.clone(),
+        speed: a.speed,
+        theta_a_deg: a.theta_a,
+        drive,
+        cycles: a.cycles,
+        settle: a.settle,
+    };
+    let results = match study.run(&p) {
+        Ok(r) => r,
+        Err(e) => return fail(e),
+    };
+    if let Some(dir) = &a.csv {
+        for r in &results {
+            if let Err(e) = write_csv(dir, r.offset_mm, &r.samples) {
                 return fail(format!("cannot write CSV to {}: {e}", dir.display()));
             }
         }
-        results.push(means);
     }
+    let means: Vec<CycleMeans> = results.into_iter().map(|r| r.means).collect();
     let mut out = std::io::stdout().lock();
     if a.json {
-        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&results).unwrap_or_default());
+        let _ = writeln!(out, "{}", serde_json::to_string_pretty(&means).unwrap_or_default());
     } else {
-        print_table(&mut out, &a, drive, &results);
+        print_table(&mut out, &a, drive, &means);
     }
     ExitCode::SUCCESS
 }
