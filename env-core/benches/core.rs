@@ -3,7 +3,7 @@
 //! free-flight derivative and control step, at the default (converged) fidelity.
 #![allow(missing_docs)]
 
-use aifm_core::fastmath;
+use aifm_core::math::portable as fastmath;
 use std::hint::black_box;
 
 use aifm_core::aero::{CrankMotion, Side, StripInflow, WingModel};
