@@ -33,6 +33,7 @@ use crate::model::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
 use crate::model::integrator::rk4;
 use crate::model::motor::MotorOutput;
 use crate::model::params::Params;
+use crate::model::wind::{AirSample, Airframe};
 
 /// Length of the flat vehicle state.
 pub const NX: usize = 19;
@@ -146,6 +147,22 @@ impl FlapInflow for BodyInflow {
     }
 }
 
+/// Angular momentum of the spinning drive along −x per unit crank rate [kg m²]: the gear train
+/// is a two-stage spur reduction (physics.md §3.4, N = 50); each external mesh reverses the
+/// sense of rotation, so the motor rotor turns with the crank at N q̇1 and the intermediate
+/// shaft against both at √N q̇1 (two equal stages). With `masses.gear_inertia` J_g given
+/// reflected to the crank (J_g = J_own N₂², N₂ = √N), the intermediate shaft's own momentum is
+/// −J_own √N q̇1 = −(J_g/√N) q̇1. So `h = J_rot N − J_g/√N + m1 l1²/3` (rotor + intermediate
+/// shaft + crank arm as a rod about its end): 4.73e−7 kg m² with the defaults (the v0 model took
+/// J_rot N + J_g + m1 l1²/3 = 7.01e−7, the intermediate shaft with the crank's sense and its
+/// reflected inertia).
+pub fn spin_momentum_per_crank_rate(p: &Params) -> f64 {
+    let m = &p.masses;
+    let n = p.motor.gear_ratio;
+    m.rotor_inertia * n - m.gear_inertia / n.sqrt()
+        + m.m1 * p.linkage.l1_mm * p.linkage.l1_mm * 1e-6 / 3.0
+}
+
 /// The free-flight vehicle model.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -165,6 +182,7 @@ pub struct Vehicle {
     wing_icg: f64,
     spin_inertia: f64,
     downwash_lag: f64,
+    airframe: Airframe,
 }
 
 impl Vehicle {
@@ -191,10 +209,12 @@ impl Vehicle {
             wing_mass: m.wing,
             wing_cg_r: m.wing_cg_r,
             wing_icg: (m.wing_inertia - m.wing * m.wing_cg_r * m.wing_cg_r).max(0.0),
-            spin_inertia: m.rotor_inertia * p.motor.gear_ratio
-                + m.gear_inertia
-                + m.m1 * p.linkage.l1_mm * p.linkage.l1_mm * 1e-6 / 3.0,
+            spin_inertia: spin_momentum_per_crank_rate(p),
             downwash_lag: p.tail.downwash_lag,
+            airframe: Airframe {
+                span_m: 2.0 * p.wing.semi_span,
+                tail_arm_m: (b.hinge_x - p.tail.horizontal.position[0]).max(0.0),
+            },
         })
     }
 
@@ -213,6 +233,11 @@ impl Vehicle {
     pub fn battery_ocv(&self, x: &[f64; NX]) -> f64 {
         let m = &self.flap.motor;
         m.open_circuit_voltage(m.state_of_charge(x[ICHARGE]))
+    }
+
+    /// The span and tail arm the wind model needs (rotary turbulence, the gust's tail delay).
+    pub fn airframe(&self) -> Airframe {
+        self.airframe
     }
 
     /// The gearbox servo.
@@ -259,7 +284,17 @@ impl Vehicle {
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        self.evaluate_with::<true>(x, u, wind_w)
+        self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w))
+    }
+
+    /// [`Self::evaluate`] in the air `air` (wings, tail and rotary turbulence, world frame).
+    pub fn evaluate_in(
+        &self,
+        x: &[f64; NX],
+        u: &Controls,
+        air: &AirSample,
+    ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
+        self.evaluate_with::<true>(x, u, air)
     }
 
     /// [`Self::evaluate`]; with `DIAG = false` the diagnostics that the state derivative does not
@@ -269,7 +304,7 @@ impl Vehicle {
         &self,
         x: &[f64; NX],
         u: &Controls,
-        wind_w: &Vector3<f64>,
+        air: &AirSample,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
         let mut a = [0.0; 13];
         a.copy_from_slice(&x[..13]);
@@ -278,8 +313,10 @@ impl Vehicle {
         let att = UnitQuaternion::new_unchecked(q * (1.0 / q.norm()));
         bs.att = att;
         let v_b = att.inverse_transform_vector(&bs.vel_w);
-        let w_b = bs.omega_b;
-        let wind_b = att.inverse_transform_vector(wind_w);
+        // the loads see the body's rate relative to the (rotating) air, ω − ω_g
+        let w_b = bs.omega_b - att.inverse_transform_vector(&air.rotation_w);
+        let wind_b = att.inverse_transform_vector(&air.wings_w);
+        let tail_wind_b = att.inverse_transform_vector(&air.tail_w);
         let g_b = att.inverse_transform_vector(&Vector3::new(0.0, 0.0, -self.gravity));
         let c = x[IC];
         let cg = Vector3::new(0.0, self.cg_per_offset * c, 0.0);
@@ -299,7 +336,7 @@ impl Vehicle {
             moment: flap.right.moment + flap.left.moment,
         };
         let reaction = if self.reaction { self.reaction(&flap, q1d) } else { Wrench::default() };
-        let tail = self.tail.loads(&v_b, &w_b, &wind_b, x[IEPS], &cg);
+        let tail = self.tail.loads(&v_b, &w_b, &wind_b, &tail_wind_b, x[IEPS], &cg);
         let rel = v_b - wind_b;
         let vxz2 = rel.x * rel.x + rel.z * rel.z;
         let wing_cl = if vxz2 > 0.25 {
@@ -355,7 +392,8 @@ impl Vehicle {
             out.force += force;
             out.moment += p.cross(&force) - axis * (self.wing_icg * wdd);
         }
-        // rotor, gears and crank spin about −x as q1 grows (CCW seen from behind)
+        // the drive's angular momentum −h q̇1 x̂ (rotor and crank about −x as q1 grows, CCW
+        // seen from behind; the intermediate shaft against them): reaction +h q̈1 x̂
         out.moment += Vector3::x() * (self.spin_inertia * qdd);
         out
     }
@@ -367,7 +405,17 @@ impl Vehicle {
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> ([f64; NX], Diagnostics) {
-        self.derivative_with::<true>(x, u, wind_w)
+        self.derivative_with::<true>(x, u, &AirSample::uniform(*wind_w))
+    }
+
+    /// [`Self::derivative`] in the air `air`.
+    pub fn derivative_in(
+        &self,
+        x: &[f64; NX],
+        u: &Controls,
+        air: &AirSample,
+    ) -> ([f64; NX], Diagnostics) {
+        self.derivative_with::<true>(x, u, air)
     }
 
     /// [`Self::derivative`]; `DIAG = false` skips the diagnostics it does not need (the
@@ -377,9 +425,9 @@ impl Vehicle {
         &self,
         x: &[f64; NX],
         u: &Controls,
-        wind_w: &Vector3<f64>,
+        air: &AirSample,
     ) -> ([f64; NX], Diagnostics) {
-        let (_flap, diag, _g_b, bs) = self.evaluate_with::<DIAG>(x, u, wind_w);
+        let (_flap, diag, _g_b, bs) = self.evaluate_with::<DIAG>(x, u, air);
         let force = diag.force();
         let moment = diag.wings.moment
             + diag.reaction.moment
@@ -404,7 +452,12 @@ impl Vehicle {
     /// Advance the state by `dt` [s] with RK4 (controls and wind held), then renormalise the
     /// attitude quaternion.
     pub fn step(&self, x: &mut [f64; NX], u: &Controls, wind_w: &Vector3<f64>, dt: f64) {
-        let next = rk4(x, dt, |s| self.derivative_with::<false>(s, u, wind_w).0);
+        self.step_in(x, u, &AirSample::uniform(*wind_w), dt);
+    }
+
+    /// [`Self::step`] in the air `air` (held over the step).
+    pub fn step_in(&self, x: &mut [f64; NX], u: &Controls, air: &AirSample, dt: f64) {
+        let next = rk4(x, dt, |s| self.derivative_with::<false>(s, u, air).0);
         *x = next;
         let n = (x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9]).sqrt();
         if n > 0.0 && n.is_finite() {

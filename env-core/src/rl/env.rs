@@ -338,9 +338,8 @@ impl Env {
                 let tr = trim(&nominal, Some(cfg.trim_airspeed))?;
                 nominal.tail.horizontal.incidence = tr.tail_incidence;
                 let vehicle = Vehicle::new(&nominal)?;
-                let wind = Wind::new(cfg.wind.clone()).map_err(|e| ConfigError::Invalid {
-                    field: "wind".into(),
-                    message: e.to_string(),
+                let wind = Wind::new(cfg.wind.clone(), vehicle.airframe()).map_err(|e| {
+                    ConfigError::Invalid { field: "wind".into(), message: e.to_string() }
                 })?;
                 let task = match kind {
                     TaskKind::Cruise => {
@@ -538,6 +537,7 @@ impl Env {
             (Plant::Free { vehicle, x, wind }, task) => {
                 if let Some(p) = &params {
                     **vehicle = Vehicle::new(p)?;
+                    wind.set_airframe(vehicle.airframe());
                 }
                 let tr = self.trim.as_ref().expect("free flight has a trim");
                 let k = self.cfg.initial_perturbation;
@@ -657,12 +657,13 @@ impl Env {
             Plant::Free { vehicle, x, wind } => {
                 let controls =
                     Controls { throttle, offset_cmd: applied[0] * vehicle.servo().travel() };
-                let (speed, heading, alt) =
-                    (self.snap.airspeed, self.snap.heading, self.snap.position_w[2]);
+                // the wind reads its frozen field along the path held over the control step
+                let (pos, vel) =
+                    (Vector3::from(self.snap.position_w), Vector3::from(self.snap.velocity_w));
                 for k in 0..self.substeps {
                     let t = t0 + (k + 1) as f64 * self.dt;
-                    let w = wind.step(t, self.dt, speed, heading, alt, &mut self.rng);
-                    vehicle.step(x, &controls, &w, self.dt);
+                    let air = wind.step(t, self.dt, &pos, &vel, &mut self.rng);
+                    vehicle.step_in(x, &controls, &air, self.dt);
                     if !state_is_sane(x) {
                         diverged = true;
                         break;
@@ -815,9 +816,10 @@ impl Env {
                 a.copy_from_slice(&x[..13]);
                 let b = BodyState::from_array(&a);
                 let (roll, pitch, heading) = b.euler();
-                let w_air = wind.air_velocity_w(t, heading, b.pos_w.z);
+                let air = wind.sample(t, &b.pos_w, &b.vel_w);
+                let w_air = air.wings_w;
                 let controls = Controls { throttle: self.throttle, offset_cmd: 0.0 };
-                let (flap, d, _, bs) = vehicle.evaluate(x, &controls, &w_air);
+                let (flap, d, _, bs) = vehicle.evaluate_in(x, &controls, &air);
                 let att: UnitQuaternion<f64> = bs.att;
                 let air_b = att.inverse_transform_vector(&(b.vel_w - w_air));
                 let w = x[IQ1D];

@@ -125,7 +125,8 @@ impl TailModel {
         (cl, cd)
     }
 
-    /// Loads for body velocity `v_b` [m/s] and rates `omega_b` [rad/s] of the CG, wind `wind_b`
+    /// Loads for body velocity `v_b` [m/s] and rates `omega_b` [rad/s] of the CG (relative to
+    /// the air's rotation), wind `wind_b` at the body and `tail_wind_b` at the tail surfaces
     /// [m/s] in body axes, downwash `eps` [rad], with the CG displaced by `cg` from its c = 0
     /// position [m].
     #[inline(always)]
@@ -134,18 +135,19 @@ impl TailModel {
         v_b: &Vector3<f64>,
         omega_b: &Vector3<f64>,
         wind_b: &Vector3<f64>,
+        tail_wind_b: &Vector3<f64>,
         eps: f64,
         cg: &Vector3<f64>,
     ) -> TailLoads {
         // horizontal tail: flow in the body x–z plane
         let h = &self.horizontal;
         let rh = h.position - cg;
-        let vt = v_b + omega_b.cross(&rh) - wind_b;
+        let vt = v_b + omega_b.cross(&rh) - tail_wind_b;
         let vxz2 = vt.x * vt.x + vt.z * vt.z;
         // fin: flow in the body x–y plane
         let v = &self.vertical;
         let rv = v.position - cg;
-        let vf = v_b + omega_b.cross(&rv) - wind_b;
+        let vf = v_b + omega_b.cross(&rv) - tail_wind_b;
         let vxy2 = vf.x * vf.x + vf.y * vf.y;
         // both surfaces at once: lane 0 the flight-path angle γ, lane 1 the sideslip β
         let ang = F2([-vt.z, vf.y]).atan2(F2([vt.x, vf.x])) - F2([eps, 0.0]);
@@ -193,6 +195,7 @@ mod tests {
             &Vector3::new(5.0, 0.0, 0.0),
             &Vector3::zeros(),
             &Vector3::zeros(),
+            &Vector3::zeros(),
             0.0,
             &Vector3::zeros(),
         );
@@ -211,19 +214,28 @@ mod tests {
         let (m, _) = model();
         let z = Vector3::zeros();
         // air from the right (sideslip β > 0: body moving toward −y... i.e. v_y < 0)
-        let l = m.loads(&Vector3::new(5.0, -0.5, 0.0), &z, &z, 0.0, &z);
+        let l = m.loads(&Vector3::new(5.0, -0.5, 0.0), &z, &z, &z, 0.0, &z);
         // fin pushes the tail toward −y: nose turns right into the wind (M_z < 0)
         assert!(l.vertical.moment.z < 0.0, "{:?}", l.vertical.moment);
         // yaw rate r > 0: tail swings to −y, fin force +y, yaw moment opposes r
-        let l = m.loads(&Vector3::new(5.0, 0.0, 0.0), &Vector3::new(0.0, 0.0, 1.0), &z, 0.0, &z);
+        let l =
+            m.loads(&Vector3::new(5.0, 0.0, 0.0), &Vector3::new(0.0, 0.0, 1.0), &z, &z, 0.0, &z);
         assert!(l.vertical.moment.z < 0.0);
         // pitch rate q > 0 (nose down): the tail moves up, gains download, moment opposes q
-        let l0 = m.loads(&Vector3::new(5.0, 0.0, 0.0), &z, &z, 0.0, &z);
-        let l1 = m.loads(&Vector3::new(5.0, 0.0, 0.0), &Vector3::new(0.0, 1.0, 0.0), &z, 0.0, &z);
+        let l0 = m.loads(&Vector3::new(5.0, 0.0, 0.0), &z, &z, &z, 0.0, &z);
+        let l1 =
+            m.loads(&Vector3::new(5.0, 0.0, 0.0), &Vector3::new(0.0, 1.0, 0.0), &z, &z, 0.0, &z);
         assert!(l1.horizontal.moment.y < l0.horizontal.moment.y);
         // a head wind equals extra airspeed
-        let a = m.loads(&Vector3::new(5.0, 0.0, 0.0), &z, &Vector3::new(-1.0, 0.0, 0.0), 0.0, &z);
-        let b = m.loads(&Vector3::new(6.0, 0.0, 0.0), &z, &z, 0.0, &z);
+        let a = m.loads(
+            &Vector3::new(5.0, 0.0, 0.0),
+            &z,
+            &Vector3::new(-1.0, 0.0, 0.0),
+            &Vector3::new(-1.0, 0.0, 0.0),
+            0.0,
+            &z,
+        );
+        let b = m.loads(&Vector3::new(6.0, 0.0, 0.0), &z, &z, &z, 0.0, &z);
         assert!((a.body.force - b.body.force).norm() < 1e-15);
     }
 }
