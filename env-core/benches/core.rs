@@ -156,7 +156,8 @@ fn free_flight(c: &mut Criterion) {
     let (v_b, w_b) = (Vector3::new(5.0, 0.1, -0.3), Vector3::new(0.1, 0.2, -0.1));
     c.bench_function("tail and body drag", |b| {
         b.iter(|| {
-            tail.loads(black_box(&v_b), black_box(&w_b), &Vector3::zeros(), 0.02, &Vector3::zeros())
+            let z = Vector3::zeros();
+            tail.loads(black_box(&v_b), black_box(&w_b), &z, &z, 0.02, &z)
         })
     });
     let v = aifm_core::vehicle::Vehicle::new(&p).unwrap();
