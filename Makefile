@@ -7,31 +7,56 @@ VENV  ?= .venv
 VPY   := $(VENV)/bin/python
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: help test lint fmt bench demo train golden clean venv develop pytest determinism
+.PHONY: help test lint fmt bench demo train golden clean venv venv-train develop develop-ray \
+	pytest pytest-ray wheel test-wheel determinism
 
 help: ## list the targets
-	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
 
-$(VENV)/.installed: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install -q "uv>=0.5"
-	# uv unpacks straight into a cache that it hard-links into the venv: torch's CUDA wheels
-	# take ~6 GB on disk instead of ~10 GB (pip keeps the wheels beside the installed files).
-	UV_CACHE_DIR=$(abspath $(VENV))/.uv-cache UV_LINK_MODE=hardlink \
-	$(VENV)/bin/uv pip install -q --python $(VPY) "maturin>=1.5,<2" "pytest>=8" "hypothesis>=6" "ruff>=0.5" "numpy>=1.24" \
-	    "gymnasium>=1.0" "stable-baselines3>=2.3" "matplotlib>=3.7" "pyyaml>=6" "tqdm>=4.60" \
-	    "rich>=13" "tensorboard>=2.14" "iceoryx2==0.10.*" "ray[rllib]>=2.50" \
-	    "onnx>=1.16" "onnxruntime>=1.17" "safetensors>=0.4" "minari[hdf5]>=0.5" \
-	    "import-linter>=2.1" "mypy>=1.10" "types-PyYAML"
+# --- venvs: every package list is pyproject.toml's (its extras and build-system requires) ---
+# uv unpacks wheels once into this cache and hard-links them into every venv (torch's CUDA wheels
+# are ~5 GB): the Ray venv costs little more than Ray itself. Keep it on the venvs' filesystem.
+UV_CACHE_DIR ?= $(CURDIR)/.uv-cache
+export UV_CACHE_DIR
+export UV_LINK_MODE ?= hardlink
+RAY_VENV ?= .venv-ray
+# $(call install,VENV,EXTRAS[,MORE REQUIREMENTS]): create VENV if needed and install into it
+# aifm's dependencies, its build requirements (maturin) and the given extras of pyproject.toml.
+define install
+	test -x $(1)/bin/python || $(PYTHON) -m venv $(1)
+	test -x $(1)/bin/uv || $(1)/bin/python -m pip install -q "uv>=0.5"
+	$(PYTHON) tools/requirements.py build > $(1)/build-requirements.txt
+	$(1)/bin/uv pip install -q --python $(1)/bin/python -r $(1)/build-requirements.txt \
+	    -r pyproject.toml $(foreach e,$(2),--extra $(e)) $(3)
+endef
+
+# make train's venv: aifm[train] (SB3, torch, ...), no Ray
+$(VENV)/.train: pyproject.toml tools/requirements.py
+	$(call install,$(VENV),train)
 	touch $@
 
-venv: $(VENV)/.installed ## create the project venv with every Python dependency
+# + the dev tools (pytest, ruff, zig, auditwheel): what make test needs besides Ray
+$(VENV)/.dev: $(VENV)/.train
+	$(call install,$(VENV),train export dev)
+	touch $@
 
-develop: venv ## build the extension (release) into the venv
+# Ray and RLlib in their own venv, on Gymnasium's lowest supported version (Ray pins it)
+$(RAY_VENV)/.installed: pyproject.toml tools/requirements.py
+	$(call install,$(RAY_VENV),train ray dev,"$$($(PYTHON) tools/requirements.py lowest gymnasium)")
+	touch $@
+
+venv: $(VENV)/.dev ## the project venv .venv: aifm[train,export,dev] (no Ray)
+
+venv-train: $(VENV)/.train ## the lean venv make train needs: aifm[train] and maturin
+
+develop: $(VENV)/.train ## build the extension (release) into .venv, and aifm-server
 	cd $(CURDIR) && $(VENV)/bin/maturin develop --release -q
 	$(CARGO) build --release -p aifm-shm
 
-lint: develop ## rustfmt, clippy and rustdoc with warnings as errors; ruff; the Python layers (import-linter); mypy; stubtest of the built extension
+develop-ray: $(RAY_VENV)/.installed develop ## the same extension into the Ray venv (no rebuild)
+	VIRTUAL_ENV=$(abspath $(RAY_VENV)) $(VENV)/bin/maturin develop --release -q
+
+lint: develop venv ## rustfmt, clippy and rustdoc with warnings as errors; ruff; the Python layers (import-linter); mypy; stubtest of the built extension
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets --features aifm-core/cli -- -D warnings
 	@# env-core/clippy.toml bans the platform libm's transcendental functions: clippy must reject
@@ -43,19 +68,30 @@ lint: develop ## rustfmt, clippy and rustdoc with warnings as errors; ruff; the 
 	    echo "clippy rejected $$found of the $$bans methods banned in env-core/clippy.toml"; exit 1; \
 	fi; echo "clippy rejects all $$bans banned methods planted in env-core (clippy_canary.rs)"
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --features aifm-core/cli --no-deps -q
-	$(VENV)/bin/ruff check python tests bench
-	$(VENV)/bin/ruff format --check python tests bench
+	$(VENV)/bin/ruff check python tests bench tools
+	$(VENV)/bin/ruff format --check python tests bench tools
 	$(VENV)/bin/lint-imports
 	$(VENV)/bin/mypy python/aifm
 	$(VPY) -m mypy.stubtest aifm._core
 
-pytest: develop ## the Python tests
-	$(VPY) -m pytest -q tests
+# the Ray tests (marker ray: tests/transports/ray) run in the Ray venv; the env, vector and SB3
+# tests run in both venvs, i.e. on the newest (.venv) and lowest (.venv-ray) Gymnasium of the range
+BOTH_ENDS := tests/envs/test_env_checker.py tests/envs/test_vector.py \
+	tests/envs/test_gymnasium_api.py tests/envs/test_vec_contract.py tests/envs/test_sb3_vecenv.py \
+	tests/training/test_sb3_smoke.py tests/test_venvs.py
 
-test: lint ## lint, every Rust test (release), the determinism runs and every Python test
+pytest: develop venv ## the Python tests without Ray (Gymnasium's newest version)
+	AIFM_VENV_ROLE=main $(VPY) -m pytest -q tests -m "not ray"
+
+pytest-ray: develop-ray ## the Ray tests, and the env/vector/SB3 tests on the lowest Gymnasium
+	AIFM_VENV_ROLE=ray $(RAY_VENV)/bin/python -m pytest -q tests/transports/ray $(BOTH_ENDS)
+
+test: lint ## lint, every Rust test (release), the determinism runs, every Python test (both venvs), the wheel test
 	$(CARGO) test --workspace --release
 	$(MAKE) determinism
 	$(MAKE) pytest
+	$(MAKE) pytest-ray
+	$(MAKE) test-wheel
 
 # The golden digests and full episodes (docs/architecture.md, "Determinism domain"), run again
 # (a) with glibc forced onto its generic libm routines (after proving that the tunable took
@@ -74,20 +110,49 @@ determinism: ## golden digests + full episodes under glibc's generic libm and fr
 	CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
 	    $(CARGO) test --release -p aifm-core $(DET_TESTS)
 
+# --- the wheel: abi3 (Python >= 3.11), manylinux_2_28, aifm-server inside (aifm/bin/) ---
+# maturin --zig links with zig against glibc 2.28 (its built-in cargo-zigbuild) and checks the
+# result like auditwheel. The server is built first the same way, as maturin's wheel of the
+# aifm-shm binary (same compiler settings: the crates both share are compiled once), unpacked
+# into python/aifm/bin/ for the second build to pack next to the extension, then removed.
+MANYLINUX ?= 2_28
+ZIG_BUILD = PATH="$(abspath $(VENV))/bin:$$PATH" $(abspath $(VENV))/bin/maturin build --release -q --zig \
+	--compatibility manylinux_$(MANYLINUX)
+SERVER_WHEEL := target/wheel-server
+
+wheel: venv ## dist/aifm-*.whl: extension and aifm-server for any Linux with glibc >= 2.28
+	rm -rf dist python/aifm/bin $(SERVER_WHEEL)
+	# from its own folder: maturin would otherwise read aifm's pyproject.toml
+	cd bindings/shm && $(ZIG_BUILD) -b bin -o $(CURDIR)/$(SERVER_WHEEL)
+	$(VPY) -m zipfile -e $(SERVER_WHEEL)/aifm_shm-*.whl $(SERVER_WHEEL)/unpacked
+	install -D -m 755 $(SERVER_WHEEL)/unpacked/aifm_shm-*.data/scripts/aifm-server \
+	    python/aifm/bin/aifm-server
+	$(ZIG_BUILD) -o dist; rc=$$?; rm -rf python/aifm/bin; exit $$rc
+	$(VENV)/bin/auditwheel show dist/aifm-*.whl
+
+test-wheel: wheel ## install the wheel in a fresh venv without Rust on PATH and use it
+	AIFM_WHEEL="$$(ls dist/aifm-*.whl)" $(VPY) -m pytest -q tests/test_wheel.py
+
 fmt: ## format the code
 	$(CARGO) fmt --all
 
-bench: develop ## core criterion benchmarks, every env-stepping path, shared memory, Ray (README tables)
+bench: develop develop-ray ## core criterion benchmarks, every env-stepping path, shared memory, Ray (README tables)
 	$(CARGO) bench -p aifm-core --bench core -- --noplot
 	$(VPY) bench/bench_envs.py --task heading
 	$(VPY) bench/bench_shm.py --task heading
-	$(VPY) bench/bench_ray.py --task heading
+	$(RAY_VENV)/bin/python bench/bench_ray.py --task heading
 
 TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v0
 
+TRAIN_CMD = $(VPY) -m aifm train --algo ppo --env AIFM/Heading-v0 --out $(TRAIN_RUN) --force
+EVAL_CMD = $(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
+
 train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~3 min on 2 cores), then its report vs the PID
-	$(VPY) -m aifm train --algo ppo --env AIFM/Heading-v0 --out $(TRAIN_RUN) --force
-	$(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
+	$(TRAIN_CMD)
+	$(EVAL_CMD)
+
+print-%: # the value of a variable (tools/measure_make_train.sh reads TRAIN_CMD, EVAL_CMD)
+	@echo '$($*)'
 
 demo: ## the seed paper's tethered study, written under runs/tethered/
 	$(CARGO) build --release -p aifm-core --features cli --bin aifm-sim

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from . import _core
 from ._errors import AifmError
+from ._extras import require_extra
 from .envs.registry import ENV_IDS
 from .evaluation.episodes import TEST_SEED
 from .evaluation.evaluate import EvalSettings, check_ray_options, evaluate
@@ -422,6 +423,7 @@ def shm_main(argv: Sequence[str] | None = None) -> int:
 
 def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
     # the training back end: stable-baselines3 and torch
+    require_extra("train", "aifm train")  # before parse_overrides, which needs PyYAML
     from .training.hyperparams import parse_overrides
     from .training.train import train
 
@@ -484,6 +486,7 @@ def _cmd_export(a: argparse.Namespace) -> int:
 
 
 def _cmd_rllib(a: argparse.Namespace) -> int:
+    require_extra("ray", "aifm rllib")
     try:  # the RLlib back end: Ray
         from .training.rllib import train
     except ImportError as e:
@@ -527,6 +530,7 @@ def _cmd_sim(a: argparse.Namespace) -> int:
 
 
 def _cmd_lint(a: argparse.Namespace) -> int:
+    require_extra("train", "aifm lint-configs")
     from .training.hyperparams import config_dir, lint_file  # SB3: checks its keywords
 
     files = [Path(f) for f in a.files] or sorted(config_dir().glob("*.yml"))

@@ -18,15 +18,22 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import (
-    VecEnv,
-    VecEnvIndices,
-    VecEnvObs,
-    VecEnvStepReturn,
-)
+
+from ._errors import ConfigError
+from ._extras import require_extra
+
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import (
+        VecEnv,
+        VecEnvIndices,
+        VecEnvObs,
+        VecEnvStepReturn,
+    )
+except ImportError:
+    require_extra("sb3", "aifm.sb3")  # names the extra when stable-baselines3 is missing
+    raise
 
 from . import _core
-from ._errors import ConfigError
 from ._validate import check_int
 from .config import build_overrides, to_json
 from .envs.env import AifmEnv

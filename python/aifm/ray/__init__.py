@@ -24,14 +24,13 @@ installed.
 
 from __future__ import annotations
 
-try:
-    import ray as _ray  # noqa: F401
-except ImportError as e:  # pragma: no cover - exercised only without the extra
-    raise ImportError("aifm.ray needs Ray: pip install 'aifm[ray]'") from e
+from .._extras import require_extra
 
-from .cluster import ActorLost, init, shutdown
-from .evaluate import DistributedEvaluator, run_episodes
-from .vector import RayVectorEnv
+require_extra("ray", "aifm.ray")
+
+from .cluster import ActorLost, init, shutdown  # noqa: E402 - after the extra check
+from .evaluate import DistributedEvaluator, run_episodes  # noqa: E402
+from .vector import RayVectorEnv  # noqa: E402
 
 __all__ = [
     "ActorLost",

@@ -20,6 +20,7 @@ from .vector import (
     ShmError,
     ShmTimeout,
     ShmVectorEnv,
+    bundled_server,
     domain,
     new_run_id,
     plan_shards,
@@ -39,6 +40,7 @@ __all__ = [
     "new_run_id",
     "plan_shards",
     "serve",
+    "bundled_server",
     "server_command",
 ]
 

@@ -37,6 +37,7 @@ import time
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,7 @@ __all__ = [
     "domain",
     "new_run_id",
     "plan_shards",
+    "bundled_server",
     "server_command",
 ]
 
@@ -96,13 +98,22 @@ def plan_shards(
     ]
 
 
+def bundled_server() -> Path:
+    """Where a wheel ships the ``aifm-server`` binary: ``aifm/bin/aifm-server`` inside the
+    installed package (``make wheel`` puts it there; a source checkout has none)."""
+    return Path(str(resources.files("aifm"))) / "bin" / "aifm-server"
+
+
 def server_command() -> list[str]:
-    """How to start a server: ``$AIFM_SERVER``, the workspace's ``target/release/aifm-server``,
-    ``aifm-server`` on PATH, or (fallback) this Python running the server loop of the
-    extension module."""
+    """How to start a server: ``$AIFM_SERVER``, the binary bundled in the wheel
+    (:func:`bundled_server`), the workspace's ``target/release/aifm-server``, ``aifm-server``
+    on PATH, or (fallback) this Python running the server loop of the extension module."""
     env = os.environ.get("AIFM_SERVER")
     if env:
         return [env]
+    bundled = bundled_server()
+    if bundled.is_file() and os.access(bundled, os.X_OK):
+        return [str(bundled)]
     here = Path(__file__).resolve()
     for root in here.parents[:4]:
         cand = root / "target" / "release" / "aifm-server"
