@@ -35,7 +35,7 @@ import pickle
 from pathlib import Path
 from typing import Any
 
-from ._errors import ConfigError
+from ._errors import ConfigError, require_extra
 from ._jsonutil import plain
 
 __all__ = [
@@ -79,10 +79,9 @@ def run_folder_name(env_id: str) -> str:
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Parse a YAML file into a mapping, raising :class:`ConfigError` naming the problem."""
-    try:
-        import yaml
-    except ImportError as e:  # pragma: no cover - dependency
-        raise ConfigError("reading YAML needs PyYAML: pip install 'aifm[train]'") from e
+    require_extra("train", "reading a training config")
+    import yaml
+
     p = Path(path)
     try:
         text = p.read_text()

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._errors import ConfigError
+from ._errors import ConfigError, require_extra
 from .config import read_config_file, to_json
 
 __all__ = ["tethered", "tethered_figure7"]
@@ -103,6 +103,7 @@ def tethered_figure7(
     """Write ``figure7.png`` (the paper's 5 × 3 panel layout, one column per offset),
     ``means.json`` (cycle means per offset) and ``samples_c<c>mm.csv`` (one row per degree of
     crank angle) under ``out``. Returns the files written."""
+    require_extra("plot", "aifm sim tethered (figure7.png)")
     from .viz.plots import figure7  # matplotlib: only for the figure
 
     res = tethered(offsets_mm, speed, theta_a_deg, frequency, throttle, cycles, settle, params_file)

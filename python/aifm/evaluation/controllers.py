@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError
+from .._errors import ConfigError, require_extra
 from ..envs.baseline import Baseline
 from ..envs.env import AifmEnv
 from ..envs.registry import task_of
@@ -143,6 +143,7 @@ def make_controller(
         kw = dict(cfg.get("env_config") or {})
         desc = {"controller": ctl.name, "run": s, "model": "rllib checkpoint"}
     else:
+        require_extra("sb3", f"aifm evaluate of the stable-baselines3 run {s}")
         cfg, mdl, vecnorm = load_run(s, model)
         kw = dict(cfg.get("hyperparams", {}).get("env_kwargs") or {})
         ctl = PolicyController.from_vecnormalize(mdl, vecnorm, name=cfg["algo"])

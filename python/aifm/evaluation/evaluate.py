@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError
+from .._errors import ConfigError, MissingExtra, require_extra
 from .._provenance import versions
 from ..envs.registry import task_of
 from .controllers import make_controller
@@ -120,6 +120,13 @@ def evaluate(settings: EvalSettings | str | Path | None = None, **options: Any) 
     elif options:
         raise ConfigError("evaluate(settings): give the options in the settings, not beside")
     settings.check()
+    if settings.plots or settings.video:  # without matplotlib: the report, and a note
+        try:
+            require_extra("plot", "aifm evaluate (plots, GIF)")
+        except MissingExtra as e:
+            settings = dataclasses.replace(settings, plots=False, video=False)
+            if not settings.quiet:
+                print(f"{e}; writing the report without them (--no-plots --no-video: no note)")
     with torch_threads(settings.torch_threads):
         return _evaluate(settings)
 

@@ -30,7 +30,7 @@ from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from .._errors import ConfigError
+from .._errors import ConfigError, require_extra
 from .._provenance import versions
 from ..evaluation.controllers import BaselineController
 from ..evaluation.episodes import VALIDATION_SEED, run_episodes, summarize
@@ -211,6 +211,7 @@ def train(
     ``status="interrupted"``."""
     if transport not in TRANSPORTS:
         raise ConfigError(f"--transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
+    require_extra("train", "aifm train")
     algo = str(algo).lower()
     cls = algo_class(algo)
     over: dict[str, Any] = dict(hyperparams or {})

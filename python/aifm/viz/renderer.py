@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError
+from .._errors import ConfigError, require_extra
 from . import raster as R
 
 __all__ = ["ACCENT", "BACKGROUND", "INK", "STROKE", "Renderer", "flap_angles_deg"]
@@ -562,14 +562,9 @@ class Renderer:
     # ------------------------------------------------------------------------ human mode
     def show(self, frame: np.ndarray) -> None:
         """Display ``frame`` in a matplotlib window, updated in place (``render_mode="human"``)."""
-        try:
-            import matplotlib.pyplot as plt
-        except ImportError as e:
-            raise ConfigError(
-                "render_mode='human' needs matplotlib, which is not installed: "
-                "`pip install matplotlib`, or use render_mode='rgb_array' to get the frames "
-                "as arrays"
-            ) from e
+        require_extra("plot", "render_mode='human' (or use 'rgb_array' for the frames)")
+        import matplotlib.pyplot as plt
+
         if self._fig is None or not plt.fignum_exists(self._fig.number):
             plt.ion()
             dpi = 100
