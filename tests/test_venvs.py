@@ -59,7 +59,7 @@ def test_gymnasium_is_at_the_end_this_venv_tests() -> None:
 
 @pytest.mark.skipif(ROLE is None, reason="not run by make (AIFM_VENV_ROLE unset)")
 def test_ray_only_in_the_ray_venv() -> None:
-    """make train's venv (.venv) holds aifm[train] and no Ray; the Ray tests' venv has it."""
+    """The venv of make train (.venv) holds aifm[train] and no Ray; the Ray tests' venv has it."""
     has_ray = importlib.util.find_spec("ray") is not None
     assert has_ray == (ROLE == "ray"), f"AIFM_VENV_ROLE={ROLE} but ray installed: {has_ray}"
 

@@ -87,8 +87,8 @@ def test_wheel_is_abi3_manylinux_and_ships_an_executable_server() -> None:
 
 
 def test_auditwheel_gives_the_wheel_and_its_server_a_manylinux_tag() -> None:
-    """auditwheel reads every ELF file of the wheel, the server binary too: a binary linked
-    against the build machine's newer glibc (2.35 here) would lower the tag."""
+    """The auditwheel check reads every ELF file of the wheel, the server binary too: a binary
+    linked against the build machine's newer glibc (2.35 here) would lower the tag."""
     exe = shutil.which("auditwheel", path=str(Path(sys.executable).parent))
     assert exe, "auditwheel is in the dev extra"
     r = subprocess.run([exe, "show", str(WHEEL)], capture_output=True, text=True, check=True)
@@ -165,6 +165,7 @@ def test_evaluate_pid_writes_its_report_without_extras(user: dict[str, object]) 
 
 TRAIN_MISSING = "stable-baselines3, pyyaml, tqdm, rich, tensorboard, matplotlib"
 RAY_MISSING = "ray, torch, stable-baselines3, pyyaml, tqdm"
+EXPORT_MISSING = "onnx, onnxruntime, safetensors, minari, stable-baselines3, pyyaml"
 
 
 @pytest.mark.parametrize(
@@ -181,13 +182,24 @@ RAY_MISSING = "ray, torch, stable-baselines3, pyyaml, tqdm"
          "pip install 'aifm[sb3]' (missing: stable-baselines3)"),
         (["evaluate", "--controller", "pid", "--env", "AIFM/Heading-v0", "--ray"],
          f"aifm.ray needs the 'ray' extra: pip install 'aifm[ray]' (missing: {RAY_MISSING})"),
+        (["evaluate", "--onnx", "policy.onnx"],
+         "aifm evaluate --onnx needs the 'export' extra: pip install 'aifm[export]' "
+         f"(missing: {EXPORT_MISSING})"),
+        (["export", "run", "--out", "policy.onnx"],
+         "aifm export needs the 'export' extra: pip install 'aifm[export]' "
+         f"(missing: {EXPORT_MISSING})"),
+        (["record", "--controller", "pid", "--env", "AIFM/Heading-v0", "--out",
+          "aifm/heading-pid-v0"],
+         "aifm record needs the 'export' extra: pip install 'aifm[export]' "
+         f"(missing: {EXPORT_MISSING})"),
         (["rllib"],
          f"aifm rllib needs the 'ray' extra: pip install 'aifm[ray]' (missing: {RAY_MISSING})"),
         (["sim", "tethered", "--out", "tethered"],
          "aifm sim tethered (figure7.png) needs the 'plot' extra: pip install 'aifm[plot]' "
          "(missing: matplotlib)"),
     ],
-    ids=["train", "lint-configs", "evaluate-run", "evaluate-ray", "rllib", "sim"],
+    ids=["train", "lint-configs", "evaluate-run", "evaluate-ray", "evaluate-onnx", "export",
+         "record", "rllib", "sim"],
 )  # fmt: skip
 def test_each_command_names_the_extra_it_needs(
     user: dict[str, object], args: list[str], message: str

@@ -456,6 +456,8 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
     )
     if a.onnx is not None and (a.run_dir is not None or a.controller is not None):
         raise AifmError("give one of RUN_DIR, --controller and --onnx")
+    if a.onnx is not None:
+        require_extra("export", "aifm evaluate --onnx")  # onnxruntime
     settings = EvalSettings(
         run_dir=a.run_dir,
         controller=a.onnx if a.onnx is not None else a.controller,
@@ -479,6 +481,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
 
 def _cmd_export(a: argparse.Namespace) -> int:
+    require_extra("export", "aifm export")
     from .export import export
 
     print(export(a.run_dir, a.out, a.format, a.model))
@@ -571,6 +574,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if a.command == "export":
             return _cmd_export(a)
         if a.command == "record":
+            require_extra("export", "aifm record")
             from .datasets import record_from_args
 
             return record_from_args(a)

@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from ._errors import ConfigError, MissingDependency
+from ._errors import ConfigError
+from ._extras import require_extra
 
 __all__ = ["RECORD_SEED", "SETTINGS", "add_record_arguments", "record", "record_from_args"]
 
@@ -38,12 +39,9 @@ randomisation and sensor realism, comes with a later issue; until then it is ref
 
 
 def _minari() -> Any:
-    try:
-        import minari
-    except ImportError as e:
-        raise MissingDependency(
-            "aifm record needs minari (with h5py): pip install 'aifm[export]'"
-        ) from e
+    require_extra("export", "aifm record", "minari", "h5py")
+    import minari
+
     return minari
 
 

@@ -35,7 +35,8 @@ import pickle
 from pathlib import Path
 from typing import Any
 
-from ._errors import ConfigError, require_extra
+from ._errors import ConfigError
+from ._extras import require_extra
 from ._jsonutil import plain
 
 __all__ = [
@@ -64,10 +65,9 @@ def algo_class(algo: str) -> type[Any]:
     name = str(algo).lower()
     if name not in ALGOS:
         raise ConfigError(f"unknown algorithm {algo!r}: expected one of {', '.join(ALGOS)}")
-    try:
-        import stable_baselines3 as sb3
-    except ImportError as e:
-        raise ConfigError(f"{name} models need stable-baselines3: pip install 'aifm[sb3]'") from e
+    require_extra("sb3", f"{name} models", "stable_baselines3")
+    import stable_baselines3 as sb3
+
     cls: type[Any] = getattr(sb3, name.upper())
     return cls
 

@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._errors import ConfigError, require_extra
+from ._errors import ConfigError
+from ._extras import require_extra
 from .config import read_config_file, to_json
 
 __all__ = ["tethered", "tethered_figure7"]

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError, require_extra
+from .._errors import ConfigError
+from .._extras import require_extra
 from ..envs.baseline import Baseline
 from ..envs.env import AifmEnv
 from ..envs.registry import task_of
@@ -135,10 +136,9 @@ def make_controller(
             f"({s} does not exist)"
         )
     if is_rllib_run(s):
-        try:  # the RLlib back end: needs Ray and torch
-            from .rllib import load_controller
-        except ImportError as e:
-            raise ConfigError(f"{s} is an RLlib run: {e}") from e
+        require_extra("ray", f"aifm evaluate of the RLlib run {s}")  # Ray and torch
+        from .rllib import load_controller
+
         ctl, cfg = load_controller(s)
         kw = dict(cfg.get("env_config") or {})
         desc = {"controller": ctl.name, "run": s, "model": "rllib checkpoint"}

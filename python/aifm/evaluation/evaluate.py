@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError, MissingExtra, require_extra
+from .._errors import ConfigError, MissingDependency
+from .._extras import require_extra
 from .._provenance import versions
 from ..envs.registry import task_of
 from .controllers import make_controller
@@ -123,7 +124,7 @@ def evaluate(settings: EvalSettings | str | Path | None = None, **options: Any) 
     if settings.plots or settings.video:  # without matplotlib: the report, and a note
         try:
             require_extra("plot", "aifm evaluate (plots, GIF)")
-        except MissingExtra as e:
+        except MissingDependency as e:
             settings = dataclasses.replace(settings, plots=False, video=False)
             if not settings.quiet:
                 print(f"{e}; writing the report without them (--no-plots --no-video: no note)")

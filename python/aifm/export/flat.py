@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import MissingDependency
+from .._extras import require_extra
 from .actor import Actor, metadata
 
 __all__ = ["FORMAT", "flat_tensors", "save_flat"]
@@ -56,12 +56,9 @@ def flat_tensors(actor: Actor) -> dict[str, np.ndarray]:
 
 def save_flat(actor: Actor, path: str | Path) -> Path:
     """Write ``actor`` as a flat safetensors file at ``path``."""
-    try:
-        from safetensors.numpy import save_file
-    except ImportError as e:
-        raise MissingDependency(
-            "the flat weight export needs safetensors: pip install 'aifm[export]'"
-        ) from e
+    require_extra("export", "the flat weight export", "safetensors.numpy")
+    from safetensors.numpy import save_file
+
     meta = metadata(actor)
     meta.update(
         format=FORMAT,

@@ -26,13 +26,15 @@ the batch it runs in. Needs ``pip install 'aifm[export]'`` (onnx, onnxruntime).
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError, MissingDependency
+from .._errors import ConfigError
+from .._extras import require_extra
 from ..evaluation.episodes import act_in_blocks
 from .actor import Actor, metadata
 
@@ -59,14 +61,8 @@ FORMAT = "aifm-policy-onnx/1"
 
 
 def _require(module: str) -> Any:
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError as e:
-        raise MissingDependency(
-            f"the ONNX export and evaluation need {module}: pip install 'aifm[export]'"
-        ) from e
+    require_extra("export", "the ONNX export and evaluation", module)
+    return importlib.import_module(module)
 
 
 def to_onnx(actor: Actor) -> Any:

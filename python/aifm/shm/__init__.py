@@ -36,11 +36,11 @@ __all__ = [
     "ShmTimeout",
     "ShmVecEnv",
     "ShmVectorEnv",
+    "bundled_server",
     "domain",
     "new_run_id",
     "plan_shards",
     "serve",
-    "bundled_server",
     "server_command",
 ]
 

@@ -62,10 +62,10 @@ __all__ = [
     "ShmOptions",
     "ShmTimeout",
     "ShmVectorEnv",
+    "bundled_server",
     "domain",
     "new_run_id",
     "plan_shards",
-    "bundled_server",
     "server_command",
 ]
 

@@ -30,7 +30,8 @@ from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from .._errors import ConfigError, require_extra
+from .._errors import ConfigError
+from .._extras import require_extra
 from .._provenance import versions
 from ..evaluation.controllers import BaselineController
 from ..evaluation.episodes import VALIDATION_SEED, run_episodes, summarize

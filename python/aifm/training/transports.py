@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from .._errors import ConfigError
+from .._extras import require_extra
 
 __all__ = ["TRANSPORTS", "make_vec_env"]
 
@@ -33,10 +33,9 @@ def make_vec_env(
         from ..shm.sb3 import ShmVecEnv
 
         return ShmVecEnv(env_id, n_envs=n, workers=min(count, n), seed=seed, env_kwargs=env_kwargs)
-    try:
-        from ..ray.sb3 import RayVecEnv
-    except ImportError as e:
-        raise ConfigError(f"--transport ray: {e}") from e
+    require_extra("ray", "--transport ray")
+    from ..ray.sb3 import RayVecEnv
+
     # 0: one actor per CPU of the cluster (not of this machine), at most one per env
     actors = min(workers, n) if workers else None
     return RayVecEnv(env_id, n_envs=n, num_actors=actors, seed=seed, env_kwargs=env_kwargs)

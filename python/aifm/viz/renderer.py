@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError, require_extra
+from .._errors import ConfigError
+from .._extras import require_extra
 from . import raster as R
 
 __all__ = ["ACCENT", "BACKGROUND", "INK", "STROKE", "Renderer", "flap_angles_deg"]
