@@ -74,17 +74,15 @@ lint: develop venv ## rustfmt, clippy and rustdoc with warnings as errors; ruff;
 	$(VENV)/bin/mypy python/aifm
 	$(VPY) -m mypy.stubtest aifm._core
 
-# the Ray tests (marker ray: tests/transports/ray) run in the Ray venv; the env, vector and SB3
-# tests run in both venvs, i.e. on the newest (.venv) and lowest (.venv-ray) Gymnasium of the range
-BOTH_ENDS := tests/envs/test_env_checker.py tests/envs/test_vector.py \
-	tests/envs/test_gymnasium_api.py tests/envs/test_vec_contract.py tests/envs/test_sb3_vecenv.py \
-	tests/training/test_sb3_smoke.py tests/test_venvs.py
-
+# The Ray tests (marker ray) run in the Ray venv; the env, vector and SB3 tests (marker
+# gym_range, tests/conftest.py) in both venvs, i.e. on the newest (.venv) and the lowest
+# (.venv-ray) Gymnasium of the supported range; every other test in .venv.
 pytest: develop venv ## the Python tests without Ray (Gymnasium's newest version)
 	AIFM_VENV_ROLE=main $(VPY) -m pytest -q tests -m "not ray"
 
-pytest-ray: develop-ray ## the Ray tests, and the env/vector/SB3 tests on the lowest Gymnasium
-	AIFM_VENV_ROLE=ray $(RAY_VENV)/bin/python -m pytest -q tests/transports/ray $(BOTH_ENDS)
+pytest-ray: develop-ray ## mypy with Ray's types, the Ray tests, and the env/vector/SB3 tests on the lowest Gymnasium
+	$(RAY_VENV)/bin/mypy python/aifm
+	AIFM_VENV_ROLE=ray $(RAY_VENV)/bin/python -m pytest -q tests -m "ray or gym_range"
 
 test: lint ## lint, every Rust test (release), the determinism runs, every Python test (both venvs), the wheel test
 	$(CARGO) test --workspace --release

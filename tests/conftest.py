@@ -1,7 +1,9 @@
 """Shared fixtures (the three environment ids, a home for SB3's default log folder) and the
 markers given by folder: tests/transports/shm are ``shm``, tests/transports/ray ``ray``,
-tests/training and tests/evaluation ``slow`` (``pytest -m "not slow and not ray"``); tiny
-trained runs of PPO, SAC and TD3 (the export tests)."""
+tests/training and tests/evaluation ``slow`` (``pytest -m "not slow and not ray"``), and by
+file: the env, vector and SB3 tests are ``gym_range`` (``make pytest`` runs them on the newest
+Gymnasium of the supported range with everything else but the Ray tests, ``make pytest-ray``
+on the lowest with the Ray tests); tiny trained runs of PPO, SAC and TD3 (the export tests)."""
 
 from __future__ import annotations
 
@@ -18,6 +20,16 @@ MARKERS_BY_FOLDER = {
     "training": "slow",
     "evaluation": "slow",
 }
+GYM_RANGE_FILES = (
+    "envs/test_env_checker.py",
+    "envs/test_vector.py",
+    "envs/test_gymnasium_api.py",
+    "envs/test_vec_contract.py",
+    "envs/test_sb3_vecenv.py",
+    "training/test_sb3_smoke.py",
+    "test_venvs.py",
+)
+"""The files whose tests run on both ends of the Gymnasium range (marker ``gym_range``)."""
 
 ENV_IDS = list(aifm.ENV_IDS.values())
 
@@ -40,6 +52,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for folder, marker in MARKERS_BY_FOLDER.items():
             if rel.startswith(folder + "/"):
                 item.add_marker(marker)
+        if rel in GYM_RANGE_FILES:
+            item.add_marker("gym_range")
 
 
 # a few thousand steps: the weights and the VecNormalize statistics are no longer the initial

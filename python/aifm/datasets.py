@@ -132,7 +132,7 @@ def record(
                 requirements=[f"aifm=={__version__}"],
             )
     finally:
-        env.close()  # type: ignore[no-untyped-call]  # Gymnasium's close is untyped
+        env.close()  # type: ignore[no-untyped-call, unused-ignore]  # Gymnasium's close is untyped
 
 
 def add_record_arguments(p: argparse.ArgumentParser, envs: str) -> None:

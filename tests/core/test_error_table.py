@@ -54,9 +54,12 @@ def test_old_import_paths_name_the_same_classes() -> None:
         assert getattr(aifm.shm, name) is getattr(aifm.errors, name)
 
 
+@pytest.mark.ray
 def test_actor_lost_is_the_table_class_under_aifm_ray() -> None:
-    ray = pytest.importorskip("aifm.ray")
-    assert ray.ActorLost is aifm.errors.ActorLost
+    pytest.importorskip("ray")
+    import aifm.ray
+
+    assert aifm.ray.ActorLost is aifm.errors.ActorLost
 
 
 @pytest.mark.parametrize("name", sorted(TREE))

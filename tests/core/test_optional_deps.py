@@ -43,7 +43,9 @@ def test_aifm_and_its_command_line_need_only_numpy_and_gymnasium() -> None:
 
 
 def _names(reqs: list[str]) -> list[str]:
-    return [re.match(r"[A-Za-z0-9._-]+", r).group(0) for r in reqs]  # type: ignore[union-attr]
+    """The distribution names of requirements, normalised (PEP 503: metadata may lower-case)."""
+    names = [re.match(r"[A-Za-z0-9._-]+", r).group(0) for r in reqs]  # type: ignore[union-attr]
+    return [re.sub(r"[-_.]+", "-", n).lower() for n in names]
 
 
 def test_extras_read_back_from_the_metadata_are_pyprojects() -> None:
@@ -51,7 +53,7 @@ def test_extras_read_back_from_the_metadata_are_pyprojects() -> None:
     pyproject.toml, not a second table."""
     extras = tomllib.loads(PYPROJECT.read_text())["project"]["optional-dependencies"]
     for extra, reqs in extras.items():
-        assert extra_requirements(extra) == list(dict.fromkeys(_names(reqs))), extra
+        assert _names(extra_requirements(extra)) == list(dict.fromkeys(_names(reqs))), extra
 
 
 def test_a_missing_package_names_its_extra(

@@ -259,6 +259,7 @@ def test_evaluation_seeds_must_be_integers(seeds: object, message: str) -> None:
     assert [e.seed for e in eps] == [0, 1] and all(type(e.seed) is int for e in eps)
 
 
+@pytest.mark.ray
 def test_ray_run_episodes_checks_seeds_before_any_actor(monkeypatch: pytest.MonkeyPatch) -> None:
     """aifm.ray.run_episodes started its pool of actors (seconds) before a bad seed list was
     refused; it checks the seeds first, as the controller."""

@@ -366,7 +366,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         heading like ``heading_rad``)."""
         return self._core.state()
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]  # RenderFrame: a TypeVar
+    def render(self) -> np.ndarray | None:  # type: ignore[override, unused-ignore]  # RenderFrame: a TypeVar
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None

@@ -566,7 +566,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """The true state of env ``i`` in 0..num_envs-1 (see :meth:`aifm.AifmEnv.state`)."""
         return self._batch.state(check_int("env index i", i, 0, self.num_envs - 1))
 
-    def render(self) -> tuple[np.ndarray, ...] | None:  # type: ignore[override]  # RenderFrame
+    def render(self) -> tuple[np.ndarray, ...] | None:  # type: ignore[override, unused-ignore]  # RenderFrame
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode='rgb_array'")
             return None

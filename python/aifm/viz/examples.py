@@ -37,7 +37,7 @@ def example_frames(out_dir: str | Path, seed: int = 0) -> list[Path]:
             frame = env.render()  # every step, as a video recorder does
         p = out / f"frame_{task}.png"
         save_png(p, frame)
-        env.close()  # type: ignore[no-untyped-call]  # Gymnasium's close is untyped
+        env.close()  # type: ignore[no-untyped-call, unused-ignore]  # Gymnasium's close is untyped
         paths.append(p)
     return paths
 
