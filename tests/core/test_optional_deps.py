@@ -85,11 +85,10 @@ def test_a_missing_package_names_its_extra(
 def test_a_module_that_does_not_import_names_its_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     """Installed by its metadata but not importable (a broken or shadowed install): the check
     imports the named modules too, and says which one failed."""
-    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # import raises ImportError
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # import raises ImportError
     with pytest.raises(aifm.MissingDependency) as e:
-        require_extra("export", "aifm evaluate --onnx", "onnx", "onnxruntime")
+        require_extra("train", "aifm train", "yaml", "tqdm")
     assert str(e.value) == (
-        "aifm evaluate --onnx needs the 'export' extra: pip install 'aifm[export]' "
-        "(missing: onnxruntime)"
+        "aifm train needs the 'train' extra: pip install 'aifm[train]' (missing: tqdm)"
     )
     assert isinstance(e.value.__cause__, ImportError)
