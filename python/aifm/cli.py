@@ -32,6 +32,7 @@ from pathlib import Path
 
 from . import _core
 from ._errors import AifmError
+from ._extras import require_extra
 from .envs.registry import ENV_IDS
 from .evaluation.episodes import TEST_SEED
 from .evaluation.evaluate import EvalSettings, check_ray_options, evaluate
@@ -441,6 +442,7 @@ def shm_main(argv: Sequence[str] | None = None) -> int:
 
 def _cmd_train(a: argparse.Namespace, argv: Sequence[str]) -> int:
     # the training back end: stable-baselines3 and torch
+    require_extra("train", "aifm train")  # before parse_overrides, which needs PyYAML
     from .training.hyperparams import parse_overrides
     from .training.train import train
 
@@ -473,6 +475,8 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
     )
     if a.onnx is not None and (a.run_dir is not None or a.controller is not None):
         raise AifmError("give one of RUN_DIR, --controller and --onnx")
+    if a.onnx is not None:
+        require_extra("export", "aifm evaluate --onnx")  # onnxruntime
     settings = EvalSettings(
         run_dir=a.run_dir,
         controller=a.onnx if a.onnx is not None else a.controller,
@@ -496,6 +500,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
 
 def _cmd_export(a: argparse.Namespace) -> int:
+    require_extra("export", "aifm export")
     from .export import export
 
     print(export(a.run_dir, a.out, a.format, a.model))
@@ -503,6 +508,7 @@ def _cmd_export(a: argparse.Namespace) -> int:
 
 
 def _cmd_rllib(a: argparse.Namespace) -> int:
+    require_extra("ray", "aifm rllib")
     try:  # the RLlib back end: Ray
         from .training.rllib import train
     except ImportError as e:
@@ -546,6 +552,7 @@ def _cmd_sim(a: argparse.Namespace) -> int:
 
 
 def _cmd_lint(a: argparse.Namespace) -> int:
+    require_extra("train", "aifm lint-configs")
     from .training.hyperparams import config_dir, lint_file  # SB3: checks its keywords
 
     files = [Path(f) for f in a.files] or sorted(config_dir().glob("*.yml"))
@@ -586,6 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if a.command == "export":
             return _cmd_export(a)
         if a.command == "record":
+            require_extra("export", "aifm record")
             from .datasets import record_from_args
 
             return record_from_args(a)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from ._extras import require_extra
 from .config import read_config_file, to_json
 
 __all__ = ["STUDY_DEFAULTS", "tethered", "tethered_figure7"]
@@ -96,6 +97,7 @@ def tethered_figure7(
     ``means.json`` (cycle means per offset) and ``samples_c<c>mm.csv`` (one row per degree of
     crank angle) under ``out``. Returns the files written. ``None`` takes
     :data:`STUDY_DEFAULTS`."""
+    require_extra("plot", "aifm sim tethered (figure7.png)")
     from .viz.plots import figure7  # matplotlib: only for the figure
 
     res = tethered(offsets_mm, speed, theta_a_deg, frequency, throttle, cycles, settle, params_file)

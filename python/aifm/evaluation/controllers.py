@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError
+from .._extras import require_extra
 from ..envs.baseline import Baseline
 from ..envs.env import AifmEnv
 from ..envs.registry import task_of
@@ -135,14 +136,14 @@ def make_controller(
             f"({s} does not exist)"
         )
     if is_rllib_run(s):
-        try:  # the RLlib back end: needs Ray and torch
-            from .rllib import load_controller
-        except ImportError as e:
-            raise ConfigError(f"{s} is an RLlib run: {e}") from e
+        require_extra("ray", f"aifm evaluate of the RLlib run {s}")  # Ray and torch
+        from .rllib import load_controller
+
         ctl, cfg = load_controller(s)
         kw = dict(cfg.get("env_config") or {})
         desc = {"controller": ctl.name, "run": s, "model": "rllib checkpoint"}
     else:
+        require_extra("sb3", f"aifm evaluate of the stable-baselines3 run {s}")
         cfg, mdl, vecnorm = load_run(s, model)
         kw = dict(cfg.get("hyperparams", {}).get("env_kwargs") or {})
         ctl = PolicyController.from_vecnormalize(mdl, vecnorm, name=cfg["algo"])
