@@ -1,5 +1,5 @@
 //! The convergence study behind the numerical defaults (`wing.strips = 3`, `numerics.dt =
-//! 10 ms`; physics.md §8.3, `research/perf_limit.md`).
+//! 10 ms`; docs/model.md §9).
 //!
 //! Motor driven at throttle 0.5424, U = 5 m/s, c = −5 and 0 mm. Reference: 8 Gauss–Legendre
 //! strips per wing at dt = 0.125 ms. Studied: strips ∈ {2, 3, 4, 8} at dt = 0.5 ms, and dt ∈

@@ -1,4 +1,4 @@
-//! Energy (physics.md §1.7, §3.4, §4.4 item 6).
+//! Energy (docs/model.md §3, §5, §11 item 6).
 //!
 //! * In vacuum (ρ = 0), without gravity and with the motor disconnected, the crank equation
 //!   `J q̈ + ½ J' q̇² = 0` conserves ½ J(q1) q̇1² (integrated with the crate's RK4).

@@ -1,4 +1,4 @@
-//! The seed paper's Fig. 7 / §V trends (physics.md §4.2 table) as assertions, at constant
+//! The seed paper's Fig. 7 / §V trends (docs/model.md §11 table) as assertions, at constant
 //! crank speed (4 Hz) and with the motor-driven crank (U = 5 m/s, θa = 4°, c ∈ {−5, −2.5, 0,
 //! 2.5, 5} mm).
 //!
@@ -100,7 +100,7 @@ fn constant_speed_trends() {
             assert!((0.30..0.60).contains(&dt), "c={c}: thrust gain {:.1} %", 100.0 * dt);
             // roll sign of seed Table III: c = +5 → M_x < 0 (more lift further out on the right)
             assert_eq!(m.roll_moment_nm < 0.0, *c > 0.0, "c={c}: M_x {}", m.roll_moment_nm);
-            // known deviation (physics.md §4.2 "partial ✗"): the larger-Φ wing's mean lift is
+            // known deviation (docs/model.md §11 "partial ✗"): the larger-Φ wing's mean lift is
             // ≈ 4 % lower than the smaller wing's (cos q_w and DeLaurier's ρUV scaling)
             let (big, small) = if *c > 0.0 {
                 (m.lift_right_n, m.lift_left_n)
@@ -139,7 +139,7 @@ fn motor_driven_trends() {
         assert!(m.crank_torque_mean_nm > m0.crank_torque_mean_nm, "c={c}: mean torque");
         assert!(m.crank_torque_peak_nm > m0.crank_torque_peak_nm, "c={c}: peak torque");
         assert!(m.current_mean_a > m0.current_mean_a, "c={c}: current");
-        // the motor-driven roll moment at c = +5 is positive (physics.md §8.2): opposite to
+        // the motor-driven roll moment at c = +5 is positive (docs/model.md §11): opposite to
         // the constant-speed case and to the seed's Table III
         assert_eq!(m.roll_moment_nm > 0.0, *c > 0.0, "c={c}: M_x {}", m.roll_moment_nm);
         // total lift at the same throttle: −2.1 % at ±5, −0.5 % at ±2.5. NOTE: the 1.5 % of

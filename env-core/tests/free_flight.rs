@@ -1,6 +1,6 @@
 //! Free flight of the trimmed vehicle: trim against the prototype, hands-off hold, turns from
 //! the gearbox offset, the physics step, the motor energy balance, the paper preset's spiral
-//! divergence and the Floquet modes (`research/flight_dynamics.md` §2–§4,
+//! divergence and the Floquet modes (docs/model.md §10 and docs/flight_modes.md,
 //! `notes/free_flight_spec.md` §3).
 //!
 //! Every test prints its numbers (`cargo test --release --test free_flight -- --nocapture`).

@@ -1,4 +1,4 @@
-//! Low airspeed (physics.md §2.8, §4.4 item 5): the attached-flow model divides by U, so below
+//! Low airspeed (docs/model.md §4, §11 item 5): the attached-flow model divides by U, so below
 //! U_hi = 1.5 m/s it is blended (C¹ smoothstep) into the separated branch, which is used alone
 //! below U_lo = 0.5 m/s. At fixed crank states, sweeping U from 0 to 3 m/s in 0.01 m/s steps,
 //! every output must be finite and continuous, in particular across the blend-band edges.

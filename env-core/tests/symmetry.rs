@@ -1,4 +1,4 @@
-//! Left/right symmetry of the mirror gearbox (physics.md §1.5, §4.4 items 2 and 4):
+//! Left/right symmetry of the mirror gearbox (docs/model.md §2, §11 items 2 and 4):
 //!
 //! * at c = 0 the roll and yaw moments vanish at every instant, and the two wings carry the
 //!   same loads, at constant crank speed and with the motor;
@@ -188,7 +188,7 @@ fn single_crank_pin_gives_a_small_negative_roll_moment_at_zero_offset() {
     for m in [&m, &m0] {
         assert!(m.roll_moment_nm < -1e-5 && m.roll_moment_nm > -1e-4, "{}", m.roll_moment_nm);
         assert_rel("single c=0 M_x", m.roll_moment_nm, -2.85e-5, 0.10);
-        // lift and thrust within 0.4 mN of the mirror gearbox (physics.md §4.1 variants)
+        // lift and thrust within 0.4 mN of the mirror gearbox (docs/model.md §11 variants)
         assert_abs("single c=0 L_tot", m.lift_n(), 0.1471, 0.4e-3);
         assert_abs("single c=0 T_tot", m.thrust_n(), 9.0e-3, 0.4e-3);
     }

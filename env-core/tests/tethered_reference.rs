@@ -1,10 +1,10 @@
-//! Tethered test bed against the reference tables of physics.md §4.1 and §4.3
-//! (`shared/reference/aero_out.txt`, `dyn_out.txt`).
+//! Tethered test bed against the reference tables of docs/model.md §11
+//! (restated there from the reference scripts' outputs `aero_out.txt` and `dyn_out.txt`).
 //!
 //! * constant crank speed, U = 5 m/s, θa = 4°, 4 Hz (§4.1 first table);
 //! * the U = 0 bench (§4.3 model columns);
 //! * motor driven at throttle 0.5424 (§4.1 second table, `dyn_out.txt`), and the motor-driven
-//!   roll moment of §8.2 / `research/perf_limit.md`.
+//!   roll moment of docs/model.md §11 and §9.
 //!
 //! Run with `--nocapture` to see the measured rows.
 
@@ -14,7 +14,7 @@ use aifm_core::params::{Motor, Params};
 use aifm_core::tethered::{CycleMeans, TetheredDrive, TetheredSample};
 use common::*;
 
-/// One row of physics.md §4.1 (constant crank speed, aero_out.txt BASELINE).
+/// One row of docs/model.md §11 (constant crank speed, aero_out.txt BASELINE).
 struct AeroRow {
     c_mm: f64,
     lift: [f64; 2],
@@ -205,9 +205,9 @@ fn motor_driven_matches_dyn_out() {
 
 #[test]
 fn motor_driven_roll_moment_has_the_opposite_sign_of_the_constant_speed_case() {
-    // physics.md §8.2: with the motor the roll moment at c = +5 is positive and ≈ 19× larger
+    // docs/model.md §11: with the motor the roll moment at c = +5 is positive and ≈ 19× larger
     // than the constant-speed −3.8e-5 (+7.2e-4 at 4.00 Hz; +7.39e-4 at u = 0.5424, 3.94 Hz in
-    // research/perf_limit.md's Python reference run).
+    // docs/model.md §9's Python reference run).
     let p = Params::paper();
     let (m, _) = motor(&p, 5.0, THROTTLE, 5.0);
     let (k, _) = constant_speed(&p, 5.0, 5.0);
@@ -223,7 +223,7 @@ fn motor_driven_roll_moment_has_the_opposite_sign_of_the_constant_speed_case() {
 
 #[test]
 fn motor_driven_at_four_hertz_matches_perf_limit() {
-    // research/perf_limit.md §6 (Rust prototype, motor driven, throttle trimmed to 4.00 Hz):
+    // docs/model.md §9 (Rust prototype, motor driven, throttle trimmed to 4.00 Hz):
     // L = 0.1365 N at c = 0 and 0.1339 N at ±5 (7–8 % below the constant-speed table),
     // M_x = +7.2e-4 and M_z = +1.95e-3 N m at c = +5; the v0 drive, as the reference ran
     let p = Params { motor: Motor::v0(), ..Params::paper() };
@@ -236,7 +236,7 @@ fn motor_driven_at_four_hertz_matches_perf_limit() {
     assert_rel("4 Hz c=5 L_tot", m5.lift_n(), 0.1339, 0.005);
     assert_rel("4 Hz c=5 M_x", m5.roll_moment_nm, 7.2e-4, 0.05);
     assert_rel("4 Hz c=5 M_z", m5.yaw_moment_nm, 1.95e-3, 0.03);
-    // physics.md §8.2: the motor-driven lift is 7–9 % below the constant-speed value
+    // docs/model.md §11: the motor-driven lift is 7–9 % below the constant-speed value
     let (k0, _) = constant_speed(&p, 5.0, 0.0);
     let drop = (m0.lift_n()) / (k0.lift_n()) - 1.0;
     assert!((-0.09..-0.06).contains(&drop), "motor-driven lift drop {:.2} %", 100.0 * drop);
@@ -244,7 +244,7 @@ fn motor_driven_at_four_hertz_matches_perf_limit() {
 
 #[test]
 fn skin_friction_laws_differ_by_less_than_a_tenth_of_a_millinewton() {
-    // physics.md §2.7 / aero_out.txt: turbulent (table 4.1) T_tot = 13.0 / 9.0 mN, laminar
+    // docs/model.md §4 / aero_out.txt: turbulent (table 4.1) T_tot = 13.0 / 9.0 mN, laminar
     // variant 12.9 / 8.9 mN; the law changes the thrust by ≤ 0.1 mN and nothing else visibly
     use aifm_core::params::SkinFriction;
     for (c, turbulent, laminar) in [(-5.0, 13.0e-3, 12.9e-3), (0.0, 9.0e-3, 8.9e-3)] {

@@ -3,7 +3,7 @@
 //! A flapping vehicle has no equilibrium, only a periodic orbit ([`crate::analysis::trim`]). Its exact
 //! linear modes are the eigenvalues μ (Floquet multipliers) of the **monodromy matrix**, the
 //! Jacobian of the one-flap-cycle return map on the Poincaré section q1 = 90°
-//! (`research/flight_dynamics.md` §1c). The Floquet exponents λ = ln(μ)/T (T the flap period)
+//! (docs/model.md §10 and docs/flight_modes.md). The Floquet exponents λ = ln(μ)/T (T the flap period)
 //! are the counterpart of the eigenvalues of an equilibrium: Re λ is the growth rate, Im λ the
 //! frequency, but **only modulo ω_flap = 2π/T** (a mode near the flap frequency is aliased),
 //! and a negative real multiplier (a "period-2" mode) gives Im λ = π/T.

@@ -2,7 +2,7 @@
 //!
 //! The body is fixed with its flapping axis pitched θ_a nose-up relative to a uniform wind of
 //! speed U along −x (U = 0 is the paper's bench). The crank is driven by the motor at a fixed
-//! throttle, or held at a prescribed constant frequency (physics.md §4.1's constant-speed case).
+//! throttle, or held at a prescribed constant frequency (docs/model.md §11's constant-speed case).
 //! The gearbox offset follows its servo towards the commanded offset.
 //!
 //! Forces are reported in **wind axes** as the seed does (eqs. 22–23): thrust along the

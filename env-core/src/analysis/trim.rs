@@ -1,6 +1,6 @@
 //! Trim: the periodic orbit of steady, level, straight flapping flight.
 //!
-//! A flapping vehicle has no equilibrium, only a periodic orbit (`research/flight_dynamics.md`
+//! A flapping vehicle has no equilibrium, only a periodic orbit (docs/model.md §10 and docs/flight_modes.md
 //! §1c). The trim finds it with a one-flap-cycle return map on the Poincaré section q1 = 90°
 //! (mod 360°) of the full flapping 6-DOF model, at c = 0 with no wind:
 //!

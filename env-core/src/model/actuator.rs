@@ -1,4 +1,4 @@
-//! Gearbox linear actuator: rate-limited first-order servo for the offset c (physics.md §3.4).
+//! Gearbox linear actuator: rate-limited first-order servo for the offset c (docs/model.md §5).
 //!
 //! `ċ = clip((c_cmd − c) / τ_c, ±v_max)`, with `c_cmd` and `c` clamped to ±travel. Units: the
 //! state is in metres, parameters in mm and mm/s as in [`Actuator`]. In the vehicle and the

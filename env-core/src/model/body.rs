@@ -4,19 +4,19 @@
 //! body axes). Translation is written in the world frame, rotation in the body frame:
 //! `m dv_w/dt = R f_b + m g_w`, `I dω_b/dt = M_b − ω_b × (I ω_b)`, `dp_w/dt = v_w`, and the
 //! attitude quaternion follows `q̇ = ½ q ⊗ (0, ω_b)`. Units are SI (m, m/s, rad, rad/s, N, N m,
-//! kg, kg m²). Frames follow physics.md §0.1: world frame x forward (north-ish), y left, z up
+//! kg, kg m²). Frames follow docs/model.md §1: world frame x forward (north-ish), y left, z up
 //! (gravity is `(0, 0, −g)`); body frame FLU (x forward, y left, z up). `att` is the unit
 //! quaternion that maps body vectors to world vectors (`v_w = att * v_b`). Euler angles are ZYX
 //! (`R = Rz(ψ) · Ry(−θ) · Rx(φ)`) with aircraft-style signs: roll φ > 0 puts the right wing
 //! (body −y) down, pitch θ > 0 puts the nose UP, heading ψ > 0 turns the nose left. A positive
 //! rotation about FLU +y takes x toward −z, i.e. nose down, so pitch is the *negative* of the
-//! rotation angle about +y; this is consistent with physics.md, where `M_y > 0` puts the nose
+//! rotation angle about +y; this is consistent with `docs/model.md` §1, where `M_y > 0` puts the nose
 //! down. Integration: the state is a flat 13-vector (position 3, velocity 3, quaternion 4,
 //! body rates 3) and the derivative carries the quaternion rate as a 4-vector, so any explicit
 //! Runge–Kutta scheme combines stages linearly; intermediate stage quaternions are not
 //! renormalised, only the final state of a full step is ([`BodyState::normalize`]). Source:
 //! standard rigid-body mechanics (e.g. Stevens & Lewis, *Aircraft Control and Simulation*,
-//! ch. 1), physics.md §0.1 for the frames.
+//! ch. 1), docs/model.md §1 for the frames.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 

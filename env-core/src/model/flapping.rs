@@ -10,7 +10,7 @@
 //! J_am = −Σ_w q_w' ∂M_w/∂q̈1,     Q_aero = Σ_w M_w q_w'
 //! ```
 //!
-//! for q̈1 (physics.md §1.7). With a prescribed crank speed q̈1 = 0 and the crank torque is the
+//! for q̈1 (docs/model.md §3). With a prescribed crank speed q̈1 = 0 and the crank torque is the
 //! one required to hold that speed. The wing loads returned already include the q̈1 terms.
 //!
 //! Frames: wing forces and moments come out in the frame of the inflow directions the caller

@@ -1,12 +1,12 @@
 //! AIFM linkage kinematics: wing angles and their crank-angle derivatives in closed form.
 //!
-//! Model (physics.md §1.2–§1.5): one crank OA (centre O = (c, 0)) drives, per side, a four-bar
+//! Model (docs/model.md §2): one crank OA (centre O = (c, 0)) drives, per side, a four-bar
 //! O-A-B-C (coupler AB, rocker CB pivoted at C = (c + y_C, h_C)); the rocker's straight
 //! extension CD carries a slider pinned at D that slides along the wing arm, which turns about
 //! the hinge E = (y_E, h_C) fixed on the shell (an RRPR chain). The wing angle q4 is the
 //! direction of D→E, positive tip up. The gearbox offset `c` moves O and C but not E.
 //!
-//! Frame: mechanism plane seen from behind, `Y` toward the right wing, `Z` up (physics.md §0.1).
+//! Frame: mechanism plane seen from behind, `Y` toward the right wing, `Z` up (docs/model.md §1).
 //! Units: metres and radians; `'` is d/dq1 (geometric derivatives; multiply by q̇1 for rates).
 //!
 //! Method: positions are trig-free (vector algebra from cos q1, sin q1; one square root per
@@ -341,7 +341,7 @@ impl LinkageGeometry {
 
     /// Peak-to-peak flapping amplitude of the right wing [rad] at offset `c` [m]: the wing
     /// reaches its extremes at q1 = 90° (top) and 270° (bottom) by construction of the
-    /// geometry (physics.md §1.2); `reversal_angles` measures them.
+    /// geometry (docs/model.md §2); `reversal_angles` measures them.
     pub fn amplitude_right(&self, c: f64) -> f64 {
         let top = self.half([0.0, 1.0], c).wing_angle();
         let bottom = self.half([0.0, -1.0], c).wing_angle();
@@ -388,7 +388,7 @@ mod tests {
 
     #[test]
     fn sample_values_match_physics_md_table_1_6c() {
-        // q1, q2, q3, q4, q7, dq4, dq7, s_R at c = +5 mm (physics.md §1.6c)
+        // q1, q2, q3, q4, q7, dq4, dq7, s_R at c = +5 mm (docs/model.md §2)
         let rows = [
             (90.0, 0.00, 147.42, 29.472, 16.776, 0.0, 0.0, 13.133),
             (180.0, 260.48, -178.18, -2.286, -1.117, -0.6782, -0.3319, 9.559),

@@ -1,4 +1,4 @@
-//! Reduced 1-DOF crank dynamics of the AIFM (physics.md §1.7).
+//! Reduced 1-DOF crank dynamics of the AIFM (docs/model.md §3).
 //!
 //! The closed chain has one degree of freedom, the crank angle q1. Lagrange's equation in that
 //! coordinate reads
@@ -169,7 +169,7 @@ mod tests {
                 ci.dj
             );
         }
-        // physics.md §1.7 / dyn_out.txt: mechanism + wings J between 6.0e-9 and 4.44e-6 kg m²
+        // docs/model.md §3 / dyn_out.txt: mechanism + wings J between 6.0e-9 and 4.44e-6 kg m²
         assert!((lo - 6.043e-9).abs() < 0.2e-9, "min {lo}");
         assert!((hi - 4.437e-6).abs() < 0.01e-6, "max {hi}");
     }

@@ -1,4 +1,4 @@
-//! DC motor, gear train, ESC and battery (physics.md §3.4; `docs/model.md` "Drivetrain, ESC and
+//! DC motor, gear train, ESC and battery (docs/model.md §5; `docs/model.md` "Drivetrain, ESC and
 //! battery").
 //!
 //! Quasi-static electrical model (L/R ≈ 10 µs ≪ dt), PWM-averaged ESC (carrier ≫ electrical
@@ -62,7 +62,7 @@ fn smooth_positive(x: f64, eps: f64) -> f64 {
 
 /// Resting open-circuit voltage of a 1-cell LiPo [V] at state of charge 0, 0.05, 0.1, 0.2, …,
 /// 1.0: the Ampow LiPo voltage chart (blog.ampow.com/lipo-voltage-chart), as tabulated in
-/// `research/v1_sources.md` §2; the Crazyflie 250 mAh table (`pm_stm32f4.c`) is within 0.1 V.
+/// docs/model.md §5; the Crazyflie 250 mAh table (`pm_stm32f4.c`) is within 0.1 V.
 pub const LIPO_1S_OCV: [(f64, f64); 12] = [
     (0.0, 3.27),
     (0.05, 3.61),
@@ -211,7 +211,7 @@ mod tests {
 
     #[test]
     fn stall_torque_and_no_load_speed_match_physics_md() {
-        // physics.md §3.4 is the v0 drive: ideal source, 3.7 V, symmetric η
+        // docs/model.md §5 is the v0 drive: ideal source, 3.7 V, symmetric η
         let p = Motor::v0();
         let m = MotorModel::new(&p);
         // crank stall torque 9.7e-2 N m, no-load crank speed 51.9 rad/s

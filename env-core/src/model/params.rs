@@ -1,14 +1,14 @@
 //! Vehicle and model parameters.
 //!
 //! Every physical constant of the model lives here, in serde structs with documented defaults,
-//! units and sources (physics.md section numbers; `[SEED]` = the seed paper, `[ASSUMED]` = our
+//! units and sources (`docs/model.md` section numbers; `[SEED]` = the seed paper, `[ASSUMED]` = our
 //! engineering choice, `[DERIVED]` = follows from the others). Linkage lengths are in **mm**
 //! (as in the seed's Table I); everything else is SI.
 //!
 //! Two presets exist:
-//! * [`Params::paper`]: the configuration of physics.md §1–§4 used by the tethered study and
+//! * [`Params::paper`]: the configuration of docs/model.md §2–§3, §11 used by the tethered study and
 //!   its reference values (§4.1). No root dihedral, the §3.5 tail.
-//! * [`Params::free_flight`] (also [`Default`]): the free-flight design of physics.md §8.1:
+//! * [`Params::free_flight`] (also [`Default`]): the free-flight design of docs/model.md §10.1:
 //!   15° wing-root dihedral, fin area 1.2e-3 m², tail incidence −8°.
 //!
 //! Files: [`Params::from_toml_str`], [`Params::from_json_str`] and [`Params::load`] accept a
@@ -20,7 +20,7 @@ use std::path::Path;
 
 use crate::error::ConfigError;
 
-/// Which physical gearbox reading of the seed to model (physics.md §1.5).
+/// Which physical gearbox reading of the seed to model (docs/model.md §2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GearboxReading {
@@ -31,7 +31,7 @@ pub enum GearboxReading {
     Single,
 }
 
-/// Dynamic twist law (physics.md §2.1).
+/// Dynamic twist law (docs/model.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TwistLaw {
@@ -41,7 +41,7 @@ pub enum TwistLaw {
     Seed,
 }
 
-/// Dynamic pressure used in the circulatory normal force (physics.md §2.11).
+/// Dynamic pressure used in the circulatory normal force (docs/model.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CirculationForm {
@@ -51,7 +51,7 @@ pub enum CirculationForm {
     V2,
 }
 
-/// Skin-friction law (physics.md §2.7).
+/// Skin-friction law (docs/model.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SkinFriction {
@@ -61,7 +61,7 @@ pub enum SkinFriction {
     Laminar,
 }
 
-/// AIFM linkage geometry in the mechanism plane, millimetres (physics.md §1.2).
+/// AIFM linkage geometry in the mechanism plane, millimetres (docs/model.md §2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Linkage {
@@ -102,7 +102,7 @@ impl Default for Linkage {
     }
 }
 
-/// Masses and inertias of the moving parts of the mechanism (physics.md §1.7), SI units.
+/// Masses and inertias of the moving parts of the mechanism (docs/model.md §3), SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MechanismMasses {
@@ -148,7 +148,7 @@ impl Default for MechanismMasses {
     }
 }
 
-/// Wing planform, section and twist (physics.md §3.1–§3.2).
+/// Wing planform, section and twist (docs/model.md §4.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Wing {
@@ -162,7 +162,7 @@ pub struct Wing {
     /// that the constant-speed cycle-mean lift equals the weight at c = 0, U = 5 m/s, 4 Hz.
     pub theta_w: f64,
     /// Wing-root dihedral Γ: the spar is set up by Γ at the hinge E [rad].
-    /// 0 in the paper preset; +15° for free flight (physics.md §8.1).
+    /// 0 in the paper preset; +15° for free flight (docs/model.md §10.1).
     pub root_dihedral: f64,
     /// Zero-lift-line angle α0 of the 2 %-camber section [rad]. [ASSUMED] 2°.
     pub alpha0: f64,
@@ -171,7 +171,7 @@ pub struct Wing {
     /// Dynamic twist law.
     pub twist: TwistLaw,
     /// Twist coefficient β0 [rad/m]. [ASSUMED] 1.5 (the seed's "0.01 degree/m" is a misprint,
-    /// physics.md §3.2).
+    /// docs/model.md §4.1).
     pub beta0: f64,
     /// Normalising flap-rate gain G0 = max |dq4/dq1| at c = 0 for the rate twist law. [DERIVED]
     /// 0.4696 for the default linkage.
@@ -216,7 +216,7 @@ impl Wing {
     }
 }
 
-/// Air and DeLaurier model constants (physics.md §2, seed Table III).
+/// Air and DeLaurier model constants (docs/model.md §4, seed Table III).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Aero {
@@ -224,7 +224,7 @@ pub struct Aero {
     pub rho: f64,
     /// Kinematic viscosity [m²/s]. [SEED] 15.68e-6.
     pub nu: f64,
-    /// Leading-edge suction efficiency η_s. 0.98 (physics.md §2.10).
+    /// Leading-edge suction efficiency η_s. 0.98 (docs/model.md §4).
     pub eta_s: f64,
     /// Cross-flow drag coefficient of the separated branch. 1.98.
     pub cd_cf: f64,
@@ -234,13 +234,13 @@ pub struct Aero {
     pub stall_min: f64,
     /// Width δ of the smooth stall switch [rad]: the attached-flow weight is 1 inside the stall
     /// limits and falls to 0 with a C¹ smoothstep over δ beyond them; 0 gives the hard switch
-    /// of the reference codes. Default 1° (physics.md §2.10 asks for a smooth switch for RL; a
+    /// of the reference codes. Default 1° (docs/model.md §4 asks for a smooth switch for RL; a
     /// logistic centred on the limit, as there, already removes attached lift 2° inside the
     /// limit and costs 0.3 mN of thrust at c = ±5, so the blend starts at the limit).
     pub stall_width: f64,
     /// Circulatory dynamic-pressure form.
     pub circulation: CirculationForm,
-    /// Skin-friction law. Default laminar (Blasius): physics.md §2.7 recommends it below
+    /// Skin-friction law. Default laminar (Blasius): docs/model.md §4 recommends it below
     /// Re = 5e5 (here Re ≈ 1.3e4); it changes the cycle-mean thrust by < 0.1 mN against the
     /// turbulent law of the reference tables and costs one square root instead of three
     /// transcendental functions per strip.
@@ -251,7 +251,7 @@ pub struct Aero {
     pub blend_u_hi: f64,
     /// Include the chordwise couples about the leading-edge spar in the wing moment: the
     /// normal forces acting behind the LE (dN_c at c/4, dN_a and the cross-flow force at c/2)
-    /// and the section couples dM_ac, dM_a (physics.md §2.5(d), §2.6). They give the pitch
+    /// and the section couples dM_ac, dM_a (docs/model.md §4.5). They give the pitch
     /// moment and, about a tilted spar, a small yaw/roll part that the reference scripts'
     /// scalar formulas leave out (false reproduces those formulas exactly).
     pub pitching_couples: bool,
@@ -313,7 +313,7 @@ pub enum BatteryOcv {
     Constant,
 }
 
-/// DC motor, gear, ESC and battery (physics.md §3.4; `docs/model.md` "Drivetrain, ESC and
+/// DC motor, gear, ESC and battery (docs/model.md §5; `docs/model.md` "Drivetrain, ESC and
 /// battery").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -400,7 +400,7 @@ impl Motor {
     }
 }
 
-/// Gearbox linear actuator for the offset c (physics.md §3.4).
+/// Gearbox linear actuator for the offset c (docs/model.md §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Actuator {
@@ -418,8 +418,8 @@ impl Default for Actuator {
     }
 }
 
-/// Rigid airframe: inertia, hinge location, gearbox mass, body drag (physics.md §3.3, §3.5;
-/// `research/flight_dynamics.md` §1a). Positions are body FLU [m] relative to the centre of
+/// Rigid airframe: inertia, hinge location, gearbox mass, body drag (docs/model.md §6, §7;
+/// docs/model.md §10 and docs/flight_modes.md). Positions are body FLU [m] relative to the centre of
 /// gravity with the gearbox centred (c = 0).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -458,7 +458,7 @@ impl Default for Body {
     }
 }
 
-/// One tail surface (physics.md §3.5).
+/// One tail surface (docs/model.md §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TailSurface {
@@ -486,7 +486,7 @@ impl Default for TailSurface {
 #[serde(default, deny_unknown_fields)]
 pub struct Tail {
     /// Horizontal stabiliser: 0.090 × 0.030 m, AR 3, 0.18 m behind the CG, i_t = −8°
-    /// (free-flight trim at 5 m/s, physics.md §8.1).
+    /// (free-flight trim at 5 m/s, docs/model.md §10.1).
     pub horizontal: TailSurface,
     /// Fin above the boom: 1.2e-3 m² (e.g. 42 × 28 mm), AR_eff 1.5, centroid 27.5 mm up.
     pub vertical: TailSurface,
@@ -579,7 +579,7 @@ impl Default for Params {
 }
 
 impl Params {
-    /// The configuration of physics.md §1–§4 (tethered study, reference values of §4.1).
+    /// The configuration of docs/model.md §2–§3, §11 (tethered study, reference values of §4.1).
     pub fn paper() -> Self {
         Self {
             gravity: 9.81,
@@ -603,9 +603,9 @@ impl Params {
         }
     }
 
-    /// The free-flight design of physics.md §8.1: 15° root dihedral, fin 1.2e-3 m², tail
+    /// The free-flight design of docs/model.md §10.1: 15° root dihedral, fin 1.2e-3 m², tail
     /// incidence −8° (the paper preset keeps the §3.5 fin of 2.0e-3 m² and the −4.2° its
-    /// as-specified trim needs, `research/flight_dynamics.md` §2).
+    /// as-specified trim needs, docs/model.md §10 and docs/flight_modes.md).
     pub fn free_flight() -> Self {
         let mut p = Self::paper();
         p.wing.root_dihedral = 15.0f64.to_radians();

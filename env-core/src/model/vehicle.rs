@@ -5,7 +5,7 @@
 //! lagged wing downwash at the tail ε [rad], the battery energy used [J] and the charge drawn
 //! from the battery [C] (which sets the state of charge and so the open-circuit voltage).
 //!
-//! Per derivative evaluation (physics.md §2.9, §3; `research/flight_dynamics.md` §1a):
+//! Per derivative evaluation (docs/model.md §4.6, §4–§7; docs/model.md §10 and docs/flight_modes.md):
 //! * each wing strip is fed by its own local inflow `wind − (v + ω × p)` (spanwise part removed),
 //!   which gives U_loc, θ_a,loc and the lift/thrust directions; the body's rotation about the
 //!   section axis adds to θ̇;
@@ -17,7 +17,7 @@
 //! * Penaud tail and body drag ([`crate::model::aero::tail`]); gravity; the CG moves with the gearbox by
 //!   −(m_gb/m)·c along y, and all moment arms are taken from the current CG.
 //!
-//! Simplifications (documented in `docs/physics.md`): constant body inertia; the slow CG shift
+//! Simplifications (documented in `docs/model.md` §13): constant body inertia; the slow CG shift
 //! adds no inertial terms; the body's own motion does not feed back into the crank equation;
 //! wind is held constant over a physics step.
 
@@ -148,7 +148,7 @@ impl FlapInflow for BodyInflow {
 }
 
 /// Angular momentum of the spinning drive along −x per unit crank rate [kg m²]: the gear train
-/// is a two-stage spur reduction (physics.md §3.4, N = 50); each external mesh reverses the
+/// is a two-stage spur reduction (docs/model.md §5, N = 50); each external mesh reverses the
 /// sense of rotation, so the motor rotor turns with the crank at N q̇1 and the intermediate
 /// shaft against both at √N q̇1 (two equal stages). With `masses.gear_inertia` J_g given
 /// reflected to the crank (J_g = J_own N₂², N₂ = √N), the intermediate shaft's own momentum is

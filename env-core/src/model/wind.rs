@@ -52,7 +52,7 @@
 //! level, dt or inputs; with turbulence `Off` nothing is drawn. Sources: MIL-F-8785C §3.7
 //! (Dryden forms, low-altitude scales, wind shear, discrete gust), MIL-HDBK-1797 App. A,
 //! MATLAB Aerospace Blockset "Dryden Wind Turbulence Model (Continuous)" (the rotary forms and
-//! their sign variants), `shared/research/v1_sources.md` §7.
+//! their sign variants); `docs/model.md` §8.
 
 use nalgebra::Vector3;
 use rand::RngCore;

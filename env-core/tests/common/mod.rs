@@ -5,7 +5,7 @@ use aifm_core::fastmath;
 use aifm_core::params::Params;
 use aifm_core::tethered::{CycleMeans, TetheredBed, TetheredConfig, TetheredDrive, TetheredSample};
 
-/// Throttle that gives ≈ 4 Hz at c = 0, U = 5 m/s (physics.md §3.4, dyn_out.txt).
+/// Throttle that gives ≈ 4 Hz at c = 0, U = 5 m/s (docs/model.md §5, dyn_out.txt).
 pub const THROTTLE: f64 = 0.5424;
 
 /// The seed's 4° pitch of the flapping axis.

@@ -1,7 +1,7 @@
 //! Aerodynamics: DeLaurier strip theory of the flapping wings ([`section`], [`wing`]).
 //!
 //! The Penaud tail and body drag of free flight build on the same conventions (FLU body frame,
-//! SI units; physics.md §2 and §3.5).
+//! SI units; docs/model.md §4, §7).
 
 pub mod section;
 pub mod tail;

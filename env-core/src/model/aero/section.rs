@@ -1,4 +1,4 @@
-//! DeLaurier (1993) modified strip theory for one wing section (physics.md §2.2–§2.8).
+//! DeLaurier (1993) modified strip theory for one wing section (docs/model.md §4).
 //!
 //! Conventions (DeLaurier): plunge `h` positive **downward**; chord pitch θ relative to the
 //! local freestream U, positive nose-up; the pitch axis is the leading-edge spar; θ_a is the
@@ -15,7 +15,7 @@
 //!
 //! The crank acceleration q̈1 enters only through ḧ and θ̈; the section is evaluated at
 //! q̈1 = 0 and also returns ∂(dN)/∂q̈1 so the crank dynamics can carry the apparent mass as
-//! inertia (physics.md §1.7). The q̈1 part of α̇ inside the lag term of α' (the Theodorsen
+//! inertia (docs/model.md §3). The q̈1 part of α̇ inside the lag term of α' (the Theodorsen
 //! G′ term) is neglected; see `docs/model.md` §13.
 //!
 //! Implementation: `SectionModel::strip` is the kernel of the hot loop. The planform products

@@ -1,4 +1,4 @@
-//! Penaud tail (horizontal stabiliser and fin) and body drag (physics.md §3.5).
+//! Penaud tail (horizontal stabiliser and fin) and body drag (docs/model.md §7).
 //!
 //! Each tail surface is a low-aspect-ratio lifting surface at its aerodynamic centre, fed by
 //! the local air velocity `v_air = wind − (v + ω × r)` in the body frame (FLU), so pitch and yaw
@@ -10,7 +10,7 @@
 //!
 //! Body drag: anisotropic quadratic drag `F = −½ ρ |v| (C_DA_x v_x, C_DA_y v_y, C_DA_z v_z)` at
 //! the body drag point. All forces [N] and moments [N m] in body axes about the CG.
-//! Source: `research/flight_dynamics.md` §1a (`reference/flight_proto/aero.py`).
+//! Source: docs/model.md §10 and docs/flight_modes.md (`reference/flight_proto/aero.py`).
 
 use nalgebra::Vector3;
 
@@ -204,7 +204,7 @@ mod tests {
         assert!((l.tail_lift - q * cl).abs() < 0.02 * (q * cl).abs(), "{}", l.tail_lift);
         // tail download behind the CG pitches the nose up (M_y < 0 in FLU)
         assert!(l.horizontal.moment.y < 0.0);
-        // body drag C_DA_x ½ρV² = 3e-4 · 15.3 = 4.6 mN (physics.md §3.5)
+        // body drag C_DA_x ½ρV² = 3e-4 · 15.3 = 4.6 mN (docs/model.md §7)
         assert!((l.body.force.x + 4.59e-3).abs() < 0.02e-3, "{}", l.body.force.x);
         assert_eq!(l.vertical.force.y, 0.0);
     }

@@ -1,4 +1,4 @@
-//! One flapping wing: strips, twist, plunge and the body-frame wrench (physics.md §2.1, §2.5).
+//! One flapping wing: strips, twist, plunge and the body-frame wrench (docs/model.md §4, §4.5).
 //!
 //! The wing turns about its hinge E with arm angle q_w (q4 right, q7 left, tip up +); the spar
 //! is set up by the root dihedral Γ, so its direction in the body frame (FLU) is
@@ -6,11 +6,11 @@
 //! normal `n_R = (0, sin ψ, cos ψ)` / `n_L = (0, −sin ψ, cos ψ)`.
 //!
 //! Strips sit at Gauss–Legendre nodes on [0, R] (2–3 nodes match 48 midpoint strips within
-//! 0.5 % lift and 0.2 mN thrust, `research/perf_limit.md`). Each strip's plunge is
+//! 0.5 % lift and 0.2 mN thrust, docs/model.md §9). Each strip's plunge is
 //! ḣ = −r q̇_w (positive down), its pitch θ = θ_a + θ_w + δθ with the dynamic twist δθ of
 //! [`TwistLaw`]. The local freestream (speed, θ_a and the thrust/lift directions) is supplied per
 //! strip by the caller: uniform for the tethered bed, from the body motion and wind in free
-//! flight (physics.md §2.9).
+//! flight (docs/model.md §4.6).
 //!
 //! Each strip force `dF = dT t̂ + dL l̂` is applied on the spar at `E + r s_w`; the pitching
 //! couples (normal forces behind the leading edge, dM_ac, dM_a) act about the spar. Results are
