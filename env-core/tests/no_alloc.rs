@@ -86,9 +86,10 @@ fn allocations_anywhere(f: impl FnOnce()) -> usize {
     ALLOCATIONS_ANYWHERE.load(SeqCst) - before
 }
 
-/// A task's defaults with short episodes; `realism` turns every source of randomness on.
+/// A task's defaults with short episodes; `realism` turns every source of randomness on (on
+/// the v1 defaults: onboard sensors and estimator, servo play, the v1 randomisation ranges).
 fn config(task: TaskKind, realism: bool) -> EnvConfig {
-    let mut c = EnvConfig::for_task(task);
+    let mut c = if realism { EnvConfig::for_version(task, 1) } else { EnvConfig::for_task(task) };
     c.max_episode_steps = 12;
     if realism {
         c.sensors.noise_scale = 1.0;

@@ -16,7 +16,7 @@
 //!   observation, never a NaN.
 //! * No allocation per step: buffers are sized at construction.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -30,7 +30,11 @@ use crate::model::body::BodyState;
 use crate::model::params::Params;
 use crate::model::vehicle::{Controls, Vehicle, IC, IENERGY, IQ1, IQ1D, NX};
 use crate::model::wind::{Wind, WindConfig};
-use crate::rl::realism::{Randomization, SensorConfig, RANDOMIZATION_DRAWS};
+use crate::rl::realism::{
+    Randomization, SensorConfig, ServoConfig, RANDOMIZATION_DRAWS, V1_RANDOMIZATION_DRAWS,
+};
+use crate::rl::registry::{self, LATEST_VERSION};
+use crate::rl::sensors::{Onboard, OnboardConfig, Truth};
 use crate::rl::task::cruise::{CruiseConfig, CruiseTask};
 use crate::rl::task::heading::{HeadingConfig, HeadingTask};
 use crate::rl::task::tethered::{TetheredTask, TetheredTaskConfig};
@@ -41,6 +45,19 @@ use crate::rl::task::{
 /// Number of action entries.
 pub const ACTION_DIM: usize = 2;
 
+/// What a free-flight environment observes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observation {
+    /// The true state (v0; debugging and privileged critics), with the optional white noise
+    /// of `sensors`. Layout: the task's `OBS` table.
+    #[default]
+    State,
+    /// The onboard sensors and estimator ([`crate::rl::sensors`]; v1 free flight). Layout:
+    /// the task's `OBS_SENSED` table.
+    Sensors,
+}
+
 /// Everything that configures an environment (serde: every field optional in files, unknown
 /// keys rejected). Build with [`EnvConfig::for_task`] and override fields.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,6 +65,20 @@ pub const ACTION_DIM: usize = 2;
 pub struct EnvConfig {
     /// The task.
     pub task: TaskKind,
+    /// Configuration version whose defaults the other fields start from (0 or 1;
+    /// [`crate::rl::registry`]). An override of `version` picks the base before the other
+    /// overrides apply.
+    #[serde(default)]
+    pub version: u32,
+    /// Free flight: what the observation is made of (`"state"` or `"sensors"`).
+    #[serde(default)]
+    pub observation: Observation,
+    /// The onboard sensors and estimator (used with `observation = "sensors"`).
+    #[serde(default)]
+    pub onboard: OnboardConfig,
+    /// Gearbox servo zero offset, deadband and backlash (free flight).
+    #[serde(default)]
+    pub servo: ServoConfig,
     /// Vehicle parameters (tethered: the "paper" preset; free flight: "free_flight").
     pub params: Params,
     /// Control (action) rate [Hz]; 1/rate must be a whole number of physics steps.
@@ -80,8 +111,36 @@ pub struct EnvConfig {
 }
 
 impl EnvConfig {
-    /// Defaults of a task.
+    /// Defaults of a task (version 0).
     pub fn for_task(task: TaskKind) -> Self {
+        Self::for_version(task, 0)
+    }
+
+    /// Defaults of a task at a configuration version ([`crate::rl::registry`]; versions
+    /// above [`LATEST_VERSION`] give the latest).
+    pub fn for_version(task: TaskKind, version: u32) -> Self {
+        let version = version.min(LATEST_VERSION);
+        let mut c = Self::v0(task);
+        c.version = version;
+        if let Some(s) = registry::spec(task, version) {
+            c.max_episode_steps = s.max_episode_steps;
+        }
+        if version >= 1 {
+            match task {
+                TaskKind::Tethered => c.sensors.noise_scale = 1.0,
+                _ => {
+                    c.observation = Observation::Sensors;
+                    c.servo = ServoConfig::v1();
+                    c.randomization = Randomization::v1();
+                    c.cruise.action_rate_scale = 0.05;
+                    c.heading.action_rate_scale = 0.05;
+                }
+            }
+        }
+        c
+    }
+
+    fn v0(task: TaskKind) -> Self {
         let (params, steps, wind) = match task {
             TaskKind::Tethered => (Params::paper(), 500, WindConfig::default()),
             TaskKind::Cruise => (
@@ -96,6 +155,10 @@ impl EnvConfig {
         };
         Self {
             task,
+            version: 0,
+            observation: Observation::State,
+            onboard: OnboardConfig::default(),
+            servo: ServoConfig::default(),
             params,
             control_rate_hz: 50.0,
             max_episode_steps: steps,
@@ -116,7 +179,21 @@ impl EnvConfig {
     /// Defaults of `task` with a (partial) JSON object of overrides applied: objects merge key
     /// by key, unknown keys are rejected by name; the result is validated.
     pub fn with_overrides(task: TaskKind, over: serde_json::Value) -> Result<Self, ConfigError> {
-        let base = Self::for_task(task);
+        let version = match over.get("version") {
+            None => 0,
+            Some(v) => match v.as_u64() {
+                Some(n) if n <= LATEST_VERSION as u64 => n as u32,
+                _ => {
+                    return Err(ConfigError::Invalid {
+                        field: "version".into(),
+                        message: format!(
+                            "{v} is not a configuration version (0..={LATEST_VERSION})"
+                        ),
+                    })
+                }
+            },
+        };
+        let base = Self::for_version(task, version);
         if let Some(t) = over.get("task") {
             if t.as_str() != Some(task.name()) {
                 return Err(ConfigError::Invalid {
@@ -177,6 +254,22 @@ impl EnvConfig {
             .validate()
             .map_err(|e| ConfigError::Invalid { field: "wind".into(), message: e.to_string() })?;
         self.sensors.validate()?;
+        if self.version > LATEST_VERSION {
+            return Err(ConfigError::OutOfRange {
+                field: "version".into(),
+                value: self.version as f64,
+                lo: 0.0,
+                hi: LATEST_VERSION as f64,
+            });
+        }
+        if self.task == TaskKind::Tethered && self.observation == Observation::Sensors {
+            return Err(ConfigError::Invalid {
+                field: "observation".into(),
+                message: "\"sensors\" is the free-flight onboard sensor model; the tethered bed observes its instruments (\"state\")".into(),
+            });
+        }
+        self.onboard.validate()?;
+        self.servo.validate()?;
         if self.actuator_delay_steps > 50 {
             return Err(ConfigError::OutOfRange {
                 field: "actuator_delay_steps".into(),
@@ -296,6 +389,14 @@ pub struct Env {
     last_obs: [f64; MAX_OBS],
     snap: Snapshot,
     ema: CycleMean,
+    /// The onboard sensors (`observation = "sensors"`).
+    onboard: Option<Box<Onboard>>,
+    /// Cycle-mean filter of the sensed signals.
+    sensed_ema: CycleMean,
+    /// Output of the servo's play operator [m].
+    servo_out: f64,
+    /// Servo zero offset of this episode [m].
+    servo_bias: f64,
 }
 
 /// EMA time constant of the cycle-mean signals [s].
@@ -357,9 +458,16 @@ impl Env {
                 )
             }
         };
-        let obs_dim = Self::fields_of(cfg.task).len();
+        let obs_dim = Self::fields_of(cfg.task, cfg.observation).len();
         let dt = nominal.numerics.dt;
+        let onboard = (cfg.observation == Observation::Sensors).then(|| {
+            Box::new(Onboard::new(cfg.onboard.clone(), nominal.gravity, nominal.aero.rho))
+        });
         Ok(Self {
+            onboard,
+            sensed_ema: CycleMean::default(),
+            servo_out: 0.0,
+            servo_bias: 0.0,
             action_queue: vec![[0.0; 2]; cfg.actuator_delay_steps + 1],
             queue_head: 0,
             obs_queue: vec![0.0; obs_dim * (cfg.sensors.delay_steps + 1)],
@@ -385,17 +493,25 @@ impl Env {
         })
     }
 
-    fn fields_of(kind: TaskKind) -> &'static [ObsField] {
-        match kind {
-            TaskKind::Tethered => &task::tethered::OBS,
-            TaskKind::Cruise => &task::cruise::OBS,
-            TaskKind::Heading => &task::heading::OBS,
+    /// The observation layout of `kind` with `observation`.
+    pub fn fields_of(kind: TaskKind, observation: Observation) -> &'static [ObsField] {
+        match (kind, observation) {
+            (TaskKind::Tethered, _) => &task::tethered::OBS,
+            (TaskKind::Cruise, Observation::State) => &task::cruise::OBS,
+            (TaskKind::Cruise, Observation::Sensors) => &task::cruise::OBS_SENSED,
+            (TaskKind::Heading, Observation::State) => &task::heading::OBS,
+            (TaskKind::Heading, Observation::Sensors) => &task::heading::OBS_SENSED,
         }
     }
 
     /// Observation layout.
     pub fn obs_fields(&self) -> &'static [ObsField] {
-        Self::fields_of(self.cfg.task)
+        Self::fields_of(self.cfg.task, self.cfg.observation)
+    }
+
+    /// The onboard sensors and estimator (`observation = "sensors"`).
+    pub fn onboard(&self) -> Option<&Onboard> {
+        self.onboard.as_deref()
     }
 
     /// Observation length.
@@ -506,17 +622,27 @@ impl Env {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
         // 1. domain randomisation
+        let mut servo_bias_mm = self.cfg.servo.bias_mm;
         let params = if self.cfg.randomization.enabled {
             let mut u = [0.0; RANDOMIZATION_DRAWS];
             for v in &mut u {
                 *v = self.rng.gen_range(-1.0..1.0);
             }
-            let p = self.cfg.randomization.apply(&self.nominal, &u);
+            let mut p = self.cfg.randomization.apply(&self.nominal, &u);
+            if self.cfg.randomization.has_v1_ranges() {
+                let mut w = [0.0; V1_RANDOMIZATION_DRAWS];
+                for v in &mut w {
+                    *v = self.rng.gen_range(-1.0..1.0);
+                }
+                servo_bias_mm += self.cfg.randomization.apply_v1(&mut p, &w);
+            }
             p.validate()?;
             Some(p)
         } else {
             None
         };
+        self.servo_bias = servo_bias_mm * 1e-3;
+        self.servo_out = self.servo_bias;
         // 2. plant and 3. task
         match (&mut self.plant, &mut self.task) {
             (Plant::Tethered(bed), Task::Tethered(t)) => {
@@ -592,6 +718,16 @@ impl Env {
         self.ema = CycleMean::default();
         self.snap = self.measure(0.0);
         self.ema = self.snap.mean;
+        // 6. onboard sensors (their own stream, seeded by one word of the env's)
+        if let (Some(ob), Plant::Free { x, wind, .. }) = (self.onboard.as_deref_mut(), &self.plant)
+        {
+            let v = Vector3::new(x[3], x[4], x[5]);
+            let w = wind.sample(0.0, &Vector3::new(x[0], x[1], x[2]), &v).wings_w;
+            let truth = truth_of(x, &v, &w, 0.0, self.nominal.gravity);
+            ob.reset(&mut self.rng, truth, self.snap.current, self.snap.battery_voltage);
+            ob.set_initial_frequency(x[IQ1D] / std::f64::consts::TAU);
+            self.sensed_ema = sensed_mean(ob.reading(), &self.snap.mean);
+        }
         let mut o = [0.0; MAX_OBS];
         self.observe(&mut o);
         for k in 0..=self.cfg.sensors.delay_steps {
@@ -638,6 +774,7 @@ impl Env {
         };
         self.throttle = throttle;
         self.applied_offset = applied[0];
+        let play = self.cfg.servo.width() > 0.0 || self.servo_bias != 0.0;
         let mut diverged = false;
         let t0 = self.snap.time;
         match &mut self.plant {
@@ -655,18 +792,29 @@ impl Env {
                 }
             }
             Plant::Free { vehicle, x, wind } => {
-                let controls =
-                    Controls { throttle, offset_cmd: applied[0] * vehicle.servo().travel() };
+                let mut offset_cmd = applied[0] * vehicle.servo().travel();
+                if play {
+                    self.servo_out =
+                        self.cfg.servo.play(self.servo_out, offset_cmd + self.servo_bias);
+                    offset_cmd = self.servo_out;
+                }
+                let controls = Controls { throttle, offset_cmd };
                 // the wind reads its frozen field along the path held over the control step
                 let (pos, vel) =
                     (Vector3::from(self.snap.position_w), Vector3::from(self.snap.velocity_w));
+                let mut onboard = self.onboard.as_deref_mut();
+                let g = self.nominal.gravity;
                 for k in 0..self.substeps {
                     let t = t0 + (k + 1) as f64 * self.dt;
                     let air = wind.step(t, self.dt, &pos, &vel, &mut self.rng);
+                    let v0 = Vector3::new(x[3], x[4], x[5]);
                     vehicle.step_in(x, &controls, &air, self.dt);
                     if !state_is_sane(x) {
                         diverged = true;
                         break;
+                    }
+                    if let Some(ob) = onboard.as_deref_mut() {
+                        ob.physics_step(truth_of(x, &v0, &air.wings_w, self.dt, g), self.dt);
                     }
                 }
             }
@@ -701,6 +849,19 @@ impl Env {
             m.frequency += f * (s.frequency - m.frequency);
             snap.mean = *m;
             self.snap = snap;
+            let cdt = self.control_dt();
+            if let Some(ob) = self.onboard.as_deref_mut() {
+                let r = ob.control_step(cdt, snap.current, snap.battery_voltage);
+                let s = sensed_mean(r, &snap.mean);
+                let m = &mut self.sensed_ema;
+                m.climb_rate += f * (s.climb_rate - m.climb_rate);
+                m.airspeed += f * (s.airspeed - m.airspeed);
+                m.roll += f * (s.roll - m.roll);
+                m.pitch += f * (s.pitch - m.pitch);
+                m.yaw_rate += f * (s.yaw_rate - m.yaw_rate);
+                m.yaw_moment = s.yaw_moment;
+                m.frequency += f * (s.frequency - m.frequency);
+            }
             let prev = self.prev_action;
             let ts = match &mut self.task {
                 Task::Tethered(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
@@ -737,10 +898,27 @@ impl Env {
 
     fn observe(&self, o: &mut [f64; MAX_OBS]) {
         let prev = self.prev_action;
+        let sensed;
+        let s = match self.onboard.as_deref() {
+            Some(ob) => {
+                sensed = sensed_snapshot(&self.snap, ob.reading(), &self.sensed_ema);
+                &sensed
+            }
+            None => &self.snap,
+        };
         match &self.task {
-            Task::Tethered(t) => t.observe(&self.snap, prev, o),
-            Task::Cruise(t) => t.observe(&self.snap, prev, o),
-            Task::Heading(t) => t.observe(&self.snap, prev, o),
+            Task::Tethered(t) => t.observe(s, prev, o),
+            Task::Cruise(t) => t.observe(s, prev, o),
+            Task::Heading(t) => t.observe(s, prev, o),
+        }
+        if let Some(ob) = self.onboard.as_deref() {
+            // the sensed layout: the accelerometer in place of the air velocity, the power
+            // monitor last (`task::FLIGHT_OBS_SENSED`, `task::POWER_OBS`)
+            let r = ob.reading();
+            o[8..11].copy_from_slice(&r.accel);
+            let n = self.obs_dim;
+            o[n - 2] = r.current;
+            o[n - 1] = r.battery_voltage;
         }
     }
 
@@ -862,6 +1040,55 @@ impl Env {
             }
         }
     }
+}
+
+/// What the sensors see at the end of a physics step of `dt` (0: unaccelerated) from the
+/// world velocity `v0` to the state `x`, in the air moving at `wind_w`.
+fn truth_of(x: &[f64; NX], v0: &Vector3<f64>, wind_w: &Vector3<f64>, dt: f64, g: f64) -> Truth {
+    let att = UnitQuaternion::new_normalize(Quaternion::new(x[6], x[7], x[8], x[9]));
+    let v = Vector3::new(x[3], x[4], x[5]);
+    let a_w = if dt > 0.0 { (v - v0) / dt } else { Vector3::zeros() };
+    Truth {
+        omega_b: Vector3::new(x[10], x[11], x[12]),
+        specific_force_b: att.inverse_transform_vector(&(a_w + Vector3::new(0.0, 0.0, g))),
+        att,
+        altitude: x[2],
+        air_u: att.inverse_transform_vector(&(v - wind_w)).x,
+        crank_angle: x[IQ1],
+    }
+}
+
+/// The instantaneous cycle-mean signals of a sensor reading (`true_mean` supplies the yaw
+/// moment, which no onboard sensor measures).
+fn sensed_mean(r: &crate::rl::sensors::Reading, true_mean: &CycleMean) -> CycleMean {
+    CycleMean {
+        climb_rate: r.climb_rate,
+        airspeed: r.airspeed,
+        roll: r.roll,
+        pitch: r.pitch,
+        yaw_rate: r.gyro[2],
+        yaw_moment: true_mean.yaw_moment,
+        frequency: r.frequency,
+    }
+}
+
+/// The snapshot as the onboard sensors see it: the true one with every sensed quantity
+/// replaced by its reading (what the tasks' observation functions read).
+fn sensed_snapshot(s: &Snapshot, r: &crate::rl::sensors::Reading, mean: &CycleMean) -> Snapshot {
+    let mut o = *s;
+    o.position_w[2] = r.altitude;
+    o.velocity_w[2] = r.climb_rate;
+    o.airspeed = r.airspeed;
+    o.roll = r.roll;
+    o.pitch = r.pitch;
+    o.heading = r.heading;
+    o.rates_b = r.gyro;
+    o.crank_angle = r.crank_angle;
+    o.crank_rate = r.frequency * std::f64::consts::TAU;
+    o.current = r.current;
+    o.battery_voltage = r.battery_voltage;
+    o.mean = *mean;
+    o
 }
 
 /// A trimmed section state moved to `altitude`, turned to `heading`, and perturbed by `k` × the

@@ -14,4 +14,6 @@ pub mod controller;
 pub mod env;
 pub mod policy;
 pub mod realism;
+pub mod registry;
+pub mod sensors;
 pub mod task;

@@ -17,7 +17,10 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::flight::{check_altitude_band, concat, FlightState, FLIGHT_METRICS};
-use super::{closeness, smoothness, ObsField, Running, Snapshot, TaskStep, FLIGHT_OBS};
+use super::{
+    closeness, smoothness_term, ObsField, Running, Snapshot, TaskStep, FLIGHT_OBS,
+    FLIGHT_OBS_SENSED, POWER_OBS,
+};
 use crate::error::{check, ConfigError};
 
 /// Settings of the cruise task.
@@ -32,6 +35,9 @@ pub struct CruiseConfig {
     pub success_airspeed_rms: f64,
     /// Termination band on |altitude error| [m].
     pub altitude_band: f64,
+    /// Action-rate term: 0 = the v0 quadratic smoothness `1 − |Δa|²/8`; > 0 = the v1
+    /// `closeness(mean |Δa|, scale)` (½ at a mean action change of `scale` per step).
+    pub action_rate_scale: f64,
 }
 
 impl Default for CruiseConfig {
@@ -41,6 +47,7 @@ impl Default for CruiseConfig {
             success_altitude_rms: 0.5,
             success_airspeed_rms: 0.5,
             altitude_band: 10.0,
+            action_rate_scale: 0.0,
         }
     }
 }
@@ -52,22 +59,28 @@ impl CruiseConfig {
         check("cruise.success_altitude_rms", self.success_altitude_rms, 0.01, 10.0)?;
         check("cruise.success_airspeed_rms", self.success_airspeed_rms, 0.01, 10.0)?;
         check_altitude_band("cruise.altitude_band", self.altitude_band)?;
+        check("cruise.action_rate_scale", self.action_rate_scale, 0.0, 2.0)?;
         Ok(())
     }
 }
 
 /// Observation layout: the flight block and the cycle-mean airspeed error.
-pub const OBS: [ObsField; 21] = concat(
-    FLIGHT_OBS,
-    [ObsField {
-        name: "mean_airspeed_error",
-        unit: "m/s",
-        low: -20.0,
-        high: 20.0,
-        sigma: 0.1,
-        description: "airspeed error averaged over ~one flap period",
-    }],
-);
+pub const OBS: [ObsField; 21] = concat(FLIGHT_OBS, TAIL);
+
+/// The cruise task's own entry (after the flight block).
+pub const TAIL: [ObsField; 1] = [ObsField {
+    name: "mean_airspeed_error",
+    unit: "m/s",
+    low: -20.0,
+    high: 20.0,
+    sigma: 0.1,
+    description: "airspeed error averaged over ~one flap period",
+}];
+
+/// Observation layout of `observation = "sensors"` (v1): the sensed flight block, the
+/// averaged pitot airspeed error, then the power monitor.
+pub const OBS_SENSED: [ObsField; 23] =
+    concat(concat::<ObsField, 20, 1, 21>(FLIGHT_OBS_SENSED, TAIL), POWER_OBS);
 
 /// Reward term names.
 pub const TERMS: [&str; 4] = ["altitude", "airspeed", "attitude", "smoothness"];
@@ -126,7 +139,7 @@ impl CruiseTask {
         terms[0] = 0.4 * closeness(dh, 0.5);
         terms[1] = 0.3 * closeness(dv, 0.5);
         terms[2] = 0.2 * closeness(s.mean.roll, 0.15);
-        terms[3] = 0.1 * smoothness(action, prev);
+        terms[3] = 0.1 * smoothness_term(action, prev, self.cfg.action_rate_scale);
         self.speed.push(dv);
         if s.time >= 0.5 * self.flight.episode_s {
             self.alt_tail.push(dh);

@@ -16,7 +16,10 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::flight::{check_altitude_band, concat, FlightState, FLIGHT_METRICS};
-use super::{closeness, smoothness, wrap_angle, Mean, ObsField, Snapshot, TaskStep, FLIGHT_OBS};
+use super::{
+    closeness, smoothness_term, wrap_angle, Mean, ObsField, Snapshot, TaskStep, FLIGHT_OBS,
+    FLIGHT_OBS_SENSED, POWER_OBS,
+};
 use crate::error::{check, ConfigError};
 
 /// Settings of the heading task.
@@ -33,6 +36,9 @@ pub struct HeadingConfig {
     pub settle_band_deg: f64,
     /// Termination band on |altitude error| [m].
     pub altitude_band: f64,
+    /// Action-rate term: 0 = the v0 quadratic smoothness `1 − |Δa|²/8`; > 0 = the v1
+    /// `closeness(mean |Δa|, scale)` (½ at a mean action change of `scale` per step).
+    pub action_rate_scale: f64,
 }
 
 impl Default for HeadingConfig {
@@ -43,6 +49,7 @@ impl Default for HeadingConfig {
             success_altitude_m: 2.0,
             settle_band_deg: 5.0,
             altitude_band: 10.0,
+            action_rate_scale: 0.0,
         }
     }
 }
@@ -55,40 +62,46 @@ impl HeadingConfig {
         check("heading.success_altitude_m", self.success_altitude_m, 0.01, 100.0)?;
         check("heading.settle_band_deg", self.settle_band_deg, 0.1, 90.0)?;
         check_altitude_band("heading.altitude_band", self.altitude_band)?;
+        check("heading.action_rate_scale", self.action_rate_scale, 0.0, 2.0)?;
         Ok(())
     }
 }
 
-/// Observation layout.
-pub const OBS: [ObsField; 23] = concat(
-    FLIGHT_OBS,
-    [
-        ObsField {
-            name: "heading_error",
-            unit: "rad",
-            low: -std::f32::consts::PI,
-            high: std::f32::consts::PI,
-            sigma: 0.01,
-            description: "target heading minus heading, wrapped to (-pi, pi]; > 0: turn left",
-        },
-        ObsField {
-            name: "heading_error_sin",
-            unit: "-",
-            low: -1.0,
-            high: 1.0,
-            sigma: 0.0,
-            description: "sin of the heading error",
-        },
-        ObsField {
-            name: "heading_error_cos",
-            unit: "-",
-            low: -1.0,
-            high: 1.0,
-            sigma: 0.0,
-            description: "cos of the heading error",
-        },
-    ],
-);
+/// The heading task's own entries (after the flight block).
+pub const TAIL: [ObsField; 3] = [
+    ObsField {
+        name: "heading_error",
+        unit: "rad",
+        low: -std::f32::consts::PI,
+        high: std::f32::consts::PI,
+        sigma: 0.01,
+        description: "target heading minus heading, wrapped to (-pi, pi]; > 0: turn left",
+    },
+    ObsField {
+        name: "heading_error_sin",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "sin of the heading error",
+    },
+    ObsField {
+        name: "heading_error_cos",
+        unit: "-",
+        low: -1.0,
+        high: 1.0,
+        sigma: 0.0,
+        description: "cos of the heading error",
+    },
+];
+
+/// Observation layout of `observation = "state"` (v0).
+pub const OBS: [ObsField; 23] = concat(FLIGHT_OBS, TAIL);
+
+/// Observation layout of `observation = "sensors"` (v1): the sensed flight block, the heading
+/// error from the estimated (magnetometer) heading, then the power monitor.
+pub const OBS_SENSED: [ObsField; 25] =
+    concat(concat::<ObsField, 20, 3, 23>(FLIGHT_OBS_SENSED, TAIL), POWER_OBS);
 
 /// Reward term names.
 pub const TERMS: [&str; 4] = ["heading", "altitude", "attitude", "smoothness"];
@@ -198,7 +211,7 @@ impl HeadingTask {
         terms[0] = 0.5 * closeness(e, 0.15);
         terms[1] = 0.25 * closeness(dh, 0.5);
         terms[2] = 0.15 * closeness(excess_bank, 0.3);
-        terms[3] = 0.1 * smoothness(action, prev);
+        terms[3] = 0.1 * smoothness_term(action, prev, self.cfg.action_rate_scale);
         self.max_loss = self.max_loss.max(-dh);
         self.max_bank = self.max_bank.max(s.roll.abs());
         self.track_overshoot(e);

@@ -245,6 +245,18 @@ pub fn smoothness(action: [f64; 2], prev: [f64; 2]) -> f64 {
     (1.0 - (d0 * d0 + d1 * d1) / 8.0).clamp(0.0, 1.0)
 }
 
+/// The smoothness reward term in [0, 1]: [`smoothness`] when `scale` is 0 (v0), else
+/// [`closeness`] of the step's [`action_change`] with half value at `scale` (v1: an
+/// action-rate penalty that is not negligible at the learnt policies' action changes).
+#[inline]
+pub fn smoothness_term(action: [f64; 2], prev: [f64; 2], scale: f64) -> f64 {
+    if scale > 0.0 {
+        closeness(action_change(action, prev), scale)
+    } else {
+        smoothness(action, prev)
+    }
+}
+
 /// Wrap an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
@@ -436,6 +448,103 @@ pub const FLIGHT_OBS: [ObsField; 20] = [
         high: 50.0,
         sigma: 0.02,
         description: "yaw rate averaged over ~one flap period",
+    },
+];
+
+/// Replace `name`, `sigma` and `description` of an entry (for the sensed layout).
+const fn sensed(
+    f: ObsField,
+    name: &'static str,
+    sigma: f64,
+    description: &'static str,
+) -> ObsField {
+    ObsField { name, unit: f.unit, low: f.low, high: f.high, sigma, description }
+}
+
+/// An accelerometer entry of the sensed layout.
+const fn accel_obs(name: &'static str, description: &'static str) -> ObsField {
+    ObsField { name, unit: "m/s^2", low: -100.0, high: 100.0, sigma: 0.028, description }
+}
+
+/// The common free-flight observation of `observation = "sensors"` (the v1 default): the
+/// layout of [`FLIGHT_OBS`] with every entry from the onboard sensors and estimator
+/// ([`crate::rl::sensors`]) and the body-axis air velocity (no MAV carries a 3-axis air-data
+/// probe) replaced by the accelerometer. σ is the sensor's per-reading noise at the defaults
+/// (estimates: their typical error in trimmed flight).
+pub const FLIGHT_OBS_SENSED: [ObsField; 20] = {
+    let f = FLIGHT_OBS;
+    let mut o = FLIGHT_OBS;
+    o[0] = sensed(
+        f[0],
+        "altitude_error",
+        0.1,
+        "estimated altitude (baro + accelerometer complementary filter) minus target altitude",
+    );
+    o[1] = sensed(f[1], "climb_rate", 0.05, "estimated climb rate (baro + accelerometer), up +");
+    o[2] = sensed(f[2], "airspeed_error", 0.03, "pitot airspeed minus the trim airspeed");
+    o[3] = sensed(f[3], "roll", 0.01, "estimated bank angle (Mahony filter), > 0 right wing down");
+    o[4] = sensed(f[4], "pitch", 0.01, "estimated pitch angle (Mahony filter), > 0 nose up");
+    o[5] = sensed(f[5], "roll_rate", 6.2e-4, "gyro p (body x, FLU), mean over the control step");
+    o[6] = sensed(
+        f[6],
+        "pitch_rate",
+        6.2e-4,
+        "gyro q (body y, FLU; > 0 nose down), mean over the control step",
+    );
+    o[7] = sensed(
+        f[7],
+        "yaw_rate",
+        6.2e-4,
+        "gyro r (body z, FLU; > 0 nose left), mean over the control step",
+    );
+    o[8] = accel_obs("accel_x", "accelerometer specific force, body x, mean over the control step");
+    o[9] = accel_obs(
+        "accel_y",
+        "accelerometer specific force, body y (left +), mean over the control step",
+    );
+    o[10] = accel_obs("accel_z", "accelerometer specific force, body z (up +; +g when level and unaccelerated), mean over the control step");
+    o[11] = sensed(
+        f[11],
+        "offset",
+        0.0,
+        "gearbox offset c / travel from the servo's position feedback, > 0 toward the right wing",
+    );
+    o[12] = sensed(
+        f[12],
+        "frequency",
+        0.012,
+        "flapping frequency from the crank encoder (12 bit) over the control step",
+    );
+    o[13] = sensed(f[13], "flap_sin", 0.0015, "sin of the encoder crank angle");
+    o[14] = sensed(f[14], "flap_cos", 0.0015, "cos of the encoder crank angle");
+    o[17] = sensed(
+        f[17],
+        "mean_climb_rate",
+        0.05,
+        "estimated climb rate averaged over ~one flap period",
+    );
+    o[18] = sensed(f[18], "mean_roll", 0.01, "estimated roll averaged over ~one flap period");
+    o[19] = sensed(f[19], "mean_yaw_rate", 6.2e-4, "gyro r averaged over ~one flap period");
+    o
+};
+
+/// The power monitor's entries, last in every sensed free-flight layout.
+pub const POWER_OBS: [ObsField; 2] = [
+    ObsField {
+        name: "motor_current",
+        unit: "A",
+        low: -5.0,
+        high: 5.0,
+        sigma: 0.001,
+        description: "motor current from the power monitor",
+    },
+    ObsField {
+        name: "battery_voltage",
+        unit: "V",
+        low: 0.0,
+        high: 5.0,
+        sigma: 0.004,
+        description: "battery terminal voltage from the power monitor",
     },
 ];
 

@@ -1,0 +1,161 @@
+//! The onboard estimator: a Mahony attitude and heading filter on the gyro, accelerometer and
+//! magnetometer, and a second-order complementary filter of altitude and climb rate on the
+//! barometer and the vertical specific force. Runs at the IMU rate (every physics step).
+//!
+//! Attitude (Mahony, Hamel & Pflimlin 2008; as in Crazyflie `sensfusion6.c`): with q̂ the
+//! body → world estimate, ω̃ the gyro sample, f̃ the accelerometer sample, m̃ the latest
+//! magnetometer sample and V the latest pitot airspeed,
+//! * up direction measured: `g·û ≈ f̃ − ω̃ × (V, 0, 0)` (centripetal compensation from the
+//!   airspeed, as PX4's `ATT_ACC_COMP` does with GNSS velocity: in a coordinated turn the
+//!   accelerometer alone reads no bank), used only while its norm is within 0.5–1.5 g;
+//! * `e_a = û × v̂` with v̂ = q̂⁻¹·ẑ the estimated up direction; `e_m = m̂ × ŵ` with ŵ the
+//!   estimated field direction (q̂⁻¹ of the horizontal-north reference built from q̂·m̃);
+//! * `b ← clamp(b + K_i·(e_a + e_m)·Δt, ±b_max)`, `ω = ω̃ + K_a·e_a + K_m·e_m + b`,
+//!   `q̂ ← normalise(q̂ ⊗ (1, ω·Δt/2))`.
+//!
+//! Defaults: K_a = 0.8 rad/s, K_i = 0.002 rad/s² (Crazyflie `TWO_KP_DEF 2·0.4`, `TWO_KI_DEF
+//! 2·0.001`), K_m = 0.4 rad/s (PX4's `ATT_W_MAG`/`ATT_W_ACC` = ½), b_max = 0.05 rad/s (PX4
+//! `ATT_BIAS_MAX`). The crossover (≈ 0.13 Hz) is far below the 4–5 Hz wing beat, so the flap
+//! shake on the accelerometer is filtered out.
+//!
+//! Vertical: `e = h̃ − ĥ`, `ĥ ← ĥ + (v̂ + 2ζω₀·e)Δt`, `v̂ ← v̂ + (a_z + ω₀²·e)Δt` with
+//! `a_z = (q̂·f̃)_z − g`; ω₀ = 1 rad/s, ζ = 1 (the barometer sets the altitude below ω₀, the
+//! accelerometer the climb rate above it; ArduPilot's baro/IMU complementary filter).
+//!
+//! The estimate starts at reset from the true attitude and altitude (the vehicle is launched
+//! with a converged filter, zero gyro-bias estimate and zero climb rate); its errors then come
+//! from the sensors alone.
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check, ConfigError};
+
+/// Estimator gains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EstimatorParams {
+    /// Accelerometer (tilt) gain K_a [rad/s].
+    pub kp_accel: f64,
+    /// Magnetometer (heading) gain K_m [rad/s].
+    pub kp_mag: f64,
+    /// Gyro-bias integral gain K_i [rad/s²].
+    pub ki: f64,
+    /// Bound of the gyro-bias estimate b_max [rad/s].
+    pub bias_max: f64,
+    /// Use the pitot airspeed to remove the centripetal acceleration.
+    pub centripetal_compensation: bool,
+    /// Natural frequency ω₀ of the altitude / climb-rate filter [rad/s].
+    pub vertical_omega: f64,
+}
+
+impl Default for EstimatorParams {
+    fn default() -> Self {
+        Self {
+            kp_accel: 0.8,
+            kp_mag: 0.4,
+            ki: 0.002,
+            bias_max: 0.05,
+            centripetal_compensation: true,
+            vertical_omega: 1.0,
+        }
+    }
+}
+
+impl EstimatorParams {
+    /// Check the values.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check("onboard.estimator.kp_accel", self.kp_accel, 0.0, 20.0)?;
+        check("onboard.estimator.kp_mag", self.kp_mag, 0.0, 20.0)?;
+        check("onboard.estimator.ki", self.ki, 0.0, 1.0)?;
+        check("onboard.estimator.bias_max", self.bias_max, 0.0, 1.0)?;
+        check("onboard.estimator.vertical_omega", self.vertical_omega, 0.01, 10.0)?;
+        Ok(())
+    }
+}
+
+/// Estimator state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimator {
+    /// Attitude estimate, body → world.
+    pub att: UnitQuaternion<f64>,
+    /// Gyro-bias estimate (subtracted: added to the rate as the integral term) [rad/s].
+    pub bias: Vector3<f64>,
+    /// Altitude estimate [m].
+    pub altitude: f64,
+    /// Climb-rate estimate [m/s].
+    pub climb_rate: f64,
+}
+
+impl Default for Estimator {
+    fn default() -> Self {
+        Self {
+            att: UnitQuaternion::identity(),
+            bias: Vector3::zeros(),
+            altitude: 0.0,
+            climb_rate: 0.0,
+        }
+    }
+}
+
+/// One IMU-rate input of the estimator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorInput {
+    /// Gyro sample [rad/s].
+    pub gyro: Vector3<f64>,
+    /// Accelerometer sample (specific force) [m/s²].
+    pub accel: Vector3<f64>,
+    /// Latest magnetometer sample [gauss].
+    pub mag: Vector3<f64>,
+    /// Latest pitot airspeed [m/s].
+    pub airspeed: f64,
+    /// Latest barometric altitude [m].
+    pub baro_altitude: f64,
+}
+
+impl Estimator {
+    /// Start from attitude `att` and altitude `h`.
+    pub fn reset(&mut self, att: UnitQuaternion<f64>, h: f64) {
+        *self = Self { att, altitude: h, ..Self::default() };
+    }
+
+    /// Advance by `dt` [s].
+    pub fn update(&mut self, p: &EstimatorParams, g: f64, u: &EstimatorInput, dt: f64) {
+        let up_est = self.att.inverse_transform_vector(&Vector3::z());
+        let mut f = u.accel;
+        if p.centripetal_compensation {
+            f -= u.gyro.cross(&Vector3::new(u.airspeed, 0.0, 0.0));
+        }
+        let mut e = Vector3::zeros();
+        let mut correction = Vector3::zeros();
+        let fn_ = f.norm();
+        if fn_ > 0.5 * g && fn_ < 1.5 * g {
+            let ea = (f / fn_).cross(&up_est);
+            e += ea;
+            correction += p.kp_accel * ea;
+        }
+        let mn = u.mag.norm();
+        if mn > 0.0 {
+            let h = self.att.transform_vector(&u.mag);
+            let b = Vector3::new(crate::math::portable::hypot(h.x, h.y), 0.0, h.z);
+            let w = self.att.inverse_transform_vector(&b);
+            let wn = w.norm();
+            if wn > 0.0 {
+                let em = (u.mag / mn).cross(&(w / wn));
+                e += em;
+                correction += p.kp_mag * em;
+            }
+        }
+        let bmax = Vector3::repeat(p.bias_max);
+        self.bias = (self.bias + p.ki * e * dt).sup(&(-bmax)).inf(&bmax);
+        let w = u.gyro + correction + self.bias;
+        let dq = Quaternion::new(1.0, 0.5 * w.x * dt, 0.5 * w.y * dt, 0.5 * w.z * dt);
+        self.att = UnitQuaternion::new_normalize(self.att.into_inner() * dq);
+        // vertical channel
+        let az = self.att.transform_vector(&u.accel).z - g;
+        let e = u.baro_altitude - self.altitude;
+        let w0 = p.vertical_omega;
+        self.altitude += (self.climb_rate + 2.0 * w0 * e) * dt;
+        self.climb_rate += (az + w0 * w0 * e) * dt;
+    }
+}
