@@ -31,6 +31,7 @@ __all__ = [
     "built_source_hash",
     "core_version",
     "default_config_json",
+    "env_specs",
     "error_classes",
     "params_json",
     "resolve_config_json",
@@ -161,6 +162,8 @@ class BatchEnv:
         """The ``target_*`` entries of every env's state, as float64 arrays of shape (N,)."""
 
 def default_config_json(task: str) -> str: ...
+def env_specs() -> list[dict[str, Any]]:
+    """Every registered environment id: ``id``, ``task``, ``version``, ``max_episode_steps``."""
 def resolve_config_json(task: str, config_json: str | None = None) -> str: ...
 def params_json(preset: str, path: str | None = None) -> str: ...
 def tethered_study_defaults() -> str:

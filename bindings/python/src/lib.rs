@@ -444,6 +444,23 @@ fn tethered_study<'py>(
     Ok(out)
 }
 
+/// Every registered environment id (`aifm_core::registry::ENV_SPECS`): dicts with `id`,
+/// `task`, `version` and `max_episode_steps`, oldest version first per task.
+#[pyfunction]
+fn env_specs(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    aifm_core::registry::ENV_SPECS
+        .iter()
+        .map(|s| {
+            let d = PyDict::new(py);
+            d.set_item("id", s.id)?;
+            d.set_item("task", s.task.name())?;
+            d.set_item("version", s.version)?;
+            d.set_item("max_episode_steps", s.max_episode_steps)?;
+            Ok(d)
+        })
+        .collect()
+}
+
 /// The compiled core's version.
 #[pyfunction]
 fn core_version() -> &'static str {
@@ -468,6 +485,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policy::MlpPolicy>()?;
     m.add_function(wrap_pyfunction!(batch::bench_batch, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(env_specs, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(params_json, m)?)?;
     m.add_function(wrap_pyfunction!(tethered_study, m)?)?;

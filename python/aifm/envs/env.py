@@ -17,7 +17,7 @@ from .._errors import ActionError, ConfigError
 from .._validate import SEED_MAX, check_action_values, check_int, check_real, draw_seed
 from ..config import build_overrides, to_json
 from ..viz.renderer import Renderer
-from .registry import task_of
+from .registry import task_of, versioned
 
 __all__ = ["AifmEnv"]
 
@@ -137,7 +137,18 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     default), so video recorders play in real time.
 
     ## Version History
-    * v0: initial release.
+    * v1 (``AIFM/Cruise-v1``, ``AIFM/Heading-v1``, ``AIFM/Tethered-v1``; ``version=1``): the
+      free-flight observation comes from the onboard sensors and estimator
+      (``observation="sensors"``: gyro and accelerometer averaged over the control step,
+      Mahony roll/pitch/heading, baro/accelerometer altitude and climb rate, pitot airspeed,
+      crank encoder, motor current and battery voltage; no air-velocity vector); servo backlash
+      and deadband (``servo``); an action-rate reward term (``action_rate_scale=0.05``); the
+      v1 randomisation ranges (``randomization.enabled`` turns them on). Tethered-v1: the bed's
+      instruments with their nominal noise. ``observation="state"`` keeps the v0 true-state
+      layout (debugging, privileged critics). ``obs_fields`` lists either layout with units
+      and σ.
+    * v0: never released (kept so earlier runs reproduce): true-state observation, quadratic
+      smoothness term, ideal servo. A bare task name (``"heading"``) means v0.
     """
 
     #: ``render_fps`` is set per instance to the control rate (one frame per ``step``); the
@@ -154,6 +165,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         config_file: str | Path | None = None,
         **overrides: Any,
     ) -> None:
+        overrides = versioned(task, overrides, config)
         task = task_of(task)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(

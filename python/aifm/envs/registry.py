@@ -1,7 +1,23 @@
 """The tasks and their Gymnasium ids, and their registration with Gymnasium.
 
-One table (:data:`ENV_IDS`) maps the core's task names to the registered ids; every entry
-point accepts either (:func:`task_of`). The registered specs point at
+The ids are declared once, in the core (``aifm_core::registry::ENV_SPECS``, read here through
+``_core.env_specs()``): :data:`ENV_SPECS` maps every id to its task, configuration version and
+time limit. :data:`ENV_IDS` maps each task name to its v0 id (a bare task name means v0) and
+:data:`LATEST_IDS` to its newest id. Every entry point accepts a task name or an id
+(:func:`task_of`, :func:`version_of`).
+
+Version history (each registered id):
+
+* ``AIFM/Tethered-v0``, ``AIFM/Cruise-v0``, ``AIFM/Heading-v0``: never released; kept so that
+  earlier runs reproduce. True-state observation (optional white noise), the quadratic
+  smoothness term, an ideal gearbox servo; the v1 drivetrain (issue 16) since its merge.
+* ``AIFM/Tethered-v1``: the bed's instruments with their nominal noise.
+* ``AIFM/Cruise-v1``, ``AIFM/Heading-v1``: observation from the onboard sensors and Mahony
+  estimator (``observation="sensors"``; ``observation="state"`` gives the true-state block),
+  servo backlash and deadband, an action-rate reward term (``action_rate_scale=0.05``), the
+  v1 randomisation ranges (used with ``randomization.enabled``).
+
+The registered specs point at
 :class:`aifm.envs.env.AifmEnv` and :class:`aifm.envs.vector.AifmVectorEnv`; the strings stored
 by earlier releases (``aifm.env:AifmEnv``, ``aifm.vector:AifmVectorEnv``) still resolve.
 """
@@ -17,10 +33,27 @@ from .. import _core
 from .._errors import ConfigError
 from .wrappers import registered_wrappers
 
-__all__ = ["ENV_IDS", "TASKS", "default_config", "register_envs", "task_of"]
+__all__ = [
+    "ENV_IDS",
+    "ENV_SPECS",
+    "LATEST_IDS",
+    "TASKS",
+    "default_config",
+    "register_envs",
+    "task_of",
+    "version_of",
+    "versioned",
+]
 
-TASKS = ("tethered", "cruise", "heading")
-ENV_IDS = {"tethered": "AIFM/Tethered-v0", "cruise": "AIFM/Cruise-v0", "heading": "AIFM/Heading-v0"}
+#: Every registered id: ``{"task", "version", "max_episode_steps"}`` (the core's table).
+ENV_SPECS: dict[str, dict[str, Any]] = {
+    s["id"]: {k: v for k, v in s.items() if k != "id"} for s in _core.env_specs()
+}
+TASKS = tuple(dict.fromkeys(s["task"] for s in ENV_SPECS.values()))
+#: Task name -> its v0 id (what a bare task name means).
+ENV_IDS = {t: i for i, s in ENV_SPECS.items() for t in [s["task"]] if s["version"] == 0}
+#: Task name -> its newest id.
+LATEST_IDS = {s["task"]: i for i, s in sorted(ENV_SPECS.items(), key=lambda e: e[1]["version"])}
 
 #: Where the registered specs point (strings stored in specs and pickles).
 ENTRY_POINT = "aifm.envs.env:AifmEnv"
@@ -34,19 +67,37 @@ def task_of(env: str) -> str:
         e = env.removeprefix("aifm:")
         if e in TASKS:
             return e
-        for task, env_id in ENV_IDS.items():
-            if e == env_id:
-                return task
+        if e in ENV_SPECS:
+            return str(ENV_SPECS[e]["task"])
     raise ConfigError(
         f"unknown environment {env!r}: expected a task name ({', '.join(TASKS)}) "
-        f"or an env id ({', '.join(ENV_IDS.values())})"
+        f"or an env id ({', '.join(ENV_SPECS)})"
     )
+
+
+def version_of(env: str) -> int:
+    """The configuration version of an env id (``"AIFM/Heading-v1"`` -> 1); a task name is 0;
+    raises :class:`ConfigError` for anything else."""
+    task_of(env)
+    spec = ENV_SPECS.get(env.removeprefix("aifm:"))
+    return int(spec["version"]) if spec else 0
+
+
+def versioned(env: str, overrides: dict[str, Any], *given: dict[str, Any] | None) -> dict[str, Any]:
+    """``overrides`` with the configuration version of the id ``env`` added, unless 0 or
+    already given (in ``overrides`` or any of the ``given`` configuration dicts)."""
+    v = version_of(env)
+    if v == 0 or "version" in overrides or any(g and "version" in g for g in given):
+        return overrides
+    return {"version": v, **overrides}
 
 
 def default_config(task: str) -> dict[str, Any]:
     """The full default configuration of a task (every key :class:`aifm.AifmEnv` accepts);
     ``task`` is a task name (``"heading"``) or an env id (``"AIFM/Heading-v0"``)."""
-    config: dict[str, Any] = json.loads(_core.default_config_json(task_of(task)))
+    config: dict[str, Any] = json.loads(
+        _core.resolve_config_json(task_of(task), json.dumps({"version": version_of(task)}))
+    )
     return config
 
 
@@ -60,14 +111,14 @@ def register_envs() -> None:
     with ``is_success`` and the metrics in the last ``info``. ``gymnasium.make_vec`` still
     returns the native :class:`aifm.envs.vector.AifmVectorEnv` (which takes ``max_episode_steps``
     itself)."""
-    for task, env_id in ENV_IDS.items():
+    for env_id, spec in ENV_SPECS.items():
         if env_id in gymnasium.registry:
             continue
-        limit = json.loads(_core.default_config_json(task))["max_episode_steps"]
+        limit = int(spec["max_episode_steps"])
         gymnasium.register(
             id=env_id,
             entry_point=ENTRY_POINT,
-            kwargs={"task": task},
+            kwargs={"task": env_id},
             max_episode_steps=limit,
             additional_wrappers=registered_wrappers(limit),
             vector_entry_point=VECTOR_ENTRY_POINT,

@@ -36,7 +36,7 @@ from .._errors import (
 from .._validate import SEED_MAX, check_action_values, check_int, check_real, draw_seed
 from ..config import build_overrides, to_json
 from ..viz.renderer import Renderer
-from .registry import task_of
+from .registry import task_of, versioned
 
 __all__ = [
     "MODE_NAMES",
@@ -336,6 +336,7 @@ class AifmVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         **kwargs: Any,
     ) -> None:
         self.closed = True  # until fully open (gymnasium's __del__ checks it)
+        kwargs = versioned(task, kwargs, kwargs.get("config"))
         task = task_of(task)
         autoreset_mode = resolve_modes(autoreset_mode, render_mode)
         num_envs = check_num_envs(num_envs)

@@ -5,18 +5,25 @@
 //! Attitude (Mahony, Hamel & Pflimlin 2008; as in Crazyflie `sensfusion6.c`): with q̂ the
 //! body → world estimate, ω̃ the gyro sample, f̃ the accelerometer sample, m̃ the latest
 //! magnetometer sample and V the latest pitot airspeed,
-//! * up direction measured: `g·û ≈ f̃ − ω̃ × (V, 0, 0)` (centripetal compensation from the
-//!   airspeed, as PX4's `ATT_ACC_COMP` does with GNSS velocity: in a coordinated turn the
-//!   accelerometer alone reads no bank), used only while its norm is within 0.5–1.5 g;
-//! * `e_a = û × v̂` with v̂ = q̂⁻¹·ẑ the estimated up direction; `e_m = m̂ × ŵ` with ŵ the
-//!   estimated field direction (q̂⁻¹ of the horizontal-north reference built from q̂·m̃);
+//! * up direction measured: `g·û ≈ f̃`, or with `centripetal_compensation` `f̃ − ω̃ × (V, 0, 0)`
+//!   (from the airspeed, as PX4's `ATT_ACC_COMP` does with GNSS velocity), used only while its
+//!   norm is within 0.5–1.5 g. The compensation is **off** by default: it assumes a turn
+//!   without sideslip, and this vehicle's yaw-driven turns skid (measured with the PID on a
+//!   90° turn: compensated, the roll error reaches −13° at K_a = 0.8, uncompensated +13°;
+//!   at K_a = 0.2 uncompensated ≤ 5° roll, ≤ 3° pitch, ≤ 3° heading, compensated −4° roll
+//!   and a −5° pitch error that the bias integral keeps after the turn);
+//! * `e_a = û × v̂` with v̂ = q̂⁻¹·ẑ the estimated up direction; `e_m = q̂⁻¹·(0, 0, −ψ_m)`
+//!   with ψ_m = atan2(h_y, h_x) the azimuth of the field `h = q̂·m̃` in the estimated world
+//!   frame (north = world x): the magnetometer corrects the heading only (as PX4's
+//!   `attitude_estimator_q` does), so a hard-iron bias cannot tilt the estimate;
 //! * `b ← clamp(b + K_i·(e_a + e_m)·Δt, ±b_max)`, `ω = ω̃ + K_a·e_a + K_m·e_m + b`,
 //!   `q̂ ← normalise(q̂ ⊗ (1, ω·Δt/2))`.
 //!
-//! Defaults: K_a = 0.8 rad/s, K_i = 0.002 rad/s² (Crazyflie `TWO_KP_DEF 2·0.4`, `TWO_KI_DEF
-//! 2·0.001`), K_m = 0.4 rad/s (PX4's `ATT_W_MAG`/`ATT_W_ACC` = ½), b_max = 0.05 rad/s (PX4
-//! `ATT_BIAS_MAX`). The crossover (≈ 0.13 Hz) is far below the 4–5 Hz wing beat, so the flap
-//! shake on the accelerometer is filtered out.
+//! Defaults: K_a = K_m = 0.2 rad/s (ArduPilot's fixed-wing DCM `AHRS_RP_P`, `AHRS_YAW_P`:
+//! Crazyflie's quadrotor K_a = 0.8 lets the turn's lateral acceleration tilt the estimate
+//! 4× faster), K_i = 0.002 rad/s² (Crazyflie `TWO_KI_DEF 2·0.001`), b_max = 0.05 rad/s (PX4
+//! `ATT_BIAS_MAX`). The crossover (≈ 0.03 Hz) is far below the 4–5 Hz wing beat, so the
+//! flap shake on the accelerometer is filtered out.
 //!
 //! Vertical: `e = h̃ − ĥ`, `ĥ ← ĥ + (v̂ + 2ζω₀·e)Δt`, `v̂ ← v̂ + (a_z + ω₀²·e)Δt` with
 //! `a_z = (q̂·f̃)_z − g`; ω₀ = 1 rad/s, ζ = 1 (the barometer sets the altitude below ω₀, the
@@ -52,11 +59,11 @@ pub struct EstimatorParams {
 impl Default for EstimatorParams {
     fn default() -> Self {
         Self {
-            kp_accel: 0.8,
-            kp_mag: 0.4,
+            kp_accel: 0.2,
+            kp_mag: 0.2,
             ki: 0.002,
             bias_max: 0.05,
-            centripetal_compensation: true,
+            centripetal_compensation: false,
             vertical_omega: 1.0,
         }
     }
@@ -134,17 +141,15 @@ impl Estimator {
             e += ea;
             correction += p.kp_accel * ea;
         }
-        let mn = u.mag.norm();
-        if mn > 0.0 {
-            let h = self.att.transform_vector(&u.mag);
-            let b = Vector3::new(crate::math::portable::hypot(h.x, h.y), 0.0, h.z);
-            let w = self.att.inverse_transform_vector(&b);
-            let wn = w.norm();
-            if wn > 0.0 {
-                let em = (u.mag / mn).cross(&(w / wn));
-                e += em;
-                correction += p.kp_mag * em;
-            }
+        let h = self.att.transform_vector(&u.mag);
+        if h.x != 0.0 || h.y != 0.0 {
+            // heading only: the field's azimuth in the estimated world frame should be 0
+            // (north = world x); rotate about world z by −azimuth, so the magnetometer (and
+            // its hard-iron bias) never tilts the estimate
+            let az = crate::math::portable::atan2(h.y, h.x);
+            let em = self.att.inverse_transform_vector(&Vector3::new(0.0, 0.0, -az));
+            e += em;
+            correction += p.kp_mag * em;
         }
         let bmax = Vector3::repeat(p.bias_max);
         self.bias = (self.bias + p.ki * e * dt).sup(&(-bmax)).inf(&bmax);
