@@ -44,3 +44,15 @@ AIFM/Cruise-v0:
 # Untuned: the defaults, not yet measured (the PID baseline reaches 100 %).
 AIFM/Tethered-v0:
   <<: *ppo-defaults
+
+# v1 ids (onboard sensors and estimator, servo play, action-rate term; issue 17): the v0
+# settings carried over, not yet tuned or measured on v1 (the lead measures 3 seeds).
+AIFM/Heading-v1:
+  <<: *ppo-defaults
+
+AIFM/Cruise-v1:
+  <<: *ppo-defaults
+  gamma: 0.995
+
+AIFM/Tethered-v1:
+  <<: *ppo-defaults

@@ -43,3 +43,14 @@ AIFM/Cruise-v0:
 # Untuned: the defaults, not yet measured (the PID baseline reaches 100 %).
 AIFM/Tethered-v0:
   <<: *sac-defaults
+
+# v1 ids (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Heading-v1:
+  <<: *sac-defaults
+
+AIFM/Cruise-v1:
+  <<: *sac-defaults
+  gamma: 0.995
+
+AIFM/Tethered-v1:
+  <<: *sac-defaults

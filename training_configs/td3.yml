@@ -34,3 +34,13 @@ AIFM/Cruise-v0:
 # Untuned: not yet measured.
 AIFM/Tethered-v0:
   <<: *td3-defaults
+
+# v1 ids (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Heading-v1:
+  <<: *td3-defaults
+
+AIFM/Cruise-v1:
+  <<: *td3-defaults
+
+AIFM/Tethered-v1:
+  <<: *td3-defaults

@@ -37,7 +37,7 @@ from . import _core
 from ._validate import check_int
 from .config import build_overrides, to_json
 from .envs.env import AifmEnv
-from .envs.registry import ENV_IDS, task_of
+from .envs.registry import ENV_IDS, env_id_of, task_of, versioned
 from .envs.vector import (
     EnvAttrs,
     SeedBook,
@@ -92,7 +92,8 @@ class AifmVecEnv(VecEnv):
         n_envs = check_num_envs(n_envs, "n_envs")
         num_threads = check_num_threads(num_threads, n_envs)
         check_seeds(seed, n_envs)  # bad seeds fail here, not at the first reset
-        kwargs = dict(env_kwargs or {})
+        kwargs = versioned(env, dict(env_kwargs or {}), (env_kwargs or {}).get("config"))
+        self._env_id = env_id_of(env)
         self._proto = AifmEnv(task, render_mode=render_mode, **kwargs)
         over = to_json(build_overrides(**kwargs))
         self._batch = _core.BatchEnv(task, n_envs, over, None, num_threads, "same_step")
@@ -113,7 +114,7 @@ class AifmVecEnv(VecEnv):
         VecEnv.__init__(self, n_envs, self._proto.observation_space, self._proto.action_space)
         self.metadata = dict(self._proto.metadata)
         # the registered spec: SB3's VecMonitor writes its id into monitor.csv's header
-        self.spec = gym.spec(ENV_IDS[task])
+        self.spec = gym.spec(getattr(self, "_env_id", ENV_IDS[task]))
         self._proto.spec = self.spec  # get_attr("spec") answers the same
         self.seed(seed)  # SB3's VecEnv keeps the seeds of the next reset in `_seeds`
 

@@ -39,6 +39,7 @@ __all__ = [
     "LATEST_IDS",
     "TASKS",
     "default_config",
+    "env_id_of",
     "register_envs",
     "task_of",
     "version_of",
@@ -90,6 +91,13 @@ def versioned(env: str, overrides: dict[str, Any], *given: dict[str, Any] | None
     if v == 0 or "version" in overrides or any(g and "version" in g for g in given):
         return overrides
     return {"version": v, **overrides}
+
+
+def env_id_of(env: str) -> str:
+    """The registered id of an env id or task name (``"heading"`` -> ``"AIFM/Heading-v0"``)."""
+    task = task_of(env)
+    e = env.removeprefix("aifm:")
+    return e if e in ENV_SPECS else ENV_IDS[task]
 
 
 def default_config(task: str) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from .._errors import ConfigError
 from .._extras import require_extra
 from ..envs.baseline import Baseline
 from ..envs.env import AifmEnv
-from ..envs.registry import task_of
+from ..envs.registry import env_id_of
 from ..runs import is_rllib_run, load_run
 from .episodes import Controller, act_in_blocks
 
@@ -44,7 +44,7 @@ class BaselineController:
 
     def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None = None) -> None:
         self.name = "pid"
-        self._proto = AifmEnv(task_of(env_id), **dict(env_kwargs or {}))
+        self._proto = AifmEnv(env_id_of(env_id), **dict(env_kwargs or {}))
         self._ctl: list[Any] = []
 
     def start(self, n: int) -> None:

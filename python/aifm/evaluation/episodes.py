@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode
 from .._errors import AifmError, ConfigError
 from .._validate import SEED_MAX, check_int
 from ..envs.env import AifmEnv
-from ..envs.registry import task_of
+from ..envs.registry import env_id_of, task_of, versioned
 from ..envs.vector import AifmVectorEnv
 
 try:  # the progress bar is optional (plain lines without it)
@@ -170,7 +170,7 @@ def run_episodes(
     task = task_of(env_id)
     seeds = check_eval_seeds(seeds)
     batch = max(1, min(int(batch), len(seeds)))
-    kwargs = dict(env_kwargs or {})
+    kwargs = versioned(env_id, dict(env_kwargs or {}), (env_kwargs or {}).get("config"))
     episodes: list[Episode] = []
     record_set = set(record)
     venv: AifmVectorEnv | None = None
@@ -313,7 +313,7 @@ def replay(
     also every ``frame_stride``-th ``rgb_array`` frame. The replay is bit-identical to the
     evaluated episode (the batch equals single environments)."""
     env = AifmEnv(
-        task_of(env_id),
+        env_id_of(env_id),
         render_mode="rgb_array" if render else None,
         **dict(env_kwargs or {}),
     )

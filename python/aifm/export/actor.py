@@ -202,9 +202,9 @@ def actor_from_model(
 def obs_names_of(env_id: str, env_kwargs: dict[str, Any]) -> list[str]:
     """The observation layout of an env: ``name [unit]`` per entry (``env.obs_fields``)."""
     from ..envs.env import AifmEnv
-    from ..envs.registry import task_of
+    from ..envs.registry import env_id_of
 
-    env = AifmEnv(task_of(env_id), **env_kwargs)
+    env = AifmEnv(env_id_of(env_id), **env_kwargs)
     try:
         out = []
         for f in env.obs_fields:

@@ -28,7 +28,7 @@ import ray
 
 from .._errors import ConfigError
 from .._validate import check_int
-from ..envs.registry import ENV_IDS, task_of
+from ..envs.registry import env_id_of
 from ..evaluation.controllers import BASELINE_NAMES, BaselineController, make_controller
 from ..evaluation.episodes import Episode, check_eval_seeds, progress_reporter
 from ..runs import is_rllib_run, read_yaml, rllib_run_files, run_files
@@ -115,7 +115,7 @@ def pack_controller(
 
 def _same_env(a: str, b: str) -> bool:
     """Whether two env ids or task names name the same env."""
-    return ENV_IDS[task_of(a)] == ENV_IDS[task_of(b)]
+    return env_id_of(a) == env_id_of(b)
 
 
 class DistributedEvaluator:

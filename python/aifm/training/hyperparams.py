@@ -52,7 +52,7 @@ from .. import _core
 from .._errors import ConfigError
 from .._jsonutil import merge
 from ..config import build_overrides, to_json
-from ..envs.registry import ENV_IDS, task_of
+from ..envs.registry import ENV_SPECS, task_of, versioned
 from ..runs import ALGOS, algo_class, read_yaml
 
 __all__ = [
@@ -268,7 +268,7 @@ def check_env_kwargs(env_id: str, env_kwargs: Any, where: str = "env_kwargs") ->
         raise ConfigError(f"{where}.render_mode is set by the trainer/evaluator, remove it")
     task = task_of(env_id)
     try:
-        over = build_overrides(**env_kwargs)
+        over = build_overrides(**versioned(env_id, env_kwargs, env_kwargs.get("config")))
     except TypeError as e:
         raise ConfigError(f"{where}: {e}") from e
     try:
@@ -404,7 +404,7 @@ def lint_file(path: str | Path, algo: str | None = None) -> list[str]:
     algo = algo.lower()
     algo_class(algo)
     data = read_yaml(p)
-    known = set(ENV_IDS.values()) | {"default"}
+    known = set(ENV_SPECS) | {"default"}
     for key, entry in data.items():
         if key not in known:
             raise ConfigError(

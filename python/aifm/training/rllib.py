@@ -43,7 +43,7 @@ from ray.rllib.connectors.env_to_module import MeanStdFilter
 from .. import _core
 from .._errors import ConfigError
 from ..config import build_overrides, to_json
-from ..envs.registry import ENV_IDS, task_of
+from ..envs.registry import ENV_SPECS, env_id_of, task_of, versioned
 from ..evaluation.controllers import BaselineController
 from ..evaluation.episodes import TEST_SEED, run_episodes, summarize, torch_threads
 from ..evaluation.report import markdown_table
@@ -76,7 +76,7 @@ def _default_path() -> Path:
 def _env_id(env: str) -> str:
     """The env id of an env id or task name (``"heading"`` → ``"AIFM/Heading-v0"``), as
     everywhere in aifm; else aifm's ConfigError listing both."""
-    return ENV_IDS[task_of(env)]
+    return env_id_of(env)
 
 
 def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
@@ -84,7 +84,7 @@ def read_entry(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
     file, checked."""
     p = Path(path) if path is not None else _default_path()
     data = read_yaml(p)
-    known = set(ENV_IDS.values()) | {"default"}
+    known = set(ENV_SPECS) | {"default"}
     for key in data:
         if key not in known:
             raise ConfigError(
@@ -134,7 +134,7 @@ def build_config(
     _check_entry(entry, env_id)
     env_kw = {**entry.get("env_config", {}), **(env_config or {})}
     # aifm's own errors, naming the key, here rather than in an env runner
-    _core.Env(task_of(env_id), to_json(build_overrides(**env_kw)))
+    _core.Env(task_of(env_id), to_json(build_overrides(**versioned(env_id, env_kw))))
     cfg = PPOConfig().api_stack(
         enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True
     )
