@@ -5,10 +5,12 @@
 //! cargo bench -p aifm-core --bench step_cost --no-run      # prints the binary's path
 //! valgrind --tool=callgrind BINARY heading 0      # setup only
 //! valgrind --tool=callgrind BINARY heading 200    # setup + 200 control steps
+//! valgrind --tool=callgrind BINARY heading 200 1  # the same on the v1 defaults (sensors)
 //! ```
 //!
 //! The difference of the two totals over 200 is the cost of one control step. The task is
-//! `heading` (calm air) or `cruise` (its default light turbulence).
+//! `heading` (calm air) or `cruise` (its default light turbulence); the optional third argument is
+//! the configuration version (0 default; 1: onboard sensors, estimator and servo play).
 
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
 use aifm_core::task::TaskKind;
@@ -20,7 +22,8 @@ fn main() {
         _ => TaskKind::Heading,
     };
     let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200);
-    let mut env = Env::new(EnvConfig::for_task(task)).expect("valid configuration");
+    let version: u32 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let mut env = Env::new(EnvConfig::for_version(task, version)).expect("valid configuration");
     let mut obs = vec![0f32; env.obs_dim()];
     env.reset(Some(7), &ResetOptions::default(), &mut obs).expect("reset");
     let mut done = 0;
