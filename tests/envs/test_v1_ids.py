@@ -2,22 +2,21 @@
 SB3's env checkers, observing through the onboard sensors (no air-velocity vector), with
 ``observation="state"`` giving the v0 true-state layout; the version reaches every entry
 point (gymnasium.make, AifmEnv, the native vector env, the SB3 VecEnv, default_config).
-About 3 s."""
+About 30 s on the loaded 2-core machine (7 env constructions and checker runs)."""
 
 from __future__ import annotations
 
 import warnings
 
+import aifm
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-import aifm
 from aifm import _core
 from aifm.envs.registry import ENV_SPECS, LATEST_IDS, default_config, version_of
 from aifm.sb3 import AifmVecEnv
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 V1_IDS = [i for i, s in ENV_SPECS.items() if s["version"] == 1]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..envs.env import AifmEnv
-from ..envs.registry import task_of
+from ..envs.registry import task_of, versioned
 from ..envs.vector import check_num_envs, check_seeds
 from ..sb3 import AifmVecEnv
 from .vector import RayFacade, open_batch
@@ -52,7 +52,7 @@ class RayVecEnv(RayFacade, AifmVecEnv):
     ) -> None:
         n_envs = check_num_envs(n_envs, "n_envs")
         check_seeds(seed, n_envs)  # bad seeds fail here, before any actor starts
-        kwargs = dict(env_kwargs or {})
+        kwargs = versioned(env, dict(env_kwargs or {}), (env_kwargs or {}).get("config"))
         self._proto = AifmEnv(task_of(env), render_mode=render_mode, **kwargs)
         ray_opts = dict(
             num_cpus=num_cpus,

@@ -33,7 +33,7 @@ from .. import _core
 from .._errors import ConfigError, ResetNeeded
 from .._validate import check_int
 from ..config import build_overrides, to_json
-from ..envs.registry import task_of
+from ..envs.registry import task_of, versioned
 from ..envs.shards import shard_sizes
 from ..envs.vector import (
     MODE_NAMES,
@@ -359,6 +359,7 @@ def open_batch(
     configuration locally and start the actors. ``ray_opts``: the keyword-only options of
     :class:`RayVectorEnv`."""
     task = task_of(env)
+    kwargs = versioned(env, kwargs, kwargs.get("config"))
     num_threads = check_int("num_threads (per actor)", num_threads, 1, 1024)
     replay_limit = check_int("replay_limit", ray_opts["replay_limit"], 0, 2**62)
     timeout = ray_opts["call_timeout"]
