@@ -45,14 +45,15 @@ AIFM/Cruise-v0:
 AIFM/Tethered-v0:
   <<: *ppo-defaults
 
-# v1 ids (onboard sensors and estimator, servo play, action-rate term; issue 17): the v0
-# settings carried over, not yet tuned or measured on v1 (the lead measures 3 seeds).
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Heading-v1:
   <<: *ppo-defaults
 
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Cruise-v1:
   <<: *ppo-defaults
   gamma: 0.995
 
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:
   <<: *ppo-defaults

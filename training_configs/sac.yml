@@ -44,13 +44,15 @@ AIFM/Cruise-v0:
 AIFM/Tethered-v0:
   <<: *sac-defaults
 
-# v1 ids (issue 17): the v0 settings carried over, not yet measured on v1.
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Heading-v1:
   <<: *sac-defaults
 
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Cruise-v1:
   <<: *sac-defaults
   gamma: 0.995
 
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:
   <<: *sac-defaults

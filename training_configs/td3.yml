@@ -35,12 +35,14 @@ AIFM/Cruise-v0:
 AIFM/Tethered-v0:
   <<: *td3-defaults
 
-# v1 ids (issue 17): the v0 settings carried over, not yet measured on v1.
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Heading-v1:
   <<: *td3-defaults
 
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Cruise-v1:
   <<: *td3-defaults
 
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:
   <<: *td3-defaults
