@@ -111,8 +111,8 @@ pub const V1_RANDOMIZATION_DRAWS: usize = 8;
 /// servo amplifier with a deadband. The servo's lag and rate limit act after it (for a real
 /// gear-train backlash they act before it: the same static dead zone, slightly different at
 /// fast reversals). v1 defaults: backlash 0.3 mm, deadband 0.2 mm (micro linear servos: ~0.5
-/// mm of axial play in a 1.5 g servo, ~30 µs ≈ 0.3 mm of deadband in a 3.7 g one;
-/// `../shared/research/v1_sources.md` §6), bias 0 (randomised by
+/// mm of axial play in a 1.5 g servo (a user review of the cptoys listing), ~30 µs ≈ 0.3 mm
+/// of deadband in a 3.7 g one (forum.pololu.com t/7523)), bias 0 (randomised by
 /// `randomization.servo_bias_mm`: 0.1 mm of c error ≈ 2 °/s of heading drift, issue 17).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
