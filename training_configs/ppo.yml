@@ -44,3 +44,16 @@ AIFM/Cruise-v0:
 # Untuned: the defaults, not yet measured (the PID baseline reaches 100 %).
 AIFM/Tethered-v0:
   <<: *ppo-defaults
+
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Heading-v1:
+  <<: *ppo-defaults
+
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Cruise-v1:
+  <<: *ppo-defaults
+  gamma: 0.995
+
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Tethered-v1:
+  <<: *ppo-defaults

@@ -34,3 +34,15 @@ AIFM/Cruise-v0:
 # Untuned: not yet measured.
 AIFM/Tethered-v0:
   <<: *td3-defaults
+
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Heading-v1:
+  <<: *td3-defaults
+
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Cruise-v1:
+  <<: *td3-defaults
+
+# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
+AIFM/Tethered-v1:
+  <<: *td3-defaults
