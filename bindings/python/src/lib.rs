@@ -8,9 +8,10 @@
 
 use aifm_core::analysis::tethered::{TetheredDrive, TetheredStudy};
 use aifm_core::controller::Baseline as CoreBaseline;
-use aifm_core::env::{target_key, Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
+use aifm_core::env::{Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
 use aifm_core::error::ConfigError;
 use aifm_core::params::Params;
+use aifm_core::rl::state::{self, StateValue};
 use aifm_core::task::{Snapshot, TaskKind, MAX_OBS};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -75,49 +76,27 @@ struct Env {
     env: CoreEnv,
 }
 
+/// `Env.state()`: the entries of [`aifm_core::rl::state`] (the one table of its keys) as a
+/// dict; vectors become lists.
 pub(crate) fn snapshot_dict<'py>(
     py: Python<'py>,
     s: &Snapshot,
     env: &CoreEnv,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("time_s", s.time)?;
-    d.set_item("position_m", s.position_w.to_vec())?;
-    d.set_item("velocity_m_s", s.velocity_w.to_vec())?;
-    d.set_item("air_velocity_body_m_s", s.air_velocity_b.to_vec())?;
-    d.set_item("airspeed_m_s", s.airspeed)?;
-    d.set_item("alpha_rad", s.alpha)?;
-    d.set_item("beta_rad", s.beta)?;
-    d.set_item("roll_rad", s.roll)?;
-    d.set_item("pitch_rad", s.pitch)?;
-    d.set_item("heading_rad", s.heading)?;
-    d.set_item("rates_body_rad_s", s.rates_b.to_vec())?;
-    d.set_item("crank_angle_rad", s.crank_angle)?;
-    d.set_item("crank_rate_rad_s", s.crank_rate)?;
-    d.set_item("frequency_hz", s.crank_rate / std::f64::consts::TAU)?;
-    d.set_item("offset_m", s.offset)?;
-    d.set_item("offset_command_m", s.offset_cmd)?;
-    d.set_item("travel_m", s.travel)?;
-    d.set_item("throttle", s.throttle)?;
-    d.set_item("current_a", s.current)?;
-    d.set_item("battery_power_w", s.battery_power)?;
-    d.set_item("energy_j", s.energy)?;
-    d.set_item("battery_current_a", s.battery_current)?;
-    d.set_item("battery_voltage_v", s.battery_voltage)?;
-    d.set_item("state_of_charge", s.state_of_charge)?;
-    d.set_item("roll_moment_nm", s.roll_moment)?;
-    d.set_item("yaw_moment_nm", s.yaw_moment)?;
+    for (key, value) in state::entries(s) {
+        match value {
+            StateValue::Scalar(x) => d.set_item(key, x)?,
+            StateValue::Vector(v) => d.set_item(key, v.to_vec())?,
+        }
+    }
     let m = PyDict::new(py);
-    m.set_item("climb_rate_m_s", s.mean.climb_rate)?;
-    m.set_item("airspeed_m_s", s.mean.airspeed)?;
-    m.set_item("roll_rad", s.mean.roll)?;
-    m.set_item("pitch_rad", s.mean.pitch)?;
-    m.set_item("yaw_rate_rad_s", s.mean.yaw_rate)?;
-    m.set_item("yaw_moment_nm", s.mean.yaw_moment)?;
-    m.set_item("frequency_hz", s.mean.frequency)?;
-    d.set_item("cycle_mean", m)?;
-    for (name, value, unit) in env.targets() {
-        d.set_item(target_key(name, unit), value)?;
+    for (key, x) in state::cycle_mean_entries(s) {
+        m.set_item(key, x)?;
+    }
+    d.set_item(state::CYCLE_MEAN_KEY, m)?;
+    for (key, x) in state::target_entries(env) {
+        d.set_item(key, x)?;
     }
     Ok(d)
 }

@@ -7,11 +7,13 @@
 //! * [`env`]: one environment (`reset`, `step`);
 //! * [`batch`]: N environments stepped in parallel into flat buffers;
 //! * [`controller`]: PID baselines for every task;
-//! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust.
+//! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust;
+//! * [`state`]: the true state of an env as named entries (the keys of `Env.state()`).
 
 pub mod batch;
 pub mod controller;
 pub mod env;
 pub mod policy;
 pub mod realism;
+pub mod state;
 pub mod task;
