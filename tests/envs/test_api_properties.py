@@ -1,14 +1,18 @@
 """Property tests (hypothesis) of the Python API's inputs: any action, seed, reset option or
-configuration either works or raises a clear aifm exception, and a refused call changes
-nothing (the env then steps exactly like a twin that never saw it)."""
+configuration (a top-level keyword or a junk value at any depth of a config dict), of one env
+and of a batch, either works or raises a clear aifm exception, and a refused call changes
+nothing (the env then steps exactly like a twin that never saw it). The shm server's own
+inputs are fuzzed in Rust (bindings/shm/tests/fuzz.rs)."""
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import aifm
 import numpy as np
 import pytest
+from aifm import _core
 from aifm.envs.vector import AifmVectorEnv
 from aifm.sb3 import AifmVecEnv
 from hypothesis import HealthCheck, given, settings
@@ -131,3 +135,87 @@ def test_sb3_seed_and_set_options_take_or_refuse_clearly(seed: Any, options: Any
         assert list(venv._seeds) == before[0]
     if not _refused_or_fine(lambda: venv.set_options(options)):
         assert list(venv._options) == before[1]
+
+
+def _paths(tree: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    out = []
+    for k, v in tree.items():
+        out.append((*prefix, k))
+        if isinstance(v, dict):
+            out.extend(_paths(v, (*prefix, k)))
+    return out
+
+
+#: Every key path of the resolved configuration (params, wind, sensors, task sections...),
+#: and two that do not exist.
+CONFIG_PATHS = sorted(_paths(json.loads(_core.default_config_json("tethered")))) + [
+    ("nope",),
+    ("wind", "nope"),
+]
+
+
+@SETTINGS
+@given(path=st.sampled_from(CONFIG_PATHS), value=junk, nested=st.booleans())
+def test_any_config_dict_builds_or_raises_a_config_error_naming_the_key(
+    path: tuple[str, ...], value: Any, nested: bool
+) -> None:
+    # a junk value (or a dict of junk) at any depth of a config dict, for one env and a batch
+    config: dict[str, Any] = {}
+    node = config
+    for k in path[:-1]:
+        node = node.setdefault(k, {})
+    node[path[-1]] = {"x": value} if nested else value
+    for make in (
+        lambda: aifm.AifmEnv("tethered", config=config),
+        lambda: AifmVectorEnv("tethered", num_envs=2, config=config),
+    ):
+        try:
+            make()
+        except aifm.ConfigError as e:
+            assert any(k in str(e) for k in (*path, "x")) or "configuration" in str(e), str(e)
+
+
+@pytest.fixture(scope="module")
+def single_pair() -> tuple[aifm.AifmEnv, aifm.AifmEnv]:
+    a, b = aifm.AifmEnv("tethered"), aifm.AifmEnv("tethered")
+    a.reset(seed=5)
+    b.reset(seed=5)
+    return a, b
+
+
+@SETTINGS
+@given(
+    step=st.booleans(),
+    actions=st.one_of(
+        junk,
+        st.builds(
+            lambda v, shape: np.full(shape, v),
+            st.floats(allow_nan=True, allow_infinity=True),
+            st.sampled_from([(2,), (1,), (3,), (), (1, 2), (2, 1)]),
+        ),
+    ),
+    seed=junk,
+    options=st.one_of(
+        junk,
+        st.dictionaries(st.sampled_from(["target_heading", "initial_heading", "x"]), junk),
+    ),
+)
+def test_single_env_any_input_steps_resets_or_raises_clearly_and_a_refusal_changes_nothing(
+    single_pair: tuple[aifm.AifmEnv, aifm.AifmEnv],
+    step: bool,
+    actions: Any,
+    seed: Any,
+    options: Any,
+) -> None:
+    a, b = single_pair
+    if step:
+        if _refused_or_fine(lambda: a.step(actions)):
+            b.step(actions)
+    elif _refused_or_fine(lambda: a.reset(seed=seed, options=options)):
+        b.reset(seed=seed, options=options)
+    act = np.full(2, 0.1, dtype=np.float32)
+    ra, rb = a.step(act), b.step(act)
+    assert ra[0].tobytes() == rb[0].tobytes() and ra[1] == rb[1]
+    if ra[2] or ra[3]:  # an episode ended: start both again alike
+        a.reset(seed=5)
+        b.reset(seed=5)
