@@ -119,7 +119,7 @@ fn step_dict<'py>(py: Python<'py>, out: StepOut, copy_obs: bool) -> PyResult<Bou
         dict.set_item("metrics", PyArray1::from_slice(py, m).reshape([n, nm])?)?;
     }
     // observations: a zero-copy view of the chunk when there is one shard
-    let single = if copy_obs { Err(out) } else { out.into_single_sample() };
+    let single = if copy_obs { Err(Box::new(out)) } else { out.into_single_sample() };
     let obs = match single {
         Ok(sample) => zero_copy_obs(py, n, d, sample)?,
         Err(out) => {

@@ -110,7 +110,7 @@ fn a_killed_server_is_reported_gone_within_the_liveness_timeout() {
     server.child.kill().unwrap();
     server.child.wait().unwrap();
     let t0 = Instant::now();
-    let err = client.step(&actions(1, 1)).err().expect("a step on a dead server");
+    let err = client.step(&actions(1, 1)).expect_err("a step on a dead server");
     assert!(matches!(err, ClientError::Gone(_)), "{err:?}");
     assert!(t0.elapsed() < Duration::from_secs(10), "took {:?}", t0.elapsed());
     assert!(client.broken().is_some());
@@ -132,7 +132,7 @@ fn a_stopped_server_ends_a_wait_by_the_interrupt_check_or_the_timeout_and_surviv
     };
     signal("-STOP");
     stop.store(true, Ordering::Relaxed);
-    let err = client.step(&actions(0, 1)).err().expect("a step on a stopped server");
+    let err = client.step(&actions(0, 1)).expect_err("a step on a stopped server");
     assert!(matches!(err, ClientError::Interrupted), "{err:?}");
     // the connection is broken until the next reset reconnects
     assert!(client.broken().is_some());
@@ -153,7 +153,7 @@ fn a_stopped_server_ends_a_wait_by_the_interrupt_check_or_the_timeout_and_surviv
     let mut c = other.expect("attach after the first client left");
     c.reset(&[Some(3)], None, None).unwrap();
     signal("-STOP");
-    let err = c.step(&actions(0, 1)).err().expect("a step on a stopped server");
+    let err = c.step(&actions(0, 1)).expect_err("a step on a stopped server");
     signal("-CONT");
     assert!(matches!(err, ClientError::Timeout(_)), "{err:?}");
     // the SIGCONTs did not end the server (it served the second client), SIGTERM does, cleanly

@@ -11,9 +11,9 @@
 //! reply ([`StepOut`]) keeps the shared-memory chunks, so a caller can view the observations
 //! in place ([`StepOut::into_single_sample`]).
 //!
-//! * [`discover`]: which shards of a run the domain serves;
-//! * [`conn`]: opening a shard's services, control requests;
-//! * [`wait`]: the waiting strategy.
+//! * `discover`: which shards of a run the domain serves;
+//! * `conn`: opening a shard's services, control requests;
+//! * `wait`: the waiting strategy.
 
 mod conn;
 mod discover;

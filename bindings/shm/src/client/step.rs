@@ -52,7 +52,7 @@ impl std::fmt::Debug for StepOut {
     }
 }
 
-fn cast<'a, T: bytemuck::Pod>(b: &'a [u8]) -> Result<&'a [T], ClientError> {
+fn cast<T: bytemuck::Pod>(b: &[u8]) -> Result<&[T], ClientError> {
     bytemuck::try_cast_slice::<u8, T>(b)
         .map_err(|e| ClientError::Shm(format!("misaligned payload: {e:?}")))
 }
@@ -172,11 +172,11 @@ impl StepOut {
 
     /// The one shard's chunk (its observation section first: `n × obs_dim` f32 at offset 0),
     /// or the reply back when it spans several shards.
-    pub fn into_single_sample(mut self) -> Result<ObsSample, Self> {
+    pub fn into_single_sample(mut self) -> Result<ObsSample, Box<Self>> {
         if self.samples.len() == 1 {
             Ok(self.samples.pop().expect("one sample"))
         } else {
-            Err(self)
+            Err(Box::new(self))
         }
     }
 }
