@@ -4,10 +4,13 @@
 //!
 //! * [`task`]: the tasks and their static tables (observation, terms, metrics);
 //! * [`realism`]: domain randomisation, sensor noise, delays and biases;
+//! * [`registry`]: the one table of env ids, versions and time limits;
+//! * [`sensors`]: the onboard sensors and attitude estimator of the v1 observation;
 //! * [`env`]: one environment (`reset`, `step`);
 //! * [`batch`]: N environments stepped in parallel into flat buffers;
 //! * [`controller`]: PID baselines for every task;
-//! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust.
+//! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust;
+//! * [`state`]: the true state of an env as named entries (the keys of `Env.state()`).
 
 pub mod batch;
 pub mod controller;
@@ -16,4 +19,5 @@ pub mod policy;
 pub mod realism;
 pub mod registry;
 pub mod sensors;
+pub mod state;
 pub mod task;
