@@ -48,7 +48,7 @@ from .. import _core
 from .._errors import ConfigError
 from .._validate import check_int
 from ..config import build_overrides, to_json
-from ..envs.registry import task_of
+from ..envs.registry import task_of, versioned
 from ..envs.shards import shard_sizes
 from ..envs.vector import MODE_NAMES, AifmVectorEnv, resolve_modes
 from ..errors import ProtocolMismatch, ServerGone, ShardBusy, ShmError, ShmTimeout
@@ -414,6 +414,10 @@ def _open(
 ) -> tuple[_ShmBatch, str]:
     launcher = None
     task = task_of(env) if env is not None else None
+    if env is not None:  # the id's configuration version (AIFM/Heading-v1 -> version 1)
+        over = versioned(env, over)
+        if per_env is not None:
+            per_env = [versioned(env, c) for c in per_env]
     if run_id is None:
         if num_envs is None:
             raise ConfigError("num_envs is required when the servers are started here")

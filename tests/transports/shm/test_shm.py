@@ -158,6 +158,13 @@ def same_step(r1: tuple, r2: tuple, t: int) -> None:
         (64, 2, 1, AutoresetMode.NEXT_STEP, "heading"),
         (64, 2, 2, AutoresetMode.SAME_STEP, "heading"),
         (7, 2, 1, AutoresetMode.NEXT_STEP, "tethered"),
+        (
+            4,
+            2,
+            1,
+            AutoresetMode.NEXT_STEP,
+            "AIFM/Heading-v1",
+        ),  # the id's version reaches the server
     ],
 )
 def test_bit_identical_to_the_in_process_vector_env(

@@ -2,6 +2,7 @@
 //! `aifm._core.shm_serve`) and the names of its enumerations.
 
 use aifm_core::rl::batch::AutoresetMode;
+use aifm_core::rl::registry;
 use aifm_core::rl::task::TaskKind;
 use clap::Parser;
 
@@ -98,15 +99,21 @@ pub struct ServerArgs {
     pub quiet: bool,
 }
 
-/// Map an env id or task name to a task.
-pub fn task_of(env: &str) -> Option<TaskKind> {
-    let e = env.strip_prefix("aifm:").unwrap_or(env);
-    match e {
-        "AIFM/Tethered-v0" => Some(TaskKind::Tethered),
-        "AIFM/Cruise-v0" => Some(TaskKind::Cruise),
-        "AIFM/Heading-v0" => Some(TaskKind::Heading),
-        _ => TaskKind::parse(e),
+/// Map an env id (any version of the core's registry, `AIFM/Heading-v1`) or task name (its v0)
+/// to a task and configuration version.
+pub fn task_of(env: &str) -> Option<(TaskKind, u32)> {
+    registry::lookup(env).map(|s| (s.task, s.version))
+}
+
+/// `config` (a JSON object) with the configuration `version` of an env id added, unless it is 0
+/// or the object already names one.
+pub fn with_version(mut config: serde_json::Value, version: u32) -> serde_json::Value {
+    if let Some(o) = config.as_object_mut() {
+        if version != 0 && !o.contains_key("version") {
+            o.insert("version".into(), version.into());
+        }
     }
+    config
 }
 
 pub(crate) fn mode_of(s: &str) -> Option<AutoresetMode> {

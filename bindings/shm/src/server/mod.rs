@@ -133,9 +133,11 @@ pub fn run(args: ServerArgs) -> Result<(), ServerError> {
         listeners.push(l);
     }
     if let Some(env) = &args.env {
-        let task = task_of(env).ok_or_else(|| ServerError::Args(format!("unknown env {env:?}")))?;
+        let (task, version) =
+            task_of(env).ok_or_else(|| ServerError::Args(format!("unknown env {env:?}")))?;
         let config: Value = serde_json::from_str(&args.config_json)
             .map_err(|e| ServerError::Args(format!("--config-json: invalid JSON: {e}")))?;
+        let config = args::with_version(config, version);
         for sh in &mut shards {
             let req = MakeReq {
                 task: Some(task.name().into()),

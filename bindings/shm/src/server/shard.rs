@@ -17,7 +17,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::request_response;
 use serde_json::{json, Value};
 
-use super::args::{mode_name, mode_of, task_of, ServerArgs, ShardSpec};
+use super::args::{mode_name, mode_of, task_of, with_version, ServerArgs, ShardSpec};
 use super::made::{Made, Spec};
 use super::meta::state_json;
 use super::requests::{
@@ -104,14 +104,14 @@ impl Shard {
 
     pub(crate) fn make(&mut self, req: MakeReq) -> Result<(), Reply> {
         let cur = self.made.as_ref().map(|m| &m.spec);
-        let task = match &req.task {
+        let (task, version) = match &req.task {
             Some(t) => task_of(t).ok_or_else(|| {
                 Reply(
                     status::CONFIG,
                     format!("unknown task {t:?}: expected \"tethered\", \"cruise\" or \"heading\""),
                 )
             })?,
-            None => cur.map(|c| c.task).ok_or_else(|| {
+            None => cur.map(|c| (c.task, 0)).ok_or_else(|| {
                 Reply(status::CONFIG, "MAKE needs a task: the shard has no envs yet".into())
             })?,
         };
@@ -125,6 +125,7 @@ impl Shard {
         if !overrides.is_object() {
             return Err(Reply::malformed("MAKE: config must be a JSON object"));
         }
+        let overrides = with_version(overrides, version);
         let base = EnvConfig::with_overrides(task, overrides.clone())
             .map_err(|e| Reply(status::CONFIG, e.to_string()))?;
         let configs = match req.configs {
