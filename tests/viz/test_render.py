@@ -158,7 +158,8 @@ def _wing_tip_rows(frame: np.ndarray, r: Renderer) -> tuple[float, float]:
 def test_rear_view_rolls_with_the_bank_angle(task: str) -> None:
     r = Renderer(task)
     base = _flight_state(task)
-    base.update(crank_angle_rad=0.0, offset_m=0.0)  # wings mid-stroke, symmetric
+    mid = (base["stroke_bottom_right_rad"] + base["stroke_top_right_rad"]) / 2
+    base.update(wing_angle_right_rad=mid, wing_angle_left_rad=mid)  # mid-stroke, symmetric
 
     def tips(roll_deg: float) -> tuple[float, float]:
         return _wing_tip_rows(r.draw({**base, "roll_rad": math.radians(roll_deg)}, []), r)
@@ -171,19 +172,35 @@ def test_rear_view_rolls_with_the_bank_angle(task: str) -> None:
     assert left > right + 20
 
 
-def test_rear_view_wing_flaps_with_the_crank_angle() -> None:
+def test_rear_view_draws_the_wing_angles_of_the_state() -> None:
     r = Renderer("heading")
-    base = {**_flight_state(), "roll_rad": 0.0, "offset_m": 0.0}
-    up = _wing_tip_rows(r.draw({**base, "crank_angle_rad": math.pi / 2}, []), r)
-    down = _wing_tip_rows(r.draw({**base, "crank_angle_rad": 3 * math.pi / 2}, []), r)
-    assert up[0] < down[0] - 20 and up[1] < down[1] - 20  # tips at the top at 90 deg
+    base = {**_flight_state(), "roll_rad": 0.0}
+    top = {f"wing_angle_{s}_rad": base[f"stroke_top_{s}_rad"] for s in ("right", "left")}
+    bottom = {f"wing_angle_{s}_rad": base[f"stroke_bottom_{s}_rad"] for s in ("right", "left")}
+    up = _wing_tip_rows(r.draw({**base, **top}, []), r)
+    down = _wing_tip_rows(r.draw({**base, **bottom}, []), r)
+    assert up[0] < down[0] - 20 and up[1] < down[1] - 20
+
+
+def _tethered_state_at_offset(command: float) -> dict:
+    """The tethered bed's state after 1 s at a constant gearbox offset command."""
+    env = gym.make(aifm.ENV_IDS["tethered"])
+    env.reset(seed=3)
+    for _ in range(50):
+        env.step(np.array([command, 0.6], dtype=np.float32))
+    return env.unwrapped.state()
 
 
 def test_gearbox_offset_enlarges_the_right_stroke() -> None:
+    """The strokes come from the core's linkage at the state's offset (the renderer had its
+    own approximate kinematics, wrong once the linkage parameters were overridden)."""
     r = Renderer("tethered")
-    base = {**_flight_state("tethered"), "crank_angle_rad": 0.0}
-    for c, bigger in ((0.004, "right"), (-0.004, "left")):
-        env_ = _is(_interior(r.draw({**base, "offset_m": c}, []), r.rear_rect), STROKE)
+    for command, bigger in ((0.8, "right"), (-0.8, "left")):
+        state = _tethered_state_at_offset(command)
+        right = state["stroke_top_right_rad"] - state["stroke_bottom_right_rad"]
+        left = state["stroke_top_left_rad"] - state["stroke_bottom_left_rad"]
+        assert (right > left) == (bigger == "right")
+        env_ = _is(_interior(r.draw(state, []), r.rear_rect), STROKE)
         half = env_.shape[1] // 2
         n_left, n_right = env_[:, :half].sum(), env_[:, half:].sum()
         if bigger == "right":

@@ -95,6 +95,9 @@ pub(crate) fn snapshot_dict<'py>(
         m.set_item(key, x)?;
     }
     d.set_item(state::CYCLE_MEAN_KEY, m)?;
+    for (key, x) in state::stroke_entries(env) {
+        d.set_item(key, x)?;
+    }
     for (key, x) in state::target_entries(env) {
         d.set_item(key, x)?;
     }

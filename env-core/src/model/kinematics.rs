@@ -228,6 +228,17 @@ impl PairKinematics {
 }
 
 impl LinkageGeometry {
+    /// Each wing's stroke at offset `c` [m]: its (bottom, top) wing angles [rad], tip up, for
+    /// the right (q4) and the left (q7) wing. The extremes are reached at q1 = 270° and 90° by
+    /// construction of the geometry ([`Self::amplitude_right`]).
+    pub fn strokes(&self, c: f64) -> [[f64; 2]; 2] {
+        let (top, bottom) = (self.pair(0.0, 1.0, c), self.pair(0.0, -1.0, c));
+        [
+            [bottom.right_wing().angle(), top.right_wing().angle()],
+            [bottom.left_wing().angle(), top.left_wing().angle()],
+        ]
+    }
+
     /// The right half at offset `c` [m] and crank direction (cos φ, sin φ).
     #[inline]
     pub fn half(&self, crank: V2, c: f64) -> HalfChain {

@@ -557,6 +557,19 @@ impl Env {
         &self.snap
     }
 
+    /// Each wing's stroke at the current gearbox offset: (bottom, top) wing angles [rad] of the
+    /// right and the left wing above the body's lateral axis (the linkage angle plus the root
+    /// dihedral, as [`Snapshot::wing_angles`]), from the env's own linkage (computed on demand,
+    /// for renderers: two linkage evaluations).
+    pub fn wing_strokes(&self) -> [[f64; 2]; 2] {
+        let (geometry, c) = match &self.plant {
+            Plant::Tethered(b) => (&b.model().geometry, b.crank_state().2),
+            Plant::Free { vehicle, x, .. } => (&vehicle.flapping().geometry, x[IC]),
+        };
+        let dih = self.nominal.wing.root_dihedral;
+        geometry.strokes(c).map(|[lo, hi]| [lo + dih, hi + dih])
+    }
+
     /// Steps taken in the current episode.
     pub fn elapsed_steps(&self) -> usize {
         self.steps
@@ -955,6 +968,7 @@ impl Env {
     /// Build the snapshot at the current plant state (time `t`), with `mean` holding the
     /// instantaneous values (the caller filters them).
     fn measure(&self, t: f64) -> Snapshot {
+        let dih = self.nominal.wing.root_dihedral;
         match &self.plant {
             Plant::Tethered(bed) => {
                 let s = bed.sample();
@@ -981,6 +995,7 @@ impl Env {
                     state_of_charge: bed.state_of_charge(),
                     roll_moment: s.moment[0],
                     yaw_moment: s.moment[2],
+                    wing_angles: [s.q4 + dih, s.q7 + dih],
                     mean: CycleMean {
                         yaw_moment: s.moment[2],
                         frequency: w / std::f64::consts::TAU,
@@ -1027,6 +1042,10 @@ impl Env {
                     state_of_charge: vehicle.state_of_charge(x),
                     roll_moment: flap.right.moment.x + flap.left.moment.x,
                     yaw_moment: flap.right.moment.z + flap.left.moment.z,
+                    wing_angles: [
+                        flap.kin.right_wing().angle() + dih,
+                        flap.kin.left_wing().angle() + dih,
+                    ],
                     mean: CycleMean {
                         climb_rate: b.vel_w.z,
                         airspeed: d.airspeed,

@@ -20,7 +20,7 @@ pub const CYCLE_MEAN_KEY: &str = "cycle_mean";
 
 /// The top-level entries of the state of `s`, in order (without [`CYCLE_MEAN_KEY`] and the
 /// task targets: see [`cycle_mean_entries`] and [`target_entries`]).
-pub fn entries(s: &Snapshot) -> [(&'static str, StateValue); 26] {
+pub fn entries(s: &Snapshot) -> [(&'static str, StateValue); 28] {
     use StateValue::{Scalar as S, Vector as V};
     [
         ("time_s", S(s.time)),
@@ -49,6 +49,8 @@ pub fn entries(s: &Snapshot) -> [(&'static str, StateValue); 26] {
         ("state_of_charge", S(s.state_of_charge)),
         ("roll_moment_nm", S(s.roll_moment)),
         ("yaw_moment_nm", S(s.yaw_moment)),
+        ("wing_angle_right_rad", S(s.wing_angles[0])),
+        ("wing_angle_left_rad", S(s.wing_angles[1])),
     ]
 }
 
@@ -63,6 +65,18 @@ pub fn cycle_mean_entries(s: &Snapshot) -> [(&'static str, f64); 7] {
         ("yaw_rate_rad_s", m.yaw_rate),
         ("yaw_moment_nm", m.yaw_moment),
         ("frequency_hz", m.frequency),
+    ]
+}
+
+/// Each wing's stroke at the current gearbox offset ([`Env::wing_strokes`]): its bottom and
+/// top wing angles [rad], tip up, as drawn by the renderer.
+pub fn stroke_entries(env: &Env) -> [(&'static str, f64); 4] {
+    let [r, l] = env.wing_strokes();
+    [
+        ("stroke_bottom_right_rad", r[0]),
+        ("stroke_top_right_rad", r[1]),
+        ("stroke_bottom_left_rad", l[0]),
+        ("stroke_top_left_rad", l[1]),
     ]
 }
 
@@ -86,5 +100,36 @@ mod tests {
         assert!(!keys.contains(&CYCLE_MEAN_KEY));
         let means: Vec<&str> = cycle_mean_entries(&s).iter().map(|(k, _)| *k).collect();
         assert!(means.contains(&"climb_rate_m_s") && means.contains(&"frequency_hz"));
+    }
+
+    #[test]
+    fn the_state_gives_the_wing_angles_of_the_envs_own_linkage() {
+        use crate::rl::env::{EnvConfig, ResetOptions};
+        use crate::rl::task::TaskKind;
+        for task in [TaskKind::Tethered, TaskKind::Heading] {
+            let mut env = Env::new(EnvConfig::for_task(task)).expect("valid configuration");
+            let mut obs = vec![0f32; env.obs_dim()];
+            env.reset(Some(3), &ResetOptions::default(), &mut obs).expect("reset");
+            // the mirror gearbox at c = 0: both strokes equal
+            let [r0, l0] = env.wing_strokes();
+            assert!(
+                (r0[0] - l0[0]).abs() < 1e-12 && (r0[1] - l0[1]).abs() < 1e-12,
+                "{r0:?} {l0:?}"
+            );
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for _ in 0..50 {
+                // full right offset command: the right stroke grows, the left one shrinks (AIFM)
+                env.step(&[1.0, 0.6], &mut obs).expect("step");
+                let [r, _] = env.wing_strokes();
+                let q4 = env.snapshot().wing_angles[0];
+                assert!(r[0] - 1e-9 <= q4 && q4 <= r[1] + 1e-9, "{task:?}: q4 {q4} outside {r:?}");
+                lo = lo.min(q4);
+                hi = hi.max(q4);
+            }
+            let [r, l] = env.wing_strokes();
+            assert!(r[1] - r[0] > l[1] - l[0] + 0.1, "{task:?}: c > 0 enlarges the right stroke");
+            // the sampled angles sweep most of the stroke (20 ms samples of a ~4 Hz flap)
+            assert!(hi - lo > 0.8 * (r0[1] - r0[0]), "{task:?}: swept {lo}..{hi}");
+        }
     }
 }

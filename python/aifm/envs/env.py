@@ -373,7 +373,11 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         ``offset_command_m``, ``throttle`` (the applied, slew-limited ESC duty), ``current_a``
         (winding), ``battery_current_a``, ``battery_voltage_v`` (terminal, with the sag),
         ``state_of_charge`` (0–1), ``battery_power_w``, ``energy_j``,
-        ``roll_moment_nm``/``yaw_moment_nm`` (wings), ``cycle_mean`` (filtered signals) and
+        ``roll_moment_nm``/``yaw_moment_nm`` (wings), ``wing_angle_right_rad``/``_left_rad``
+        (> 0 tip up above the body's lateral axis: the linkage angle q4/q7 plus the root
+        dihedral) and each wing's stroke at the current offset ``stroke_bottom_right_rad``,
+        ``stroke_top_right_rad``, ``stroke_bottom_left_rad``, ``stroke_top_left_rad`` (the
+        env's own linkage), ``cycle_mean`` (filtered signals) and
         the task targets ``target_*`` (absolute: ``target_heading_rad`` is a world-frame
         heading like ``heading_rad``)."""
         return self._core.state()

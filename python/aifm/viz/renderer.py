@@ -45,25 +45,26 @@ GRID = np.array([234, 236, 240], dtype=np.uint8)  # map grid
 STROKE = np.array([218, 226, 240], dtype=np.uint8)  # wing stroke envelope
 GROUND = np.array([244, 242, 236], dtype=np.uint8)  # below the horizon
 
-# wing kinematics approximation (see flap_angles_deg)
-_AMPLITUDE_DEG = 21.5
-_AMPLITUDE_PER_MM_DEG = 1.3
-_DIHEDRAL_DEG = 15.0
 _TRAIL_S = 5.0
 
 
 def flap_angles_deg(
-    crank_angle_rad: float, offset_m: float, dihedral_deg: float = 0.0
-) -> tuple[float, float, float, float]:
-    """Approximate wing angles (right, left) and their amplitudes (right, left) in degrees,
-    > 0 up from the body's lateral axis. The tips are at the top of the stroke at crank
-    angle 90 deg and at the bottom at 270 deg; a gearbox offset ``c > 0`` (toward the right
-    wing) enlarges the right amplitude by about 1.3 deg/mm and shrinks the left one."""
-    c_mm = offset_m * 1e3
-    amp_r = max(_AMPLITUDE_DEG + _AMPLITUDE_PER_MM_DEG * c_mm, 0.0)
-    amp_l = max(_AMPLITUDE_DEG - _AMPLITUDE_PER_MM_DEG * c_mm, 0.0)
-    s = math.sin(crank_angle_rad)
-    return dihedral_deg + amp_r * s, dihedral_deg + amp_l * s, amp_r, amp_l
+    state: dict[str, Any],
+) -> tuple[float, float, tuple[float, float], tuple[float, float]]:
+    """The wing angles (right, left) and strokes ((bottom, top) right, left) in degrees, > 0
+    tip up above the body's lateral axis, from an env's state: the core evaluates them on the
+    env's own linkage (``wing_angle_*_rad``, ``stroke_*_rad``: linkage angle plus root
+    dihedral), so they stay right when the linkage parameters are overridden."""
+
+    def deg(key: str) -> float:
+        return math.degrees(float(state.get(key, 0.0)))
+
+    return (
+        deg("wing_angle_right_rad"),
+        deg("wing_angle_left_rad"),
+        (deg("stroke_bottom_right_rad"), deg("stroke_top_right_rad")),
+        (deg("stroke_bottom_left_rad"), deg("stroke_top_left_rad")),
+    )
 
 
 def _nice_ceil(x: float) -> float:
@@ -321,11 +322,8 @@ class Renderer:
         view = img[y0 + 1 : y1 - 1, x0 + 1 : x1 - 1]
         cx, cy, span = self._rear_geometry()
         roll = float(state.get("roll_rad", 0.0))
-        offset = float(state.get("offset_m", 0.0))
-        dihedral = _DIHEDRAL_DEG if self.free_flight else 0.0
-        th_r, th_l, amp_r, amp_l = flap_angles_deg(
-            float(state.get("crank_angle_rad", 0.0)), offset, dihedral
-        )
+        th_r, th_l, stroke_r, stroke_l = flap_angles_deg(state)
+        amp_r, amp_l = (stroke_r[1] - stroke_r[0]) / 2, (stroke_l[1] - stroke_l[0]) / 2
         cr, sr = math.cos(roll), math.sin(roll)
 
         def P(u: np.ndarray | float, v: np.ndarray | float) -> tuple[Any, Any]:
@@ -335,8 +333,8 @@ class Renderer:
         body_r = max(span * 0.075, 3.0)
         root_u, root_v = body_r * 0.5, body_r * 0.6
         # stroke envelopes
-        for side, amp in ((1.0, amp_r), (-1.0, amp_l)):
-            a = np.radians(np.linspace(dihedral - amp, dihedral + amp, 14))
+        for side, (lo, hi) in ((1.0, stroke_r), (-1.0, stroke_l)):
+            a = np.radians(np.linspace(lo, hi, 14))
             u = np.concatenate([[side * root_u], side * (root_u + span * np.cos(a))])
             v = np.concatenate([[root_v], root_v + span * np.sin(a)])
             px, py = P(u, v)

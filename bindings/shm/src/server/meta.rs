@@ -53,6 +53,9 @@ pub(crate) fn state_json(env: &Env) -> Value {
     let mean: Map<String, Value> =
         state::cycle_mean_entries(s).into_iter().map(|(k, x)| (k.into(), json!(x))).collect();
     d.insert(state::CYCLE_MEAN_KEY.into(), Value::Object(mean));
+    for (key, x) in state::stroke_entries(env) {
+        d.insert(key.into(), json!(x));
+    }
     for (key, x) in state::target_entries(env) {
         d.insert(key, json!(x));
     }

@@ -151,6 +151,9 @@ pub struct Snapshot {
     pub yaw_moment: f64,
     /// Cycle-mean signals.
     pub mean: CycleMean,
+    /// Wing angles now [rad], tip up, above the body's lateral axis: the linkage angle (q4
+    /// right, q7 left) plus the wing-root dihedral.
+    pub wing_angles: [f64; 2],
 }
 
 impl Snapshot {
