@@ -12,7 +12,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 ALLOWED = {"docs/model.md", "docs/physics.md", "tests/core/test_repo_references.py"}
-OUTSIDE = re.compile(r"physics\.md\s*§|research/[a-z_0-9]+\.md|\.\./shared/|\bshared/(?:research|reference)/")
+OUTSIDE = re.compile(
+    r"physics\.md\s*§|research/[a-z_0-9]+\.md|\.\./shared/|\bshared/(?:research|reference)/"
+    r"|\breference/[a-z_]+_proto\b"
+)
 
 
 def test_no_reference_points_outside_the_repository() -> None:

@@ -148,7 +148,8 @@ def _paths(tree: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[str
 
 #: Every key path of the resolved configuration (params, wind, sensors, task sections...),
 #: and two that do not exist.
-CONFIG_PATHS = sorted(_paths(json.loads(_core.default_config_json("tethered")))) + [
+CONFIG_PATHS = [
+    *sorted(_paths(json.loads(_core.default_config_json("tethered")))),
     ("nope",),
     ("wind", "nope"),
 ]

@@ -4,8 +4,8 @@
 //! Each controller maps an **observation** (the task's layout) to an **action**, so it can be
 //! used wherever a policy is. Measurements are averaged over the last crank revolution (a comb
 //! filter over the last `round(rate / f)` control steps, which removes the flap-rate ripple;
-//! `research/flight_dynamics.md` §3.3), as in the prototype's controllers
-//! (`reference/flight_proto/closed_loop.py`, gains from `tune_lat.py` / `tune_alt.py`):
+//! `docs/flight_modes.md`), as in the free-flight prototype's controllers, whose gains were
+//! tuned there (`docs/model.md` §10):
 //!
 //! * lateral (free flight), bank loop: `φ_cmd = sat(−K_ψ·Δψ, φ_max)` with Δψ = ψ* − ψ (Cruise:
 //!   φ_cmd = 0), `c = sat(K_φ·(φ_cmd − φ̄) − K_p·p̄, 5 mm)`, K_ψ = 1, φ_max = 30°,

@@ -10,7 +10,7 @@
 //!
 //! Body drag: anisotropic quadratic drag `F = −½ ρ |v| (C_DA_x v_x, C_DA_y v_y, C_DA_z v_z)` at
 //! the body drag point. All forces [N] and moments [N m] in body axes about the CG.
-//! Source: docs/model.md §10 and docs/flight_modes.md (`reference/flight_proto/aero.py`).
+//! Source: docs/model.md §7 and §10 (the free-flight prototype's tail model).
 
 use nalgebra::Vector3;
 
