@@ -15,6 +15,7 @@ episodes begins) and ``act(obs) -> actions`` on ``(n, obs_dim)`` float32 observa
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -357,10 +358,10 @@ def torch_threads(n: int) -> Iterator[None]:
     """Run the block with torch on ``n`` CPU threads (restored afterwards; 0: leave torch's
     setting). One thread is fastest for these small networks and keeps the numbers
     independent of the machine's core count."""
-    if n <= 0:
+    if n <= 0 or importlib.util.find_spec("torch") is None:  # no torch: no policy to run
         yield
         return
-    import torch  # only when a policy runs: the PID needs no torch
+    import torch
 
     old = torch.get_num_threads()
     torch.set_num_threads(int(n))
