@@ -283,14 +283,14 @@ def test_human_mode_updates_one_window_in_place(fake_pyplot: _FakePyplot) -> Non
     assert fake_pyplot.closed == [1]
 
 
-def test_human_mode_without_matplotlib_raises_config_error(
+def test_human_mode_without_matplotlib_names_the_plot_extra(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
     monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
     env = gym.make("AIFM/Heading-v0", render_mode="human")
     env.reset(seed=0)
-    with pytest.raises(aifm.ConfigError, match="matplotlib"):
+    with pytest.raises(aifm.MissingDependency, match=r"'plot' extra.*missing: matplotlib"):
         env.render()
     env.close()
 

@@ -561,7 +561,9 @@ class Renderer:
     # ------------------------------------------------------------------------ human mode
     def show(self, frame: np.ndarray) -> None:
         """Display ``frame`` in a matplotlib window, updated in place (``render_mode="human"``)."""
-        require_extra("plot", "render_mode='human' (or use 'rgb_array' for the frames)")
+        require_extra(
+            "plot", "render_mode='human' (or use 'rgb_array' for the frames)", "matplotlib.pyplot"
+        )
         import matplotlib.pyplot as plt
 
         if self._fig is None or not plt.fignum_exists(self._fig.number):
