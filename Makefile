@@ -145,7 +145,7 @@ TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v0
 TRAIN_CMD = $(VPY) -m aifm train --algo ppo --env AIFM/Heading-v0 --out $(TRAIN_RUN) --force
 EVAL_CMD = $(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
 
-train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~3 min on 2 cores), then its report vs the PID
+train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~7 min on 2 cores), then its report vs the PID
 	$(TRAIN_CMD)
 	$(EVAL_CMD)
 
