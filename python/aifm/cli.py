@@ -33,7 +33,7 @@ from pathlib import Path
 from . import _core
 from ._errors import AifmError
 from ._extras import require_extra
-from .envs.registry import ENV_IDS
+from .envs.registry import ENV_SPECS
 from .evaluation.episodes import TEST_SEED
 from .evaluation.evaluate import EvalSettings, check_ray_options, evaluate
 from .runs import ALGOS
@@ -74,7 +74,7 @@ def _pos_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``aifm`` argument parser (every command)."""
-    envs = ", ".join(ENV_IDS.values())
+    envs = ", ".join(ENV_SPECS)
     p = argparse.ArgumentParser(
         prog="aifm", description="aifm: flapping-wing MAV simulator — training and evaluation"
     )

@@ -76,3 +76,12 @@ def test_the_version_reaches_the_vector_envs() -> None:
     np.testing.assert_array_equal(a, b)
     venv.close()
     vec.close()
+
+
+def test_the_cli_help_lists_every_registered_id() -> None:
+    from aifm.cli import build_parser
+
+    for command in ("train", "evaluate"):
+        sub = build_parser()._subparsers._group_actions[0].choices[command]  # type: ignore[union-attr]
+        env_help = next(a.help for a in sub._actions if "--env" in a.option_strings)
+        assert all(env_id in str(env_help) for env_id in ENV_SPECS), (command, env_help)
