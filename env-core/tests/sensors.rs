@@ -91,11 +91,11 @@ fn estimator_error_stays_bounded_in_trimmed_flight_and_follows_a_step_turn() {
         let (worst, turned, _) = fly_heading(seed, 0.0, 500);
         eprintln!("seed {seed} trimmed: worst |error| roll, pitch, heading {worst:?} deg");
         assert!(turned.abs() < 10.0, "seed {seed}: heading drifted {turned}°");
-        // roll and pitch: the gyro's turn-on bias over K_a (0.5 °/s / 0.2 rad/s ≈ 2.5° per σ,
-        // removed only slowly by K_i), the accelerometer's turn-on bias (0.196 m/s² ≈ 1.1° per σ) plus the
+        // roll and pitch: the accelerometer's turn-on bias (0.196 m/s² ≈ 1.1° per σ) plus the
         // flap-cycle mean of q·w that the airspeed-only centripetal compensation leaves
-        // (≈ 1.5° of pitch with every bias off): a physical error of the estimator, kept.
-        // Bound: 3σ of the gyro bias
+        // (≈ 1.5° of pitch with every bias off): a physical error of the estimator, kept; the
+        // gyro's turn-on bias is calibrated out before launch (with T_cal = 0 it adds
+        // 0.5 °/s / K_a ≈ 2.5° per σ, removed only slowly by K_i). Measured worst 3.8°.
         assert!(worst[0] < 8.0 && worst[1] < 8.0, "seed {seed}: roll/pitch error {worst:?}");
         // the heading error is the hard-iron bias (σ 20 mG of a 250 mG horizontal field:
         // ≈ 4.6° per σ); 3σ bound
@@ -109,6 +109,34 @@ fn estimator_error_stays_bounded_in_trimmed_flight_and_follows_a_step_turn() {
         assert!(worst[0] < 10.0 && worst[1] < 10.0, "seed {seed}: turn roll/pitch {worst:?}");
         assert!(worst[2] < 16.0 && last.abs() < 14.0, "seed {seed}: turn heading {worst:?}");
     }
+}
+
+#[test]
+fn the_estimator_launches_with_the_preflight_gyro_calibration() {
+    // T_cal = 2 s: the bias estimate cancels the turn-on bias (σ 0.5 °/s = 8.7e-3 rad/s) to
+    // within the gyro noise averaged over 2 s (8.73e-5 / √2 = 6.2e-5 rad/s per axis)
+    let sigma = 8.73e-5 / 2f64.sqrt();
+    let (mut worst, mut turn_on) = (0.0f64, 0.0f64);
+    for seed in 0..20 {
+        let mut env = Env::new(v1(TaskKind::Heading)).unwrap();
+        let mut obs = vec![0f32; env.obs_dim()];
+        env.reset(Some(seed), &ResetOptions::default(), &mut obs).unwrap();
+        let onboard = env.onboard().unwrap();
+        let (b, est) = (onboard.gyro_bias(), onboard.estimator().bias);
+        for i in 0..3 {
+            worst = worst.max((est[i] + b[i]).abs());
+            turn_on = turn_on.max(b[i].abs());
+        }
+    }
+    assert!(worst < 5.0 * sigma, "residual {worst} rad/s vs σ {sigma}");
+    assert!(turn_on > 100.0 * sigma, "the turn-on bias {turn_on} is what is calibrated out");
+    // T_cal = 0: an uncalibrated gyro, the estimate starts at zero
+    let mut c = v1(TaskKind::Heading);
+    c.onboard.estimator.gyro_calibration_s = 0.0;
+    let mut env = Env::new(c).unwrap();
+    let mut obs = vec![0f32; env.obs_dim()];
+    env.reset(Some(1), &ResetOptions::default(), &mut obs).unwrap();
+    assert_eq!(env.onboard().unwrap().estimator().bias, nalgebra::Vector3::zeros());
 }
 
 #[test]

@@ -29,9 +29,18 @@
 //! `a_z = (q̂·f̃)_z − g`; ω₀ = 1 rad/s, ζ = 1 (the barometer sets the altitude below ω₀, the
 //! accelerometer the climb rate above it; ArduPilot's baro/IMU complementary filter).
 //!
-//! The estimate starts at reset from the true attitude and altitude (the vehicle is launched
-//! with a converged filter, zero gyro-bias estimate and zero climb rate); its errors then come
-//! from the sensors alone.
+//! The estimate starts at reset from the true attitude and altitude and zero climb rate: the
+//! vehicle is launched with a converged filter. Converged includes the gyro-bias estimate:
+//! before launch the vehicle sits still for `gyro_calibration_s` = T_cal (default 2 s, a
+//! parameter), and the autopilot averages the gyro (the boot-time gyro calibration that
+//! ArduPilot and PX4 both run before arming), so the estimate starts at the turn-on bias to
+//! within the white noise averaged over T_cal: `b̂(0) = −b(0) + (N/√T_cal)·n` per axis (N: the
+//! gyro's noise density, n standard normal; the random walk over T_cal, σ_w·√T_cal ≈ 5e-5
+//! rad/s, is of the same order and left out). T_cal = 0 launches with a zero estimate (an
+//! uncalibrated gyro: with the 0.5 °/s turn-on bias the PID's Heading-v1 success on 40
+//! held-out seeds is 80 %, with the turn-on bias set to zero (what the calibration matches to
+//! 6e-5 rad/s) 92.5 %, on the true state 100 %). The
+//! errors then come from the sensors alone.
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -54,6 +63,9 @@ pub struct EstimatorParams {
     pub centripetal_compensation: bool,
     /// Natural frequency ω₀ of the altitude / climb-rate filter [rad/s].
     pub vertical_omega: f64,
+    /// Pre-flight gyro calibration time T_cal [s] (the vehicle still): the gyro-bias estimate
+    /// starts at the turn-on bias to within N/√T_cal per axis; 0 starts it at zero.
+    pub gyro_calibration_s: f64,
 }
 
 impl Default for EstimatorParams {
@@ -65,6 +77,7 @@ impl Default for EstimatorParams {
             bias_max: 0.05,
             centripetal_compensation: false,
             vertical_omega: 1.0,
+            gyro_calibration_s: 2.0,
         }
     }
 }
@@ -77,6 +90,7 @@ impl EstimatorParams {
         check("onboard.estimator.ki", self.ki, 0.0, 1.0)?;
         check("onboard.estimator.bias_max", self.bias_max, 0.0, 1.0)?;
         check("onboard.estimator.vertical_omega", self.vertical_omega, 0.01, 10.0)?;
+        check("onboard.estimator.gyro_calibration_s", self.gyro_calibration_s, 0.0, 600.0)?;
         Ok(())
     }
 }
@@ -121,9 +135,30 @@ pub struct EstimatorInput {
 }
 
 impl Estimator {
-    /// Start from attitude `att` and altitude `h`.
-    pub fn reset(&mut self, att: UnitQuaternion<f64>, h: f64) {
-        *self = Self { att, altitude: h, ..Self::default() };
+    /// Start from attitude `att`, altitude `h` and gyro-bias estimate `bias` [rad/s].
+    pub fn reset(&mut self, att: UnitQuaternion<f64>, h: f64, bias: Vector3<f64>) {
+        *self = Self { att, altitude: h, bias, ..Self::default() };
+    }
+
+    /// The gyro-bias estimate after a pre-flight calibration of `p.gyro_calibration_s` on a
+    /// gyro with turn-on bias `turn_on` and noise density `noise_density` [rad/s/√Hz]; `n`
+    /// holds three standard normals (drawn whatever T_cal, so the stream does not depend on
+    /// it). Zero when T_cal = 0.
+    pub fn calibrated_bias(
+        p: &EstimatorParams,
+        turn_on: [f64; 3],
+        noise_density: f64,
+        n: [f64; 3],
+    ) -> Vector3<f64> {
+        if p.gyro_calibration_s <= 0.0 {
+            return Vector3::zeros();
+        }
+        let sigma = noise_density / p.gyro_calibration_s.sqrt();
+        Vector3::new(
+            -turn_on[0] + sigma * n[0],
+            -turn_on[1] + sigma * n[1],
+            -turn_on[2] + sigma * n[2],
+        )
     }
 
     /// Advance by `dt` [s].

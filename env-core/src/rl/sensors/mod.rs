@@ -31,6 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
+use crate::math::rng::standard_normal_pair;
 use baro::{Baro, BaroParams};
 use encoder::{EncoderParams, PowerParams};
 use estimator::{Estimator, EstimatorInput, EstimatorParams};
@@ -224,6 +225,11 @@ impl Onboard {
         &self.estimator
     }
 
+    /// The gyro's true bias now, per body axis [rad/s] (for tests and diagnostics).
+    pub fn gyro_bias(&self) -> [f64; 3] {
+        self.gyro.bias
+    }
+
     /// The last reading.
     pub fn reading(&self) -> &Reading {
         &self.reading
@@ -231,7 +237,8 @@ impl Onboard {
 
     /// Start an episode at `truth` (unaccelerated: the accelerometer reads g·up): reseed from
     /// `rng` (one word), draw the turn-on biases, fill the latency line, start the estimator
-    /// at the true attitude and altitude, and take the first control-rate samples.
+    /// at the true attitude and altitude with its pre-flight gyro-bias estimate (2 normal
+    /// pairs), and take the first control-rate samples.
     pub fn reset<R: RngCore + ?Sized>(
         &mut self,
         rng: &mut R,
@@ -249,7 +256,15 @@ impl Onboard {
         t.specific_force_b = t.att.inverse_transform_vector(&Vector3::new(0.0, 0.0, self.gravity));
         self.line = [t; MAX_LATENCY_STEPS + 1];
         self.head = 0;
-        self.estimator.reset(truth.att, truth.altitude);
+        let (n0, n1) = standard_normal_pair(&mut self.rng);
+        let (n2, _) = standard_normal_pair(&mut self.rng);
+        let bias = Estimator::calibrated_bias(
+            &self.cfg.estimator,
+            self.gyro.bias,
+            self.cfg.gyro.noise_density,
+            [n0, n1, n2],
+        );
+        self.estimator.reset(truth.att, truth.altitude, bias);
         self.last_crank = self.cfg.encoder.quantise(truth.crank_angle);
         self.gyro_sum = t.omega_b;
         self.accel_sum = t.specific_force_b;
