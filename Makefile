@@ -84,8 +84,8 @@ pytest-ray: develop-ray ## mypy with Ray's types, the Ray tests, and the env/vec
 	$(RAY_VENV)/bin/mypy python/aifm
 	AIFM_VENV_ROLE=ray $(RAY_VENV)/bin/python -m pytest -q tests -m "ray or gym_range"
 
-test: lint ## lint, every Rust test (release), the determinism runs, every Python test (both venvs), the wheel test
-	$(CARGO) test --workspace --release
+test: lint ## lint, every Rust test (release code, Cargo's ci profile), the determinism runs, every Python test (both venvs), the wheel test
+	$(CARGO) test --workspace --profile ci
 	$(MAKE) determinism
 	$(MAKE) pytest
 	$(MAKE) pytest-ray
@@ -128,7 +128,11 @@ wheel: venv ## dist/aifm-*.whl: extension and aifm-server for any Linux with gli
 	$(ZIG_BUILD) -o dist; rc=$$?; rm -rf python/aifm/bin; exit $$rc
 	$(VENV)/bin/auditwheel show dist/aifm-*.whl
 
-test-wheel: wheel ## install the wheel in a fresh venv without Rust on PATH and use it
+# make test builds its wheel without fat LTO (half the build time; the same code and bits, and
+# packaging, linking and the manylinux check do not depend on it); `make wheel` alone is fat.
+test-wheel: export CARGO_PROFILE_RELEASE_LTO = false
+test-wheel: export CARGO_PROFILE_RELEASE_CODEGEN_UNITS = 16
+test-wheel: wheel ## build the wheel (LTO off) and install it in a fresh venv without Rust on PATH, and use it
 	AIFM_WHEEL="$$(ls dist/aifm-*.whl)" $(VPY) -m pytest -q tests/test_wheel.py
 
 fmt: ## format the code
