@@ -30,7 +30,7 @@ use crate::protocol::{
     PROTOCOL_VERSION, TARGETS_STRIDE,
 };
 use crate::services::ServiceError;
-use conn::Conn;
+use conn::{Conn, ShardConn};
 pub use step::{ObsSample, StepOut};
 use wait::{wait_for, Waiting};
 pub use wait::{Interrupt, WaitMode};
@@ -777,35 +777,17 @@ impl Client {
         body: &[u8],
         timeout: Duration,
     ) -> Result<RawReply<CtlHeader>, ClientError> {
-        let r = (|| {
-            let (conn, k) = self.raw_shard(shard)?;
-            let s = &conn.shards[k];
-            let w = self.waiting;
-            let pending = s.send_request_with(header, body)?;
-            let (h, b) = wait_for(
-                &conn.node,
-                s,
-                &w,
-                w.spin_max,
-                timeout,
-                "a raw control request",
-                &self.interrupt,
-                || match pending.receive() {
-                    Ok(Some(r)) => Ok(Some((*r.user_header(), r.payload().to_vec()))),
-                    Ok(None) => Ok(None),
-                    Err(e) => Err(ClientError::Shm(format!("receive response: {e:?}"))),
-                },
-            )?;
-            let mut extra = 0;
-            while let Ok(Some(_)) = pending.receive() {
-                extra += 1;
-            }
-            Ok(RawReply { header: h, payload: b, extra })
-        })();
-        if let Err(e) = &r {
-            self.mark(e);
-        }
-        r
+        self.raw_exchange(
+            shard,
+            timeout,
+            "a raw control request",
+            |s| s.send_request_with(header, body),
+            |_, pending| match pending.receive() {
+                Ok(Some(r)) => Ok(Some((*r.user_header(), r.payload().to_vec()))),
+                Ok(None) => Ok(None),
+                Err(e) => Err(ClientError::Shm(format!("receive response: {e:?}"))),
+            },
+        )
     }
 
     /// Protocol-level access for conformance and fuzz tests: publish one action message with
@@ -819,38 +801,61 @@ impl Client {
         actions: &[f32],
         timeout: Duration,
     ) -> Result<RawReply<ObsHeader>, ClientError> {
+        self.raw_exchange(
+            shard,
+            timeout,
+            "a raw action message",
+            |s| {
+                let mut smp = s.act.loan_slice_uninit(actions.len()).map_err(|e| {
+                    ClientError::Shm(format!("shard {}: loan actions: {e:?}", s.index))
+                })?;
+                *smp.user_header_mut() = header;
+                smp.write_from_slice(actions).send().map_err(|e| {
+                    ClientError::Shm(format!("shard {}: send actions: {e:?}", s.index))
+                })?;
+                let _ = s.notifier.notify();
+                Ok(())
+            },
+            |s, _| match s.obs.receive() {
+                Ok(Some(x)) => Ok(Some((*x.user_header(), x.payload().to_vec()))),
+                Ok(None) => Ok(None),
+                Err(e) => Err(ClientError::Shm(format!("receive: {e:?}"))),
+            },
+        )
+    }
+
+    /// The exchange behind [`Client::raw_request`] and [`Client::raw_actions`]: `send` one
+    /// message to the attached shard at position `shard`, wait up to `timeout` for the first
+    /// reply `receive` finds, count the further replies right behind it; a transport failure
+    /// marks the connection broken, as in the typed calls.
+    fn raw_exchange<H, P>(
+        &mut self,
+        shard: usize,
+        timeout: Duration,
+        what: &str,
+        send: impl FnOnce(&ShardConn) -> Result<P, ClientError>,
+        mut receive: impl FnMut(&ShardConn, &P) -> Result<Option<(H, Vec<u8>)>, ClientError>,
+    ) -> Result<RawReply<H>, ClientError> {
         let r = (|| {
             let (conn, k) = self.raw_shard(shard)?;
             let s = &conn.shards[k];
             let w = self.waiting;
-            let mut smp = s
-                .act
-                .loan_slice_uninit(actions.len())
-                .map_err(|e| ClientError::Shm(format!("shard {}: loan actions: {e:?}", s.index)))?;
-            *smp.user_header_mut() = header;
-            smp.write_from_slice(actions)
-                .send()
-                .map_err(|e| ClientError::Shm(format!("shard {}: send actions: {e:?}", s.index)))?;
-            let _ = s.notifier.notify();
-            let (h, b) = wait_for(
+            let sent = send(s)?;
+            let (header, payload) = wait_for(
                 &conn.node,
                 s,
                 &w,
                 w.spin_max,
                 timeout,
-                "a raw action message",
+                what,
                 &self.interrupt,
-                || match s.obs.receive() {
-                    Ok(Some(x)) => Ok(Some((*x.user_header(), x.payload().to_vec()))),
-                    Ok(None) => Ok(None),
-                    Err(e) => Err(ClientError::Shm(format!("receive: {e:?}"))),
-                },
+                || receive(s, &sent),
             )?;
             let mut extra = 0;
-            while let Ok(Some(_)) = s.obs.receive() {
+            while let Ok(Some(_)) = receive(s, &sent) {
                 extra += 1;
             }
-            Ok(RawReply { header: h, payload: b, extra })
+            Ok(RawReply { header, payload, extra })
         })();
         if let Err(e) = &r {
             self.mark(e);
