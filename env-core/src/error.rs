@@ -54,3 +54,18 @@ pub(crate) fn check(
         Err(ConfigError::OutOfRange { field: field.to_string(), value, lo, hi })
     }
 }
+
+/// [`check`] for a count (steps, a version number): `value` in `[lo, hi]`, reported in the same
+/// [`ConfigError::OutOfRange`] form.
+pub(crate) fn check_count(field: &str, value: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
+    if (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            field: field.to_string(),
+            value: value as f64,
+            lo: lo as f64,
+            hi: hi as f64,
+        })
+    }
+}

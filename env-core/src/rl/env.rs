@@ -24,7 +24,7 @@ use thiserror::Error;
 
 use crate::analysis::tethered::{TetheredBed, TetheredConfig, TetheredDrive};
 use crate::analysis::trim::{trim, Trim, TrimError};
-use crate::error::{check, ConfigError};
+use crate::error::{check, check_count, ConfigError};
 use crate::math::rng::standard_normal_pair;
 use crate::model::body::BodyState;
 use crate::model::params::Params;
@@ -239,14 +239,7 @@ impl EnvConfig {
                 hi: 1.0 / 150.0,
             });
         }
-        if self.max_episode_steps == 0 || self.max_episode_steps > 10_000_000 {
-            return Err(ConfigError::OutOfRange {
-                field: "max_episode_steps".into(),
-                value: self.max_episode_steps as f64,
-                lo: 1.0,
-                hi: 1e7,
-            });
-        }
+        check_count("max_episode_steps", self.max_episode_steps, 1, 10_000_000)?;
         check("trim_airspeed", self.trim_airspeed, 3.0, 9.0)?;
         check("start_altitude", self.start_altitude, 1.0, 1000.0)?;
         check("initial_perturbation", self.initial_perturbation, 0.0, 5.0)?;
@@ -254,14 +247,7 @@ impl EnvConfig {
             .validate()
             .map_err(|e| ConfigError::Invalid { field: "wind".into(), message: e.to_string() })?;
         self.sensors.validate()?;
-        if self.version > LATEST_VERSION {
-            return Err(ConfigError::OutOfRange {
-                field: "version".into(),
-                value: self.version as f64,
-                lo: 0.0,
-                hi: LATEST_VERSION as f64,
-            });
-        }
+        check_count("version", self.version as usize, 0, LATEST_VERSION as usize)?;
         if self.task == TaskKind::Tethered && self.observation == Observation::Sensors {
             return Err(ConfigError::Invalid {
                 field: "observation".into(),
@@ -270,14 +256,7 @@ impl EnvConfig {
         }
         self.onboard.validate()?;
         self.servo.validate()?;
-        if self.actuator_delay_steps > 50 {
-            return Err(ConfigError::OutOfRange {
-                field: "actuator_delay_steps".into(),
-                value: self.actuator_delay_steps as f64,
-                lo: 0.0,
-                hi: 50.0,
-            });
-        }
+        check_count("actuator_delay_steps", self.actuator_delay_steps, 0, 50)?;
         self.randomization.validate()?;
         self.tethered.validate()?;
         self.cruise.validate()?;

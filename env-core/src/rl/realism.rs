@@ -19,7 +19,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check, ConfigError};
+use crate::error::{check, check_count, ConfigError};
 use crate::model::params::Params;
 
 /// Sensor model applied to observations.
@@ -258,15 +258,7 @@ impl SensorConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         check("sensors.noise_scale", self.noise_scale, 0.0, 100.0)?;
         check("sensors.bias_scale", self.bias_scale, 0.0, 100.0)?;
-        if self.delay_steps > 50 {
-            return Err(ConfigError::OutOfRange {
-                field: "sensors.delay_steps".into(),
-                value: self.delay_steps as f64,
-                lo: 0.0,
-                hi: 50.0,
-            });
-        }
-        Ok(())
+        check_count("sensors.delay_steps", self.delay_steps, 0, 50)
     }
 }
 

@@ -30,7 +30,7 @@ use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::ConfigError;
+use crate::error::{check_count, ConfigError};
 use baro::{Baro, BaroParams};
 use encoder::{EncoderParams, PowerParams};
 use estimator::{Estimator, EstimatorInput, EstimatorParams};
@@ -91,15 +91,7 @@ impl OnboardConfig {
         self.pitot.validate()?;
         self.power.validate()?;
         self.estimator.validate()?;
-        if self.latency_steps > MAX_LATENCY_STEPS {
-            return Err(ConfigError::OutOfRange {
-                field: "onboard.latency_steps".into(),
-                value: self.latency_steps as f64,
-                lo: 0.0,
-                hi: MAX_LATENCY_STEPS as f64,
-            });
-        }
-        Ok(())
+        check_count("onboard.latency_steps", self.latency_steps, 0, MAX_LATENCY_STEPS)
     }
 }
 
