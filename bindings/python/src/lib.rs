@@ -11,6 +11,7 @@ use aifm_core::controller::Baseline as CoreBaseline;
 use aifm_core::env::{Env as CoreEnv, EnvConfig, EnvError, ResetOptions, ACTION_DIM};
 use aifm_core::error::ConfigError;
 use aifm_core::params::Params;
+use aifm_core::rl::obs_fields::{self, FieldValue};
 use aifm_core::rl::state::{self, StateValue};
 use aifm_core::task::{Snapshot, TaskKind, MAX_OBS};
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -154,17 +155,18 @@ impl Env {
         self.env.config().max_episode_steps
     }
 
-    /// Observation layout: a list of dicts (name, unit, low, high, sigma, description).
+    /// Observation layout: a list of dicts (the keys of `aifm_core::rl::obs_fields`: name,
+    /// unit, low, high, sigma, description).
     fn obs_fields<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let out = PyList::empty(py);
         for f in self.env.obs_fields() {
             let d = PyDict::new(py);
-            d.set_item("name", f.name)?;
-            d.set_item("unit", f.unit)?;
-            d.set_item("low", f.low)?;
-            d.set_item("high", f.high)?;
-            d.set_item("sigma", f.sigma)?;
-            d.set_item("description", f.description)?;
+            for (key, value) in obs_fields::entries(f) {
+                match value {
+                    FieldValue::Text(t) => d.set_item(key, t)?,
+                    FieldValue::Number(x) => d.set_item(key, x)?,
+                }
+            }
             out.append(d)?;
         }
         Ok(out)

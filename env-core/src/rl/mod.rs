@@ -10,11 +10,13 @@
 //! * [`batch`]: N environments stepped in parallel into flat buffers;
 //! * [`controller`]: PID baselines for every task;
 //! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust;
-//! * [`state`]: the true state of an env as named entries (the keys of `Env.state()`).
+//! * [`state`]: the true state of an env as named entries (the keys of `Env.state()`);
+//! * [`obs_fields`]: an observation-layout entry as named values (the keys of `Env.obs_fields()`).
 
 pub mod batch;
 pub mod controller;
 pub mod env;
+pub mod obs_fields;
 pub mod policy;
 pub mod realism;
 pub mod registry;

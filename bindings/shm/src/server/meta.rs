@@ -3,20 +3,30 @@
 //! `aifm._core.Env.state()`).
 
 use aifm_core::rl::env::Env;
+use aifm_core::rl::obs_fields::{self, FieldValue};
 use aifm_core::rl::state::{self, StateValue};
 use serde_json::{json, Map, Value};
 
 use crate::protocol::{target_key, ACT_DIM};
 
+/// The observation layout: the entries of [`aifm_core::rl::obs_fields`], the one table of
+/// the keys of `aifm._core.Env.obs_fields()`.
 pub(crate) fn obs_fields_json(env: &Env) -> Value {
     Value::Array(
         env.obs_fields()
             .iter()
             .map(|f| {
-                json!({
-                    "name": f.name, "unit": f.unit, "low": f.low as f64, "high": f.high as f64,
-                    "sigma": f.sigma, "description": f.description,
-                })
+                let d: Map<String, Value> = obs_fields::entries(f)
+                    .into_iter()
+                    .map(|(key, value)| {
+                        let v = match value {
+                            FieldValue::Text(t) => json!(t),
+                            FieldValue::Number(x) => json!(x),
+                        };
+                        (key.into(), v)
+                    })
+                    .collect();
+                Value::Object(d)
             })
             .collect(),
     )
