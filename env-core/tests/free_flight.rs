@@ -116,7 +116,7 @@ fn hold(throttle: f64, c_mm: f64) -> impl Fn(f64) -> Controls {
 
 #[test]
 fn trim_converges_and_matches_the_prototype() {
-    // free-flight design (spec §3.1: 0.6340, −7.970°, 4.785 Hz, 5.54°) at the default 5 ms step;
+    // free-flight design (spec §3.1: 0.6340, −7.970°, 4.785 Hz, 5.54°) at the default 20/3 ms step;
     // the prototype ran the v0 drive (ideal 3.7 V source, symmetric gear efficiency)
     let t0 = std::time::Instant::now();
     let (_, tr, _) = trimmed(Params { motor: Motor::v0(), ..Params::free_flight() });
@@ -277,14 +277,15 @@ fn step_response(dt: f64) -> (Option<(f64, f64)>, Trim) {
 }
 
 #[test]
-fn physics_step_convergence_picks_five_milliseconds() {
+fn physics_step_convergence_picks_three_substeps_per_control_step() {
+    // the default is 20/3 ms: 3 RK4 steps (12 derivative evaluations) per 20 ms control step
     let default_dt = Params::free_flight().numerics.dt;
-    assert_eq!(default_dt, 0.005);
+    assert_eq!(default_dt, 1.0 / 150.0);
     let (reference, _) = step_response(0.001);
     let (h_ref, z_ref) = reference.expect("1 ms run");
     println!("dt = 1 ms: ψ(5 s) {h_ref:.3}°, z(5 s) {z_ref:+.4} m");
     let mut within = Vec::new();
-    for dt in [0.0025, 0.005, 0.02 / 3.0, 0.01] {
+    for dt in [0.0025, 0.005, 1.0 / 150.0, 0.01] {
         let (r, tr) = step_response(dt);
         match r {
             Some((h, z)) => {
@@ -299,6 +300,11 @@ fn physics_step_convergence_picks_five_milliseconds() {
                     if ok { "within" } else { "NOT within" }
                 );
                 within.push((dt, ok));
+                if dt == default_dt {
+                    // the default's own error, far inside the criterion (0.5°, 2 cm)
+                    assert!((h - h_ref).abs() < 0.05, "heading error {}", h - h_ref);
+                    assert!((z - z_ref).abs() < 0.002, "altitude error {}", z - z_ref);
+                }
             }
             None => {
                 println!(
@@ -311,9 +317,10 @@ fn physics_step_convergence_picks_five_milliseconds() {
             }
         }
     }
-    // 20/3 ms (3 substeps per 20 ms control step) is printed for information only
-    within.retain(|(dt, _)| (dt * 1e4).round() as i64 % 25 == 0);
-    assert_eq!(within, vec![(0.0025, true), (0.005, true), (0.01, false)]);
+    assert_eq!(
+        within,
+        vec![(0.0025, true), (0.005, true), (1.0 / 150.0, true), (0.01, false)]
+    );
     // why 10 ms fails: the roll subsidence (≈ −284 1/s) leaves RK4's stability interval
     // (|λ dt| < 2.785), so the discrete roll mode grows
     let mut p = Params::free_flight();
@@ -434,9 +441,11 @@ fn floquet_modes_match_the_prototype() {
         fa.modes.iter().filter(|x| x.kind == ModeKind::ShortPeriod).map(|x| x.re).collect();
     let sp_mean = sp.iter().sum::<f64>() / sp.len() as f64;
     assert!((sp_mean + 23.2).abs() < 2.0, "short period {sp:?}");
-    // fast modes from the Lyapunov exponents: roll ≈ −250 (RK4 at 5 ms; −284 at 1 ms), crank
+    // fast modes from the Lyapunov exponents: roll ≈ −177 (RK4 at the default 20/3 ms: its
+    // amplification factor R(λ dt) = 0.30 per step at λ dt = −1.89, −254 at 5 ms, −284 at
+    // 1 ms; docs/flight_modes.md), crank
     let roll = m(ModeKind::RollSubsidence);
-    assert!(!roll.resolved && roll.re < -200.0, "roll {}", roll.re);
+    assert!(!roll.resolved && roll.re < -150.0, "roll {}", roll.re);
     assert!(m(ModeKind::Crank).re < -50.0);
     // all modes stable on the free-flight design, the orbit is a fixed point, and the
     // lateral/longitudinal coupling of the (slightly asymmetric) orbit is small

@@ -610,11 +610,11 @@ impl Params {
         let mut p = Self::paper();
         p.wing.root_dihedral = 15.0f64.to_radians();
         p.tail = Tail::default();
-        // the coupled body adds fast modes (roll subsidence ≈ −280 1/s) and flap-rate bobbing:
-        // 5 ms matches 1 ms to 0.006° of heading 5 s into a turn; at 10 ms RK4 turns the roll
-        // subsidence into a spurious unstable mode (28° off) (`tests/free_flight.rs`,
-        // docs/flight_modes.md)
-        p.numerics.dt = 0.005;
+        // the coupled body adds fast modes (roll subsidence ≈ −284 1/s) and flap-rate bobbing:
+        // 20/3 ms (3 RK4 steps per 20 ms control step, |λ dt| = 1.9 inside RK4's 2.785) matches
+        // 1 ms to 0.02° of heading 5 s into a turn; at 10 ms RK4 turns the roll subsidence
+        // into a spurious unstable mode (28° off) (`tests/free_flight.rs`, docs/flight_modes.md)
+        p.numerics.dt = 1.0 / 150.0;
         p
     }
 

@@ -1,8 +1,9 @@
 //! The vehicle's onboard sensors and estimator: what the free-flight v1 observation is made of
 //! (`observation = "sensors"`, [`crate::rl::env::Observation`]).
 //!
-//! * [`imu`]: 3-axis gyro and accelerometer, sampled at every physics step (200 Hz at the
-//!   free-flight dt = 5 ms) and averaged over the control step;
+//! * [`imu`]: 3-axis gyro and accelerometer, sampled at every physics step (150 Hz at the
+//!   free-flight dt = 20/3 ms: 3 samples per 20 ms control step) and averaged over the control
+//!   step;
 //! * [`magnetometer`], [`baro`], [`pitot`]: heading reference, altitude, airspeed, sampled at
 //!   the control rate (50 Hz);
 //! * [`encoder`]: crank phase and flapping frequency, motor current and battery voltage;
@@ -10,7 +11,7 @@
 //!   the IMU rate.
 //!
 //! Latency: every sensor reads the vehicle `latency_steps` physics steps late (default 1 step
-//! = 5 ms: the MPU-6000's DLPF group delay and the bus transfer are a few ms); the power
+//! = 6.67 ms at the free-flight dt of 20/3 ms: the MPU-6000's DLPF group delay and the bus transfer are a few ms); the power
 //! monitor reads the present step.
 //!
 //! Determinism: one ChaCha8 stream of its own, seeded at reset by one `next_u64` of the
@@ -61,7 +62,7 @@ pub struct OnboardConfig {
     pub power: PowerParams,
     /// Attitude, heading and altitude estimator.
     pub estimator: EstimatorParams,
-    /// Sensor latency [physics steps] (0..=16).
+    /// Sensor latency [physics steps] (0..=16; one step is 6.67 ms in free flight).
     pub latency_steps: usize,
 }
 
