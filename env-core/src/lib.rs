@@ -49,4 +49,4 @@ pub use model::{
     actuator, aero, body, flapping, integrator, kinematics, mechanism, motor, params, vehicle, wind,
 };
 #[doc(hidden)]
-pub use rl::{batch, controller, env, realism, registry, sensors, task};
+pub use rl::{async_batch, batch, controller, env, realism, registry, sensors, task};

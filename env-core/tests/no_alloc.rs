@@ -28,6 +28,8 @@ struct Counting;
 
 static ANYWHERE: AtomicBool = AtomicBool::new(false);
 static ALLOCATIONS_ANYWHERE: AtomicUsize = AtomicUsize::new(0);
+/// Bytes allocated (minus freed) by the thread under test while counting.
+static BYTES_HERE: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
     // const-initialised, no destructor: reading them never allocates
@@ -35,13 +37,22 @@ thread_local! {
     static ALLOCATIONS_HERE: Cell<usize> = const { Cell::new(0) };
 }
 
-fn count() {
+fn count(bytes: usize) {
     if ANYWHERE.load(SeqCst) {
         ALLOCATIONS_ANYWHERE.fetch_add(1, SeqCst);
     }
     let _ = HERE.try_with(|on| {
         if on.get() {
             let _ = ALLOCATIONS_HERE.try_with(|n| n.set(n.get() + 1));
+            BYTES_HERE.fetch_add(bytes, SeqCst);
+        }
+    });
+}
+
+fn uncount(bytes: usize) {
+    let _ = HERE.try_with(|on| {
+        if on.get() {
+            BYTES_HERE.fetch_sub(bytes, SeqCst);
         }
     });
 }
@@ -49,18 +60,20 @@ fn count() {
 // SAFETY: forwards every call to the system allocator unchanged; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
+        count(layout.size());
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
+        count(layout.size());
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
+        count(new_size);
+        uncount(layout.size());
         unsafe { System.realloc(ptr, layout, new_size) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        uncount(layout.size());
         unsafe { System.dealloc(ptr, layout) }
     }
 }
@@ -192,4 +205,68 @@ fn reset_and_step_do_not_allocate() {
         }
     }
     assert_eq!(checked, 6);
+}
+
+/// Heap bytes `f` leaves allocated on this thread (allocated minus freed).
+fn bytes_here<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    let before = BYTES_HERE.load(SeqCst);
+    HERE.with(|on| on.set(true));
+    let r = f();
+    HERE.with(|on| on.set(false));
+    (r, BYTES_HERE.load(SeqCst).wrapping_sub(before))
+}
+
+#[test]
+fn memory_per_env_is_stated_and_within_8_kib() {
+    // an env's memory: its inline size plus the heap a copy of it holds (an env's clone
+    // allocates exactly its containers; the trim and parameters are inline or shared)
+    let opts = ResetOptions::default();
+    for task in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
+        for realism in [false, true] {
+            let mut env = Env::new(config(task, realism)).unwrap();
+            let mut obs = vec![0f32; env.obs_dim()];
+            env.reset(Some(1), &opts, &mut obs).unwrap();
+            env.step(&action(0, 0), &mut obs).unwrap();
+            let (copy, heap) = bytes_here(|| env.clone());
+            let inline = std::mem::size_of::<Env>();
+            let total = inline + heap;
+            println!(
+                "memory per env, {task:?} realism {realism}: {inline} B inline + {heap} B heap = {total} B ({:.2} KiB)",
+                total as f64 / 1024.0
+            );
+            assert!(total <= 8 * 1024, "{task:?} realism {realism}: {total} B per env");
+            drop(copy);
+        }
+    }
+}
+
+#[test]
+fn async_send_and_recv_do_not_allocate() {
+    use aifm_core::async_batch::AsyncBatchEnv;
+    let cfg = config(TaskKind::Heading, true);
+    let (n, b) = (6, 3);
+    let mut a = AsyncBatchEnv::new(vec![cfg.clone(); n], 2, AutoresetMode::SameStep, b).unwrap();
+    let mut buf = Buffers::new(b, a.obs_dim());
+    let mut ids = vec![0usize; b];
+    let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
+    a.async_reset(&seeds).unwrap();
+    let acts = vec![0.1f32; 2 * b];
+    let mut round = |a: &mut AsyncBatchEnv, buf: &mut Buffers, ids: &mut Vec<usize>| {
+        a.recv(ids, &mut buf.out()).unwrap();
+        a.send(&acts, ids).unwrap();
+    };
+    // the channels' wakers and the workers' thread-locals are set up on first use
+    for _ in 0..12 {
+        round(&mut a, &mut buf, &mut ids);
+    }
+    let rounds = 3 * cfg.max_episode_steps;
+    let mut ends = 0;
+    let k = allocations_anywhere(|| {
+        for _ in 0..rounds {
+            round(&mut a, &mut buf, &mut ids);
+            ends += buf.flags[3].iter().filter(|d| **d).count();
+        }
+    });
+    assert!(ends >= n, "the envs must autoreset within the test ({ends})");
+    assert_eq!(k, 0, "async send/recv allocated {k} times in {rounds} rounds");
 }

@@ -165,17 +165,17 @@ impl BatchBuffers {
     }
 }
 
-struct Slot {
-    env: Env,
+pub(crate) struct Slot {
+    pub(crate) env: Env,
     /// Episode over; waiting for a (next-step or manual) reset.
-    pending_reset: bool,
+    pub(crate) pending_reset: bool,
 }
 
 /// One env's share of a step: its slot, its action and its rows of every [`BatchOut`] buffer,
 /// nested as [`step_rows!`] zips them (slot, action, obs, final_obs, terms, metrics, reward,
 /// terminated, truncated, diverged, done, is_success, was_reset).
 #[rustfmt::skip]
-type StepRow<'a> = ((((((((((((
+pub(crate) type StepRow<'a> = ((((((((((((
     &'a mut Slot, &'a [f32]), &'a mut [f32]), &'a mut [f32]), &'a mut [f64]), &'a mut [f64]),
     &'a mut f64), &'a mut bool), &'a mut bool), &'a mut bool), &'a mut bool), &'a mut bool),
     &'a mut bool);
@@ -202,9 +202,10 @@ macro_rules! step_rows {
             .zip($out.was_reset.$iter_mut())
     };
 }
+pub(crate) use step_rows;
 
 /// Step one env (or reset it, if a `NextStep` reset is pending) and fill its output rows.
-fn step_row(mode: AutoresetMode, opts: &ResetOptions, row: StepRow<'_>) -> Result<(), EnvError> {
+pub(crate) fn step_row(mode: AutoresetMode, opts: &ResetOptions, row: StepRow<'_>) -> Result<(), EnvError> {
     let ((((((((((((slot, a), o), fo), te), me), r), tm), tr), dv), dn), su), wr) = row;
     *wr = false;
     if slot.pending_reset {
@@ -329,6 +330,12 @@ impl BatchEnv {
     /// Number of environments.
     pub fn len(&self) -> usize {
         self.slots.len()
+    }
+
+    /// The envs, for the asynchronous batch ([`crate::rl::async_batch`]), which builds its
+    /// envs as this batch does.
+    pub(crate) fn into_slots(self) -> Vec<Slot> {
+        self.slots
     }
 
     /// Always false (a batch has at least one env).

@@ -8,10 +8,12 @@
 //! * [`sensors`]: the onboard sensors and attitude estimator of the v1 observation;
 //! * [`env`]: one environment (`reset`, `step`);
 //! * [`batch`]: N environments stepped in parallel into flat buffers;
+//! * [`async_batch`]: the same envs stepped asynchronously (EnvPool's `send`/`recv`);
 //! * [`controller`]: PID baselines for every task;
 //! * [`policy`]: an exported MLP policy (`aifm export --format flat`) run in plain Rust;
 //! * [`state`]: the true state of an env as named entries (the keys of `Env.state()`).
 
+pub mod async_batch;
 pub mod batch;
 pub mod controller;
 pub mod env;
