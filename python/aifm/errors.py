@@ -21,7 +21,8 @@ Tree (in parentheses: the builtin class it also derives from)::
     │   ├── ProtocolMismatch             another protocol version or message layout
     │   └── ShardBusy                    the shard is used by another learner
     ├── ActorLost                        a Ray actor died and could not be replaced
-    └── MissingDependency(ImportError)   an optional package is missing (names the extra)
+    ├── MissingDependency(ImportError)   an optional package is missing (names the extra)
+    └── AsyncOrderError(RuntimeError)    send/recv out of order on the async vector env
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from ._core import (
     ActionTypeError,
     ActorLost,
     AifmError,
+    AsyncOrderError,
     ConfigError,
     MissingDependency,
     ProtocolMismatch,
@@ -49,6 +51,7 @@ __all__ = [
     "ActionTypeError",
     "ActorLost",
     "AifmError",
+    "AsyncOrderError",
     "ConfigError",
     "MissingDependency",
     "ProtocolMismatch",

@@ -29,6 +29,7 @@ TREE = {
     "ShardBusy": ("ShmError",),
     "ActorLost": ("AifmError",),
     "MissingDependency": ("AifmError", "ImportError"),
+    "AsyncOrderError": ("AifmError", "RuntimeError"),
 }
 
 

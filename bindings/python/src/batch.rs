@@ -21,7 +21,7 @@ pub struct BatchEnv {
     n_metrics: usize,
 }
 
-fn mode_of(py: Python<'_>, s: &str) -> PyResult<AutoresetMode> {
+pub(crate) fn mode_of(py: Python<'_>, s: &str) -> PyResult<AutoresetMode> {
     match s {
         "same_step" => Ok(AutoresetMode::SameStep),
         "next_step" => Ok(AutoresetMode::NextStep),
@@ -32,6 +32,61 @@ fn mode_of(py: Python<'_>, s: &str) -> PyResult<AutoresetMode> {
             format!("autoreset_mode {s:?}: expected \"same_step\", \"next_step\" or \"disabled\""),
         )),
     }
+}
+
+/// The checked arguments of a batch's constructor: one configuration per env and the mode.
+pub(crate) fn configs_of(
+    py: Python<'_>,
+    task: &str,
+    num_envs: usize,
+    config_json: Option<&str>,
+    configs_json: Option<Vec<String>>,
+    num_threads: usize,
+    autoreset_mode: &str,
+) -> PyResult<(Vec<EnvConfig>, AutoresetMode)> {
+    let kind = parse_task(py, task)?;
+    let mode = mode_of(py, autoreset_mode)?;
+    if num_envs == 0 || num_envs > 1 << 20 {
+        return Err(raise(
+            py,
+            Kind::Config,
+            format!("num_envs = {num_envs} must be in 1..=1048576"),
+        ));
+    }
+    if num_threads > 1024 {
+        return Err(raise(
+            py,
+            Kind::Config,
+            format!("num_threads = {num_threads} must be ≤ 1024"),
+        ));
+    }
+    let configs: Vec<EnvConfig> = match configs_json {
+        Some(list) => {
+            if list.len() != num_envs {
+                return Err(raise(
+                    py,
+                    Kind::Config,
+                    format!(
+                        "configs has {} entries, expected num_envs = {num_envs}",
+                        list.len()
+                    ),
+                ));
+            }
+            let mut v = Vec::with_capacity(num_envs);
+            for (i, t) in list.iter().enumerate() {
+                let c = EnvConfig::with_overrides(kind, parse_json(py, Some(t))?)
+                    .map_err(|e| raise(py, Kind::Config, format!("configs[{i}]: {e}")))?;
+                v.push(c);
+            }
+            v
+        }
+        None => {
+            let c = EnvConfig::with_overrides(kind, parse_json(py, config_json)?)
+                .map_err(|e| config_err(py, e))?;
+            vec![c; num_envs]
+        }
+    };
+    Ok((configs, mode))
 }
 
 #[pymethods]
@@ -52,48 +107,8 @@ impl BatchEnv {
         num_threads: usize,
         autoreset_mode: &str,
     ) -> PyResult<Self> {
-        let kind = parse_task(py, task)?;
-        let mode = mode_of(py, autoreset_mode)?;
-        if num_envs == 0 || num_envs > 1 << 20 {
-            return Err(raise(
-                py,
-                Kind::Config,
-                format!("num_envs = {num_envs} must be in 1..=1048576"),
-            ));
-        }
-        if num_threads > 1024 {
-            return Err(raise(
-                py,
-                Kind::Config,
-                format!("num_threads = {num_threads} must be ≤ 1024"),
-            ));
-        }
-        let configs: Vec<EnvConfig> = match configs_json {
-            Some(list) => {
-                if list.len() != num_envs {
-                    return Err(raise(
-                        py,
-                        Kind::Config,
-                        format!(
-                            "configs has {} entries, expected num_envs = {num_envs}",
-                            list.len()
-                        ),
-                    ));
-                }
-                let mut v = Vec::with_capacity(num_envs);
-                for (i, t) in list.iter().enumerate() {
-                    let c = EnvConfig::with_overrides(kind, parse_json(py, Some(t))?)
-                        .map_err(|e| raise(py, Kind::Config, format!("configs[{i}]: {e}")))?;
-                    v.push(c);
-                }
-                v
-            }
-            None => {
-                let c = EnvConfig::with_overrides(kind, parse_json(py, config_json)?)
-                    .map_err(|e| config_err(py, e))?;
-                vec![c; num_envs]
-            }
-        };
+        let (configs, mode) =
+            configs_of(py, task, num_envs, config_json, configs_json, num_threads, autoreset_mode)?;
         let batch =
             py.detach(|| CoreBatch::new(configs, num_threads, mode)).map_err(|e| env_err(py, e))?;
         let (n, d) = (batch.len(), batch.obs_dim());
@@ -226,7 +241,8 @@ impl BatchEnv {
         Ok(PyArray1::from_slice(py, src).reshape([n, d])?.into_any())
     }
 
-    fn rows<'py>(
+    /// Rows `0..n` of a flat `stride`-wide buffer, the first `width` columns, as (n, width).
+    pub(crate) fn rows<'py>(
         py: Python<'py>,
         flat: &[f64],
         n: usize,

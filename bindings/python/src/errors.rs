@@ -51,6 +51,8 @@ pub(crate) enum Kind {
     ActorLost,
     /// `MissingDependency(AifmError, ImportError)` (raised by `aifm.export`, `aifm.datasets`).
     MissingDependency,
+    /// `AsyncOrderError(AifmError, RuntimeError)` (the async batch's protocol).
+    AsyncOrder,
 }
 
 /// The builtin class a class derives from besides its parent in the tree.
@@ -83,7 +85,7 @@ struct Class {
 
 /// Every class, parents before children; row `i` is the class of the [`Kind`] with
 /// discriminant `i` (checked at compile time below).
-const TABLE: [Class; 15] = [
+const TABLE: [Class; 16] = [
     Class {
         kind: Kind::Aifm,
         name: "AifmError",
@@ -199,6 +201,16 @@ const TABLE: [Class; 15] = [
         builtins: &[Builtin::Import],
         doc: "An optional package a feature needs is not installed; the message names the extra \
               (``pip install 'aifm[export]'``).",
+    },
+    Class {
+        kind: Kind::AsyncOrder,
+        name: "AsyncOrderError",
+        parent: Some(Kind::Aifm),
+        builtins: &[Builtin::Runtime],
+        doc: "The asynchronous vector env's protocol was not followed: ``send`` to an env whose \
+              last result ``recv`` has not returned yet, ``recv`` with fewer than \
+              ``batch_size`` envs in flight (it would wait forever), or ``async_reset`` with \
+              envs in flight; nothing changed.",
     },
 ];
 

@@ -17,6 +17,7 @@ use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
+mod async_batch;
 mod batch;
 mod errors;
 mod policy;
@@ -464,6 +465,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<Baseline>()?;
     m.add_class::<batch::BatchEnv>()?;
+    m.add_class::<async_batch::AsyncBatchEnv>()?;
     m.add_class::<policy::MlpPolicy>()?;
     m.add_function(wrap_pyfunction!(batch::bench_batch, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;

@@ -3,6 +3,7 @@
 * :mod:`~aifm.envs.registry` — the task ↔ env-id table and the Gymnasium registration;
 * :mod:`~aifm.envs.env` — :class:`AifmEnv`, one vehicle and task;
 * :mod:`~aifm.envs.vector` — :class:`AifmVectorEnv`, N envs in one Rust batch;
+* :mod:`~aifm.envs.async_vector` — :class:`AifmAsyncVectorEnv`, EnvPool's ``send``/``recv``;
 * :mod:`~aifm.envs.wrappers` — the registered :class:`SyncTimeLimit`;
 * :mod:`~aifm.envs.baseline` — :class:`Baseline`, the task's classical controller;
 * :mod:`~aifm.envs.shards` — the split of a batch over workers (shm servers, Ray actors).
@@ -10,6 +11,7 @@
 
 from __future__ import annotations
 
+from .async_vector import AifmAsyncVectorEnv
 from .baseline import Baseline
 from .env import AifmEnv
 from .registry import ENV_IDS, TASKS, default_config, register_envs, task_of
@@ -19,6 +21,7 @@ from .wrappers import SyncTimeLimit
 __all__ = [
     "ENV_IDS",
     "TASKS",
+    "AifmAsyncVectorEnv",
     "AifmEnv",
     "AifmVectorEnv",
     "Baseline",
