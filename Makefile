@@ -134,8 +134,14 @@ test-wheel: wheel ## install the wheel in a fresh venv without Rust on PATH and 
 fmt: ## format the code
 	$(CARGO) fmt --all
 
-bench: develop develop-ray ## core criterion benchmarks, every env-stepping path, shared memory, Ray (README tables)
+# the bench extra's reference simulators (EnvPool, MuJoCo) in the project venv
+$(VENV)/.bench: $(VENV)/.dev
+	$(call install,$(VENV),train export dev bench)
+	touch $@
+
+bench: develop develop-ray $(VENV)/.bench ## core criterion benchmarks, memory per env, every env-stepping path (with MuJoCo/EnvPool references), shared memory, Ray (README tables)
 	$(CARGO) bench -p aifm-core --bench core -- --noplot
+	$(CARGO) test --release -p aifm-core --test no_alloc memory_per_env -- --nocapture
 	$(VPY) bench/bench_envs.py --task heading
 	$(VPY) bench/bench_shm.py --task heading
 	$(RAY_VENV)/bin/python bench/bench_ray.py --task heading
