@@ -125,7 +125,7 @@ fn run(cell: &mut Cell, job: Job, mode: AutoresetMode, d: usize) {
     out.metrics.fill(0.0);
     let res = match job {
         Job::Step(_) => {
-            let mut o = out.out();
+            let o = out.out();
             let a: &[f32] = &action[..];
             let opts = ResetOptions::default();
             let mut rows = step_rows!(
