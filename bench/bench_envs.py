@@ -87,7 +87,7 @@ def bench_async(task: str, n: int, batch: int, threads: int, seconds: float) -> 
 
 
 def bench_mujoco(seconds: float) -> float | None:
-    """gymnasium's MuJoCo HalfCheetah-v5, one env in a Python loop (None without mujoco)."""
+    """Gymnasium's MuJoCo HalfCheetah-v5, one env in a Python loop (None without mujoco)."""
     if importlib.util.find_spec("mujoco") is None:
         return None
     env = gym.make("HalfCheetah-v5")
@@ -180,27 +180,31 @@ def main() -> None:
                 f"native vector env, N = {n}, {th} thread(s)", bench_native(t, n, th, s)
             )
     for th in (1, 2):
-        add(f"async native env, N = 256, batch 128, {th} thread(s)", bench_async(t, 256, 128, th, s))
+        add(
+            f"async native env, N = 256, batch 128, {th} thread(s)", bench_async(t, 256, 128, th, s)
+        )
     rust: dict[tuple[int, int], float] = {}
     for n in [256] + ([] if a.quick else [4096]):
         for th in (1, 2):
             rust[(n, th)] = add(
                 f"pure-Rust batch, N = {n}, {th} thread(s)", bench_rust(t, n, th, s)
             )
-    big = {} if a.quick else {
-        "native N=4096: 2 threads / 1 thread (target >= 1.85)": native[(4096, 2)]
-        / native[(4096, 1)],
-        "pure Rust N=4096: 2 threads / 1 thread": rust[(4096, 2)] / rust[(4096, 1)],
-    }
+    big = (
+        {}
+        if a.quick
+        else {
+            "native N=4096: 2 threads / 1 thread (target >= 1.85)": native[(4096, 2)]
+            / native[(4096, 1)],
+            "pure Rust N=4096: 2 threads / 1 thread": rust[(4096, 2)] / rust[(4096, 1)],
+        }
+    )
     ratios = {
-        "native N=256 (1 thread) / MuJoCo HalfCheetah-v5 (target >= 15)": native[(256, 1)]
-        / mujoco,
+        "native N=256 (1 thread) / MuJoCo HalfCheetah-v5 (target >= 15)": native[(256, 1)] / mujoco,
         "native N=256 (1 thread) / pure Rust (1 thread) (target >= 0.95)": native[(256, 1)]
         / rust[(256, 1)],
         "native N=256 (2 threads) / pure Rust (2 threads)": native[(256, 2)] / rust[(256, 2)],
         "native N=256 (2 threads) / AsyncVectorEnv": native[(256, 2)] / asyncr,
-        "native N=256: 2 threads / 1 thread (target >= 1.85)": native[(256, 2)]
-        / native[(256, 1)],
+        "native N=256: 2 threads / 1 thread (target >= 1.85)": native[(256, 2)] / native[(256, 1)],
         "pure Rust N=256: 2 threads / 1 thread": rust[(256, 2)] / rust[(256, 1)],
         **big,
         "native N=256 (2 threads) / single AifmEnv": native[(256, 2)] / single,

@@ -6,11 +6,14 @@
 //! valgrind --tool=callgrind BINARY heading 0      # setup only
 //! valgrind --tool=callgrind BINARY heading 200    # setup + 200 control steps
 //! valgrind --tool=callgrind BINARY heading 200 1  # the same on the v1 defaults (sensors)
+//! valgrind --tool=callgrind BINARY heading 200 0 0.005  # at another physics step [s]
 //! ```
 //!
 //! The difference of the two totals over 200 is the cost of one control step. The task is
 //! `heading` (calm air) or `cruise` (its default light turbulence); the optional third argument is
-//! the configuration version (0 default; 1: onboard sensors, estimator and servo play).
+//! the configuration version (0 default; 1: onboard sensors, estimator and servo play); the
+//! optional fourth the physics step `params.numerics.dt` [s] (default: the task's, 20/3 ms; 0.005
+//! gives the 4-substep control step of before issue 18 with the same code, for an A/B).
 
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
 use aifm_core::task::TaskKind;
@@ -23,7 +26,11 @@ fn main() {
     };
     let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200);
     let version: u32 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let mut env = Env::new(EnvConfig::for_version(task, version)).expect("valid configuration");
+    let mut cfg = EnvConfig::for_version(task, version);
+    if let Some(dt) = args.get(4).and_then(|s| s.parse().ok()) {
+        cfg.params.numerics.dt = dt;
+    }
+    let mut env = Env::new(cfg).expect("valid configuration");
     let mut obs = vec![0f32; env.obs_dim()];
     env.reset(Some(7), &ResetOptions::default(), &mut obs).expect("reset");
     let mut done = 0;

@@ -27,7 +27,11 @@ def test_async_results_equal_the_sync_vector_env_per_env(mode: str) -> None:
         for i in range(n):
             ref[i].append((o[i].tobytes(), float(r[i]), bool(te[i]), bool(tr[i])))
     env = AifmAsyncVectorEnv(
-        "tethered", num_envs=n, batch_size=2, num_threads=2, autoreset_mode=mode,
+        "tethered",
+        num_envs=n,
+        batch_size=2,
+        num_threads=2,
+        autoreset_mode=mode,
         max_episode_steps=4,
     )
     env.async_reset(seed=7)

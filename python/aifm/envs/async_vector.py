@@ -129,7 +129,9 @@ class AifmAsyncVectorEnv:
         if a.ndim == 0:
             raise ActionTypeError(f"actions must be an array of shape ({len(ids)}, 2)")
         if a.dtype.kind not in "fiu" or a.shape != (len(ids), 2):
-            raise ActionError(f"actions {a.dtype} {a.shape} are not real numbers of shape ({len(ids)}, 2)")
+            raise ActionError(
+                f"actions {a.dtype} {a.shape} are not real numbers of shape ({len(ids)}, 2)"
+            )
         check_action_values(a, lambda i: f"action of env_id {int(ids[i[0]])} (entry {i[1]})")
         self._batch.send(
             np.ascontiguousarray(a, dtype=np.float32),
