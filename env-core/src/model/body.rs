@@ -18,7 +18,7 @@
 //! standard rigid-body mechanics (e.g. Stevens & Lewis, *Aircraft Control and Simulation*,
 //! ch. 1), docs/model.md §1 for the frames.
 
-use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix6, Quaternion, UnitQuaternion, Vector3, Vector6};
 
 /// Length of the flat state vector: position (3), velocity (3), quaternion (4), rates (3).
 pub const STATE_DIM: usize = 13;
@@ -309,6 +309,121 @@ pub fn derivative(
         d_att: state.att.quaternion() * Quaternion::from_imag(w) * 0.5,
         d_omega_b: mp.inertia_inv_b * (moment_b - w.cross(&h)),
     }
+}
+
+/// Parts that move relative to the body frame (the flapping wings, the spinning drive), as seen
+/// from the body's reference point O (the stroke-averaged CG of the whole vehicle), body axes.
+///
+/// The vehicle is one rigid airframe plus parts moving relative to it. [`MassProps`] holds the
+/// whole vehicle with the moving parts at their mean pose (mass `M`, inertia `I₀` about O); these
+/// fields say how the current pose differs from that mean and how the parts move:
+/// `S = Σ m_k ρ_k` the first moment about O [kg m] (zero at the mean pose), `S°` its rate
+/// relative to the body [kg m/s], `ΔI` the current minus the mean inertia about O [kg m²], `İ`
+/// its rate [kg m²/s] and `h_rel = Σ m_k ρ_k × ρ̇_k + Σ J_k Ω_k` the angular momentum of the
+/// relative motion about O [kg m²/s] (docs/model.md §6.1). The relative accelerations (`S°°`,
+/// `h_rel°`) are not here: they enter the force and moment as the parts' inertial reaction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MovingParts {
+    /// First moment S about O [kg m].
+    pub first_moment: Vector3<f64>,
+    /// dS/dt relative to the body [kg m/s].
+    pub first_moment_rate: Vector3<f64>,
+    /// Current minus mean inertia of the moving parts about O [kg m²].
+    pub inertia: Matrix3<f64>,
+    /// dI/dt relative to the body [kg m²/s].
+    pub inertia_rate: Matrix3<f64>,
+    /// Angular momentum of the relative motion about O [kg m²/s].
+    pub momentum: Vector3<f64>,
+}
+
+impl Default for MovingParts {
+    fn default() -> Self {
+        Self {
+            first_moment: Vector3::zeros(),
+            first_moment_rate: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+            inertia_rate: Matrix3::zeros(),
+            momentum: Vector3::zeros(),
+        }
+    }
+}
+
+/// Newton–Euler derivative of a body carrying [`MovingParts`] and an apparent mass of the
+/// surrounding air, about its reference point O.
+///
+/// `force_b` and `moment_b` (about O) are the external non-gravitational loads plus the moving
+/// parts' inertial reaction `−S°°` and `−h_rel°`, without the apparent-mass part that depends on
+/// the body's own acceleration: that is `added` (6×6, symmetric, [kg, kg m, kg m²]), the air's
+/// reaction `−added · [a_O; ω̇]` to O's inertial acceleration a_O and the angular acceleration
+/// ω̇. With `a' = a_O − g` (O's inertial acceleration less gravity, body axes) the momentum
+/// balance of body + parts is (docs/model.md §6.1)
+///
+/// ```text
+/// M a'  − S × ω̇        = F − ω × (ω × S) − 2 ω × S°                      (force)
+/// S × a' + (I₀ + ΔI) ω̇ = M − İ ω − ω × ((I₀ + ΔI) ω + h_rel)              (moment about O)
+/// ```
+///
+/// plus `added · [a' + g_b; ω̇]` on the left (gravity's moment S × g about O is in `S × a'`),
+/// solved as one symmetric positive definite 6×6 system (Cholesky). With `parts` and `added`
+/// zero this is [`derivative`] up to the last bits.
+#[inline(always)]
+pub fn derivative_moving(
+    state: &BodyState,
+    force_b: Vector3<f64>,
+    moment_b: Vector3<f64>,
+    mp: &MassProps,
+    gravity_w: Vector3<f64>,
+    parts: &MovingParts,
+    added: &Matrix6<f64>,
+) -> BodyDerivative {
+    let w = state.omega_b;
+    let s = parts.first_moment;
+    let inertia = mp.inertia_b + parts.inertia;
+    let f = force_b - w.cross(&w.cross(&s)) - w.cross(&parts.first_moment_rate) * 2.0;
+    let mo = moment_b - parts.inertia_rate * w - w.cross(&(inertia * w + parts.momentum));
+    let sx = s.cross_matrix();
+    let mut a = *added;
+    let mut block = |r: usize, c: usize, m: &Matrix3<f64>| {
+        let mut v = a.fixed_view_mut::<3, 3>(r, c);
+        v += m;
+    };
+    block(0, 0, &(Matrix3::identity() * mp.mass));
+    block(0, 3, &(-sx));
+    block(3, 0, &sx);
+    block(3, 3, &inertia);
+    let g_b = state.unit_att().inverse_transform_vector(&gravity_w);
+    let mut rhs = Vector6::new(f.x, f.y, f.z, mo.x, mo.y, mo.z);
+    rhs -= added.fixed_view::<6, 3>(0, 0) * g_b;
+    // positive definite for a physical body (the air's part is positive semi-definite); LU
+    // only if rounding breaks that
+    let y = match a.cholesky() {
+        Some(c) => c.solve(&rhs),
+        None => a.lu().solve(&rhs).unwrap_or_else(Vector6::zeros),
+    };
+    let a_b = Vector3::new(y[0], y[1], y[2]);
+    BodyDerivative {
+        d_pos_w: state.vel_w,
+        d_vel_w: state.unit_att() * a_b + gravity_w,
+        d_att: state.att.quaternion() * Quaternion::from_imag(w) * 0.5,
+        d_omega_b: Vector3::new(y[3], y[4], y[5]),
+    }
+}
+
+/// Linear momentum [kg m/s] and angular momentum about the world origin [kg m²/s], world frame,
+/// of a body carrying [`MovingParts`] (the quantities [`derivative_moving`] conserves when no
+/// external load acts): `P = M v_O + R (ω × S + S°)`, `L = r_O × P + R (S × v_b + (I₀ + ΔI) ω + h_rel)`.
+pub fn momentum_moving(
+    state: &BodyState,
+    mp: &MassProps,
+    parts: &MovingParts,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let att = state.unit_att();
+    let w = state.omega_b;
+    let s = parts.first_moment;
+    let p = state.vel_w * mp.mass + att * (w.cross(&s) + parts.first_moment_rate);
+    let v_b = att.inverse_transform_vector(&state.vel_w);
+    let h_o = s.cross(&v_b) + (mp.inertia_b + parts.inertia) * w + parts.momentum;
+    (p, state.pos_w.cross(&p) + att * h_o)
 }
 
 /// One classic fourth-order Runge–Kutta step of length `dt` (s) from time `t` (s).

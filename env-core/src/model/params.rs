@@ -441,6 +441,9 @@ pub struct Body {
     /// Apply the wings' inertial reaction (0.5 g wings flapping) and the rotor/gear reaction
     /// torque to the body.
     pub inertial_reaction: bool,
+    /// Carry the wings' apparent mass against the body's own acceleration in the body's mass
+    /// matrix (docs/model.md §6.2).
+    pub apparent_mass: bool,
 }
 
 impl Default for Body {
@@ -454,6 +457,7 @@ impl Default for Body {
             drag_area: [3e-4, 6e-4, 6e-4],
             drag_point: [0.0, 0.0, 0.005],
             inertial_reaction: true,
+            apparent_mass: true,
         }
     }
 }
@@ -544,6 +548,50 @@ impl Default for Numerics {
     }
 }
 
+// ---- wing asymmetry (issue 17 point 4) ----
+
+/// Left/right wing asymmetry (docs/model.md §4.7): what a hand-built vehicle's two wings differ
+/// by, as differences right minus left split evenly between the wings, so the mean wing is the
+/// nominal one. Default: none (the nominal vehicle is the drawing, mirror-symmetric); the v1
+/// domain randomisation draws both (`Randomization::v1`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WingAsymmetry {
+    /// Relative lifting-area difference (A_R − A_L)/A: the right wing's strip loads are scaled
+    /// by 1 + δ_A/2, the left's by 1 − δ_A/2 (same planform shape, span and mass). 0.
+    pub area: f64,
+    /// Root-angle difference Γ_R − Γ_L [rad]: the right spar is set up by Γ + δ_Γ/2, the left
+    /// by Γ − δ_Γ/2 (a wing mounted higher on its arm). 0.
+    pub root_angle: f64,
+}
+
+impl Default for WingAsymmetry {
+    fn default() -> Self {
+        Self { area: 0.0, root_angle: 0.0 }
+    }
+}
+
+impl WingAsymmetry {
+    /// Right and left load scales `1 ± δ_A/2`.
+    pub fn area_scales(&self) -> [f64; 2] {
+        [1.0 + 0.5 * self.area, 1.0 - 0.5 * self.area]
+    }
+
+    /// Right and left root-angle offsets `±δ_Γ/2` [rad].
+    pub fn root_offsets(&self) -> [f64; 2] {
+        [0.5 * self.root_angle, -0.5 * self.root_angle]
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        use crate::error::check;
+        check("asymmetry.area", self.area, -0.5, 0.5)?;
+        check("asymmetry.root_angle", self.root_angle, -0.2, 0.2)?;
+        Ok(())
+    }
+}
+
+// ---- end of wing asymmetry ----
+
 /// All parameters of the vehicle model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -570,6 +618,8 @@ pub struct Params {
     pub tail: Tail,
     /// Integration settings.
     pub numerics: Numerics,
+    /// Left/right wing asymmetry of a hand-built vehicle.
+    pub asymmetry: WingAsymmetry,
 }
 
 impl Default for Params {
@@ -600,6 +650,7 @@ impl Params {
                 ..Tail::default()
             },
             numerics: Numerics::default(),
+            asymmetry: WingAsymmetry::default(),
         }
     }
 
@@ -820,6 +871,7 @@ impl Params {
         check("tail.efficiency", t.efficiency, 0.0, 1.5)?;
         check("tail.downwash_lag", t.downwash_lag, 1e-3, 10.0)?;
         check("numerics.dt", self.numerics.dt, 1e-6, 0.02)?;
+        self.asymmetry.validate()?;
         Ok(())
     }
 }

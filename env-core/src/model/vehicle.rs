@@ -11,24 +11,28 @@
 //!   section axis adds to θ̇;
 //! * the crank equation is solved with the motor torque and the wings' hinge moments (apparent
 //!   mass as inertia), see [`crate::model::flapping`];
-//! * the wings' inertial reaction on the body (0.5 g wings flapping: −m a_rel at the wing CG and
-//!   −I_cg q̈_w about the hinge axis) and the reaction of the spinning rotor, gears and crank
-//!   (angular momentum along −x as the crank turns) are applied to the body;
+//! * the wings and the spinning drive are parts moving relative to the body
+//!   ([`body::MovingParts`], docs/model.md §6.1): their first moment S, inertia ΔI(t), its rate
+//!   and their relative angular momentum h_rel (the drive's −h q̇1 x̂ included) enter the 6-DOF
+//!   equations, their relative accelerations as the inertial reaction (−S°°, −h_rel°);
+//! * the wing strips' apparent mass against the body's own acceleration is part of the body's
+//!   6×6 mass matrix ([`crate::model::aero::AddedMass`], docs/model.md §6.2);
 //! * Penaud tail and body drag ([`crate::model::aero::tail`]); gravity; the CG moves with the gearbox by
 //!   −(m_gb/m)·c along y, and all moment arms are taken from the current CG.
 //!
-//! Simplifications (documented in `docs/model.md` §13): constant body inertia; the slow CG shift
-//! adds no inertial terms; the body's own motion does not feed back into the crank equation;
+//! Simplifications (documented in `docs/model.md` §6, §13): the slow CG shift adds no inertial
+//! terms; the body's own motion does not feed back into the crank equation (one-way coupling:
+//! momentum is exact, energy is not); the mechanism's links are lumped into the rigid body;
 //! wind is held constant over a physics step.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3};
 
 use crate::error::ConfigError;
 use crate::math::portable::{Lane, F2};
 use crate::model::actuator::GearboxServo;
 use crate::model::aero::wing::PairInflow;
-use crate::model::aero::{TailLoads, TailModel, WingFrame, Wrench};
-use crate::model::body::{self, BodyState, MassProps};
+use crate::model::aero::{Side, TailLoads, TailModel, WingFrame, Wrench};
+use crate::model::body::{self, BodyState, MassProps, MovingParts};
 use crate::model::flapping::{Drive, FlapInflow, FlapOutput, FlappingModel};
 use crate::model::integrator::rk4;
 use crate::model::motor::MotorOutput;
@@ -163,6 +167,30 @@ pub fn spin_momentum_per_crank_rate(p: &Params) -> f64 {
         + m.m1 * p.linkage.l1_mm * p.linkage.l1_mm * 1e-6 / 3.0
 }
 
+/// The wings' mean pose: each spar direction and both wings' inertia about the CG, averaged
+/// over [`MEAN_POSE_SAMPLES`] equally spaced crank angles with the gearbox centred.
+fn mean_wing_pose(
+    flap: &FlappingModel,
+    wing: &WingMass,
+    hinge: Vector3<f64>,
+) -> ([Vector3<f64>; 2], Matrix3<f64>) {
+    let (mut spar, mut inertia) = ([Vector3::zeros(); 2], Matrix3::zeros());
+    for k in 0..MEAN_POSE_SAMPLES {
+        let q1 = 2.0 * std::f64::consts::PI * k as f64 / MEAN_POSE_SAMPLES as f64;
+        let (sin_q1, cos_q1) = crate::math::portable::sin_cos(q1);
+        let kin = flap.geometry.pair(cos_q1, sin_q1, 0.0);
+        for (i, (side, motion)) in
+            [(Side::Right, kin.right_wing()), (Side::Left, kin.left_wing())].into_iter().enumerate()
+        {
+            let f = flap.wing.frame(side, &motion, hinge);
+            spar[i] += f.spar;
+            inertia += wing.inertia(&f.hinge, &f.spar);
+        }
+    }
+    let n = 1.0 / MEAN_POSE_SAMPLES as f64;
+    ([spar[0] * n, spar[1] * n], inertia * n)
+}
+
 /// The free-flight vehicle model.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -177,12 +205,36 @@ pub struct Vehicle {
     hinge: Vector3<f64>,
     cg_per_offset: f64,
     reaction: bool,
-    wing_mass: f64,
-    wing_cg_r: f64,
-    wing_icg: f64,
+    apparent_mass: bool,
+    wing: WingMass,
     spin_inertia: f64,
+    /// Crank-angle mean of each wing's spar direction at c = 0 (right, left).
+    mean_spar: [Vector3<f64>; 2],
+    /// Crank-angle mean of both wings' inertia about the CG at c = 0 [kg m²].
+    mean_wing_inertia: Matrix3<f64>,
     downwash_lag: f64,
     airframe: Airframe,
+}
+
+/// Number of crank angles the wings' mean pose is averaged over (a 5° grid).
+const MEAN_POSE_SAMPLES: usize = 72;
+
+/// One wing as the body sees it: a thin spanwise rod of mass `m` with its CG `r` out along the
+/// spar, inertia `i_cg` about its CG for any axis across the spar (none along it).
+#[derive(Debug, Clone, Copy)]
+struct WingMass {
+    m: f64,
+    r: f64,
+    i_cg: f64,
+}
+
+impl WingMass {
+    /// Inertia about the reference point of a wing with its hinge at `hinge` and spar `spar`.
+    fn inertia(&self, hinge: &Vector3<f64>, spar: &Vector3<f64>) -> Matrix3<f64> {
+        let rho = hinge + spar * self.r;
+        (Matrix3::identity() * rho.norm_squared() - rho * rho.transpose()) * self.m
+            + (Matrix3::identity() - spar * spar.transpose()) * self.i_cg
+    }
 }
 
 impl Vehicle {
@@ -194,8 +246,32 @@ impl Vehicle {
             ConfigError::Invalid { field: "body.inertia".into(), message: e.to_string() }
         })?;
         let m = &p.masses;
+        let flap = FlappingModel::new(p);
+        let hinge = Vector3::new(b.hinge_x, 0.0, b.hinge_z);
+        let wing = WingMass {
+            m: m.wing,
+            r: m.wing_cg_r,
+            i_cg: (m.wing_inertia - m.wing * m.wing_cg_r * m.wing_cg_r).max(0.0),
+        };
+        let (mean_spar, mean_wing_inertia) = mean_wing_pose(&flap, &wing, hinge);
+        // the airframe without the wings (about the CG, at the wings' mean pose) must be a body
+        if (mass.inertia_b() - mean_wing_inertia).cholesky().is_none() {
+            return Err(ConfigError::Invalid {
+                field: "body.inertia".into(),
+                message: format!(
+                    "{:?} kg m^2 is less than the wings' own inertia about the CG (diagonal {:?}); \
+                     body.inertia is the whole vehicle's, wings included",
+                    b.inertia,
+                    [
+                        mean_wing_inertia[(0, 0)],
+                        mean_wing_inertia[(1, 1)],
+                        mean_wing_inertia[(2, 2)]
+                    ]
+                ),
+            });
+        }
         Ok(Self {
-            flap: FlappingModel::new(p),
+            flap,
             tail: TailModel::new(&p.tail, &p.body, p.aero.rho, p.aero.cd_cf),
             servo: GearboxServo::new(&p.actuator),
             mass,
@@ -203,13 +279,14 @@ impl Vehicle {
             rho: p.aero.rho,
             wing_area: 2.0 * p.wing.area(),
             aspect_ratio: p.wing.aspect_ratio(),
-            hinge: Vector3::new(b.hinge_x, 0.0, b.hinge_z),
+            hinge,
             cg_per_offset: -b.gearbox_mass / p.mass,
             reaction: b.inertial_reaction,
-            wing_mass: m.wing,
-            wing_cg_r: m.wing_cg_r,
-            wing_icg: (m.wing_inertia - m.wing * m.wing_cg_r * m.wing_cg_r).max(0.0),
+            apparent_mass: b.apparent_mass,
+            wing,
             spin_inertia: spin_momentum_per_crank_rate(p),
+            mean_spar,
+            mean_wing_inertia,
             downwash_lag: p.tail.downwash_lag,
             airframe: Airframe {
                 span_m: 2.0 * p.wing.semi_span,
@@ -284,7 +361,8 @@ impl Vehicle {
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w))
+        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w));
+        (f, d, g, b)
     }
 
     /// [`Self::evaluate`] in the air `air` (wings, tail and rotary turbulence, world frame).
@@ -294,7 +372,28 @@ impl Vehicle {
         u: &Controls,
         air: &AirSample,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        self.evaluate_with::<true>(x, u, air)
+        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, air);
+        (f, d, g, b)
+    }
+
+    /// Linear momentum [kg m/s] and angular momentum about the world origin [kg m²/s] (world
+    /// frame) of body, wings and drive at state `x`: what the body equations conserve when no
+    /// external load acts (docs/model.md §6.1).
+    pub fn momentum(&self, x: &[f64; NX]) -> (Vector3<f64>, Vector3<f64>) {
+        let (parts, _) = self.moving_parts(x);
+        let mut a = [0.0; 13];
+        a.copy_from_slice(&x[..13]);
+        body::momentum_moving(&BodyState::from_array(&a), &self.mass, &parts)
+    }
+
+    /// The wings and the drive as moving parts of the body, and the wings' apparent mass
+    /// against the body's acceleration (6×6 about the CG), at state `x` in still air
+    /// (docs/model.md §6.1, §6.2).
+    pub fn moving_parts(&self, x: &[f64; NX]) -> (MovingParts, Matrix6<f64>) {
+        let u = Controls::default();
+        let air = AirSample::uniform(Vector3::zeros());
+        let (flap, _, _, _, parts) = self.evaluate_with::<false>(x, &u, &air);
+        (parts, self.added_mass(&flap))
     }
 
     /// [`Self::evaluate`]; with `DIAG = false` the diagnostics that the state derivative does not
@@ -305,7 +404,7 @@ impl Vehicle {
         x: &[f64; NX],
         u: &Controls,
         air: &AirSample,
-    ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
+    ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState, MovingParts) {
         let mut a = [0.0; 13];
         a.copy_from_slice(&x[..13]);
         let mut bs = BodyState::from_array(&a);
@@ -335,7 +434,11 @@ impl Vehicle {
             force: flap.right.force + flap.left.force,
             moment: flap.right.moment + flap.left.moment,
         };
-        let reaction = if self.reaction { self.reaction(&flap, q1d) } else { Wrench::default() };
+        let (reaction, parts) = if self.reaction {
+            self.reaction(&flap, q1d)
+        } else {
+            (Wrench::default(), MovingParts::default())
+        };
         let tail = self.tail.loads(&v_b, &w_b, &wind_b, &tail_wind_b, x[IEPS], &cg);
         let rel = v_b - wind_b;
         let vxz2 = rel.x * rel.x + rel.z * rel.z;
@@ -368,34 +471,63 @@ impl Vehicle {
             attached: 0.5 * (flap.right.attached + flap.left.attached),
             wing_cl,
         };
-        (flap, diag, g_b, bs)
+        (flap, diag, g_b, bs, parts)
     }
 
-    /// Inertial reaction of the flapping wings and the spinning drive on the body: minus the
-    /// rate of change of their momentum relative to the body (body-rate coupling neglected).
-    /// Inlined: as a call it made the caller store the whole `FlapOutput` (a 488-byte copy of
-    /// the linkage state per evaluation) to pass it by reference.
+    /// The flapping wings and the spinning drive as [`MovingParts`] of the body, and their
+    /// inertial reaction `(−S°°, −h_rel°)` on it (docs/model.md §6.1). Each wing is a spanwise
+    /// rod ([`WingMass`]) turning about its hinge (right wing about −x, left about +x, tip up)
+    /// at q̇_w = q_w' q̇1; the drive carries `−h q̇1 x̂`. Inlined: as a call it made the caller
+    /// store the whole `FlapOutput` (a 488-byte copy of the linkage state per evaluation) to
+    /// pass it by reference.
     #[inline(always)]
-    fn reaction(&self, f: &FlapOutput, q1d: f64) -> Wrench {
+    fn reaction(&self, f: &FlapOutput, q1d: f64) -> (Wrench, MovingParts) {
         let qdd = f.crank_acc;
+        let WingMass { m, r, i_cg } = self.wing;
         let mut out = Wrench::default();
-        // tip-up rotation axes: right wing about −x, left wing about +x
-        for (motion, frame, axis) in [
-            (f.kin.right_wing(), &f.right_frame, -Vector3::x()),
-            (f.kin.left_wing(), &f.left_frame, Vector3::x()),
+        let mut parts = MovingParts::default();
+        parts.inertia = -self.mean_wing_inertia;
+        for (motion, frame, axis, mean_spar) in [
+            (f.kin.right_wing(), &f.right_frame, -Vector3::x(), &self.mean_spar[0]),
+            (f.kin.left_wing(), &f.left_frame, Vector3::x(), &self.mean_spar[1]),
         ] {
             let wd = motion.d[0] * q1d;
             let wdd = motion.d[1] * q1d * q1d + motion.d[0] * qdd;
-            let a_rel = (frame.normal * wdd - frame.spar * (wd * wd)) * self.wing_cg_r;
-            let force = -a_rel * self.wing_mass;
-            let p = frame.hinge + frame.spar * self.wing_cg_r;
+            let (s, n) = (&frame.spar, &frame.normal);
+            let rho = frame.hinge + s * r;
+            // ṡ = n q̇_w, ρ̇ = r ṡ, ρ̈ = r (n q̈_w − s q̇_w²)
+            let s_dot = n * wd;
+            let rho_dot = s_dot * r;
+            let a_rel = (n * wdd - s * (wd * wd)) * r;
+            let force = -a_rel * m;
             out.force += force;
-            out.moment += p.cross(&force) - axis * (self.wing_icg * wdd);
+            out.moment += rho.cross(&force) - axis * (i_cg * wdd);
+            parts.first_moment += (s - mean_spar) * (m * r);
+            parts.first_moment_rate += rho_dot * m;
+            parts.inertia += self.wing.inertia(&frame.hinge, s);
+            parts.inertia_rate += (Matrix3::identity() * (2.0 * rho.dot(&rho_dot))
+                - rho_dot * rho.transpose()
+                - rho * rho_dot.transpose())
+                * m
+                - (s_dot * s.transpose() + s * s_dot.transpose()) * i_cg;
+            parts.momentum += rho.cross(&rho_dot) * m + axis * (i_cg * wd);
         }
         // the drive's angular momentum −h q̇1 x̂ (rotor and crank about −x as q1 grows, CCW
         // seen from behind; the intermediate shaft against them): reaction +h q̈1 x̂
         out.moment += Vector3::x() * (self.spin_inertia * qdd);
-        out
+        parts.momentum -= Vector3::x() * (self.spin_inertia * q1d);
+        (out, parts)
+    }
+
+    /// The wings' apparent mass against the body's acceleration (docs/model.md §6.2), about the
+    /// CG; zero with `body.apparent_mass = false`.
+    #[inline(always)]
+    fn added_mass(&self, f: &FlapOutput) -> Matrix6<f64> {
+        if self.apparent_mass {
+            f.right.added_mass.matrix_with(&f.left.added_mass)
+        } else {
+            Matrix6::zeros()
+        }
     }
 
     /// Time derivative of the state.
@@ -427,7 +559,7 @@ impl Vehicle {
         u: &Controls,
         air: &AirSample,
     ) -> ([f64; NX], Diagnostics) {
-        let (_flap, diag, _g_b, bs) = self.evaluate_with::<DIAG>(x, u, air);
+        let (flap, diag, _g_b, bs, parts) = self.evaluate_with::<DIAG>(x, u, air);
         let force = diag.force();
         let moment = diag.wings.moment
             + diag.reaction.moment
@@ -435,8 +567,9 @@ impl Vehicle {
             + diag.tail.vertical.moment
             + diag.tail.body.moment;
         // `bs.att` is the normalised stage quaternion (see `evaluate`)
-        let d =
-            body::derivative(&bs, force, moment, &self.mass, Vector3::new(0.0, 0.0, -self.gravity));
+        let g_w = Vector3::new(0.0, 0.0, -self.gravity);
+        let added = self.added_mass(&flap);
+        let d = body::derivative_moving(&bs, force, moment, &self.mass, g_w, &parts, &added);
         let mut dx = [0.0; NX];
         dx[..13].copy_from_slice(&d.to_array());
         dx[IQ1] = x[IQ1D];

@@ -9,8 +9,8 @@
 //! * Delays are whole control steps (20 ms at the default 50 Hz).
 //! * Domain randomisation draws relative factors uniformly in ±range at each reset. The v1
 //!   ranges ([`Randomization::v1`]) add the wing section (α0, C_mac, stall limits), the twist
-//!   β0, the tail incidence, the battery state of charge and resistance and the servo zero
-//!   offset. The trim is **not** recomputed per episode: the vehicle is rebuilt from the drawn
+//!   β0, the tail incidence, the battery state of charge and resistance, the servo zero
+//!   offset and the left/right wing asymmetry (area, root angle). The trim is **not** recomputed per episode: the vehicle is rebuilt from the drawn
 //!   parameters (cost: one `Vehicle::new` per reset, no trim solve) and starts from the
 //!   nominal trimmed orbit, so a drawn vehicle starts slightly off its own trim — the policy
 //!   must find it, as on a real airframe. The sensor biases are drawn at every reset by the
@@ -75,6 +75,10 @@ pub struct Randomization {
     pub battery_resistance: f64,
     /// Gearbox servo zero offset added to `servo.bias_mm`, absolute [mm].
     pub servo_bias_mm: f64,
+    /// Left/right wing lifting-area difference `asymmetry.area`, absolute (e.g. 0.03 = ±3 %).
+    pub wing_area_asymmetry: f64,
+    /// Left/right wing root-angle difference `asymmetry.root_angle`, absolute [deg].
+    pub wing_root_angle_deg: f64,
 }
 
 impl Default for Randomization {
@@ -95,12 +99,14 @@ impl Default for Randomization {
             battery_soc: 0.0,
             battery_resistance: 0.0,
             servo_bias_mm: 0.0,
+            wing_area_asymmetry: 0.0,
+            wing_root_angle_deg: 0.0,
         }
     }
 }
 
 /// Number of uniform draws [`Randomization::apply_v1`] consumes when any v1 range is non-zero.
-pub const V1_RANDOMIZATION_DRAWS: usize = 8;
+pub const V1_RANDOMIZATION_DRAWS: usize = 10;
 
 /// Gearbox servo imperfections, applied to the offset command at the control rate.
 ///
@@ -170,13 +176,17 @@ impl Randomization {
         check("randomization.battery_soc", self.battery_soc, 0.0, 0.5)?;
         check("randomization.battery_resistance", self.battery_resistance, 0.0, 0.5)?;
         check("randomization.servo_bias_mm", self.servo_bias_mm, 0.0, 1.0)?;
+        check("randomization.wing_area_asymmetry", self.wing_area_asymmetry, 0.0, 0.2)?;
+        check("randomization.wing_root_angle_deg", self.wing_root_angle_deg, 0.0, 5.0)?;
         Ok(())
     }
 
     /// The v1 ranges: the v0 ones plus α0 ±0.5°, C_mac ±0.01, stall ±1°, β0 ±20 %, tail
     /// incidence ±0.3°, state of charge ±0.3 (0.2–0.8 about the nominal 0.5), battery
-    /// resistance ±30 % (the 80–400 mΩ spread of small pouch cells), servo zero offset ±0.1 mm.
-    /// Assumptions of the size of manufacturing spread, not measurements; `enabled` stays off.
+    /// resistance ±30 % (the 80–400 mΩ spread of small pouch cells), servo zero offset ±0.1 mm,
+    /// left/right wing area ±3 % and root angle ±1° (docs/model.md §4.7: the seed bench's yaw
+    /// moment at c = 0). Assumptions of the size of manufacturing spread, not measurements;
+    /// `enabled` stays off.
     pub fn v1() -> Self {
         Self {
             alpha0_deg: 0.5,
@@ -187,6 +197,8 @@ impl Randomization {
             battery_soc: 0.3,
             battery_resistance: 0.3,
             servo_bias_mm: 0.1,
+            wing_area_asymmetry: 0.03,
+            wing_root_angle_deg: 1.0,
             ..Self::default()
         }
     }
@@ -202,6 +214,8 @@ impl Randomization {
             self.battery_soc,
             self.battery_resistance,
             self.servo_bias_mm,
+            self.wing_area_asymmetry,
+            self.wing_root_angle_deg,
         ]
         .iter()
         .any(|r| *r > 0.0)
@@ -219,6 +233,8 @@ impl Randomization {
         p.tail.horizontal.incidence += self.tail_incidence_deg.to_radians() * u[4];
         p.motor.battery_soc0 = (p.motor.battery_soc0 + self.battery_soc * u[5]).clamp(0.05, 1.0);
         p.motor.battery_resistance *= 1.0 + self.battery_resistance * u[6];
+        p.asymmetry.area += self.wing_area_asymmetry * u[8];
+        p.asymmetry.root_angle += self.wing_root_angle_deg.to_radians() * u[9];
         self.servo_bias_mm * u[7]
     }
 

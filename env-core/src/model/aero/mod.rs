@@ -9,4 +9,6 @@ pub mod wing;
 
 pub use section::{SectionLoads, SectionModel, SectionMotion, StripGeometry};
 pub use tail::{TailLoads, TailModel, Wrench};
-pub use wing::{CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel, MAX_STRIPS};
+pub use wing::{
+    AddedMass, CrankMotion, Side, StripInflow, WingFrame, WingLoads, WingModel, MAX_STRIPS,
+};

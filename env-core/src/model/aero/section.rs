@@ -222,6 +222,13 @@ pub(crate) struct StripOut<T> {
     pub sin_theta: T,
     /// Attached-flow weight.
     pub attached: T,
+    /// The strip's apparent mass as the normal force sees it, ρπc²/4 dr (w + (1 − w)/2) [kg]:
+    /// dN gains −this × the chord-normal acceleration of the section (body motion, §6.2).
+    pub apparent_mass: T,
+    /// cos(θ − θ_a), sin(θ − θ_a): the chord normal is n_w cos − x̂ sin in the wing's frame.
+    pub cos_rel: T,
+    /// sin(θ − θ_a).
+    pub sin_rel: T,
 }
 
 /// C¹ smoothstep on [0, 1].
@@ -443,6 +450,9 @@ impl SectionModel {
             cos_theta: zero,
             sin_theta: zero,
             attached: w,
+            apparent_mass: zero,
+            cos_rel: zero,
+            sin_rel: zero,
         };
         if FULL {
             out.dn = dn;
@@ -450,6 +460,9 @@ impl SectionModel {
             out.dn_qdd = dn_qdd;
             out.cos_theta = cos_th;
             out.sin_theta = sin_th;
+            out.apparent_mass = (w + c(0.5) * sep) * am;
+            out.cos_rel = cq;
+            out.sin_rel = sq;
             // couples about the LE spar (nose-up +): circulatory at c/4, apparent mass and
             // cross-flow at c/2, plus the section couples of §2.6.
             if self.couples {

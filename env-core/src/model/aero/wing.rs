@@ -17,7 +17,7 @@
 //! evaluated at q̈1 = 0 together with their derivative with respect to q̈1 (apparent mass), so
 //! the caller adds `q̈1 × sensitivity` once it has solved the crank equation.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Matrix6, Vector3};
 
 use super::section::{SectionModel, StripConsts, StripGeometry, StripState};
 use crate::math::portable::{Lane, F2};
@@ -219,6 +219,57 @@ pub struct WingLoads {
     pub hinge_qdd: f64,
     /// Mean attached-flow weight over the strips (1 = fully attached).
     pub attached: f64,
+    /// The wing's apparent mass against the body's own acceleration (docs/model.md §6.2).
+    pub added_mass: AddedMass,
+}
+
+/// A wing's apparent mass against the body's acceleration, about the moment reference:
+/// `Σ m_a [n_c; p × n_c][n_c; p × n_c]ᵀ` over the strips, with `m_a` the strip's apparent mass
+/// ([`super::section`]: ρπc²/4 dr, halved where the flow is separated), `n_c` its chord normal
+/// and `p` its position on the spar. Blocks: translation–translation [kg], translation–rotation
+/// [kg m], rotation–rotation [kg m²].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AddedMass {
+    /// Σ m_a n_c n_cᵀ [kg].
+    pub tt: Matrix3<f64>,
+    /// Σ m_a n_c (p × n_c)ᵀ [kg m].
+    pub tr: Matrix3<f64>,
+    /// Σ m_a (p × n_c)(p × n_c)ᵀ [kg m²].
+    pub rr: Matrix3<f64>,
+}
+
+impl Default for AddedMass {
+    fn default() -> Self {
+        Self { tt: Matrix3::zeros(), tr: Matrix3::zeros(), rr: Matrix3::zeros() }
+    }
+}
+
+impl AddedMass {
+    /// Add strip `m_a` with chord normal `n_c` at `p`.
+    #[inline(always)]
+    fn add_strip(&mut self, m_a: f64, n_c: Vector3<f64>, p: &Vector3<f64>) {
+        let q = p.cross(&n_c);
+        let mn = n_c * m_a;
+        let mq = q * m_a;
+        self.tt += mn * n_c.transpose();
+        self.tr += mn * q.transpose();
+        self.rr += mq * q.transpose();
+    }
+
+    /// The 6×6 symmetric matrix `[[tt, tr], [trᵀ, rr]]` of this and `other` together.
+    pub fn matrix_with(&self, other: &AddedMass) -> Matrix6<f64> {
+        let mut m = Matrix6::zeros();
+        let tr = self.tr + other.tr;
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.tt + other.tt));
+        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr);
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.transpose());
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(self.rr + other.rr));
+        m
+    }
+
+    fn scaled(&self, k: f64) -> AddedMass {
+        AddedMass { tt: self.tt * k, tr: self.tr * k, rr: self.rr * k }
+    }
 }
 
 impl WingLoads {
@@ -232,6 +283,26 @@ impl WingLoads {
             thrust: self.thrust + self.thrust_qdd * qdd,
             hinge: self.hinge + self.hinge_qdd * qdd,
             ..*self
+        }
+    }
+
+    /// Every load and sensitivity scaled by `k` (a lifting-area scale: all strip loads are
+    /// proportional to the strip width); the attached-flow weight is unchanged.
+    #[inline]
+    pub fn scaled(&self, k: f64) -> WingLoads {
+        WingLoads {
+            force: self.force * k,
+            moment: self.moment * k,
+            force_qdd: self.force_qdd * k,
+            moment_qdd: self.moment_qdd * k,
+            lift: self.lift * k,
+            lift_qdd: self.lift_qdd * k,
+            thrust: self.thrust * k,
+            thrust_qdd: self.thrust_qdd * k,
+            hinge: self.hinge * k,
+            hinge_qdd: self.hinge_qdd * k,
+            attached: self.attached,
+            added_mass: self.added_mass.scaled(k),
         }
     }
 }
@@ -249,8 +320,11 @@ pub struct WingModel {
     theta_w: f64,
     twist: TwistLaw,
     y_e: f64,
-    cos_dih: f64,
-    sin_dih: f64,
+    /// cos Γ, sin Γ of each wing's root angle (right, left: Γ ± δ_Γ/2, docs/model.md §4.7).
+    cos_dih: [f64; 2],
+    sin_dih: [f64; 2],
+    /// Each wing's lifting-area scale (right, left: 1 ± δ_A/2).
+    area_scale: [f64; 2],
 }
 
 impl WingModel {
@@ -281,6 +355,8 @@ impl WingModel {
         for i in 0..n {
             consts[i] = section.strip_consts(&strips[i]);
         }
+        let [d_r, d_l] = p.asymmetry.root_offsets();
+        let dih = [w.root_dihedral + d_r, w.root_dihedral + d_l];
         Self {
             section,
             strips,
@@ -290,8 +366,9 @@ impl WingModel {
             theta_w: w.theta_w,
             twist: w.twist,
             y_e: p.linkage.y_e_mm * 1e-3,
-            cos_dih: crate::math::portable::cos(w.root_dihedral),
-            sin_dih: crate::math::portable::sin(w.root_dihedral),
+            cos_dih: dih.map(crate::math::portable::cos),
+            sin_dih: dih.map(crate::math::portable::sin),
+            area_scale: p.asymmetry.area_scales(),
         }
     }
 
@@ -310,8 +387,9 @@ impl WingModel {
     #[inline]
     pub fn frame(&self, side: Side, motion: &WingMotion, hinge_centre: Vector3<f64>) -> WingFrame {
         let [cq, sq] = motion.dir;
-        let cpsi = cq * self.cos_dih - sq * self.sin_dih;
-        let spsi = sq * self.cos_dih + cq * self.sin_dih;
+        let k = side as usize;
+        let cpsi = cq * self.cos_dih[k] - sq * self.sin_dih[k];
+        let spsi = sq * self.cos_dih[k] + cq * self.sin_dih[k];
         match side {
             Side::Right => {
                 let spar = Vector3::new(0.0, -cpsi, spsi);
@@ -385,8 +463,9 @@ impl WingModel {
 
     /// Both wings at once (lane 0: `frames[0]`, lane 1: `frames[1]`), with packed arithmetic in
     /// the strip kernel; each wing's loads are bit-identical to [`Self::loads`] (`FULL`) or
-    /// [`Self::hinge_loads`] of that wing. `inflow(i, positions)` returns strip `i`'s
-    /// freestream and 1/U on each wing, given the strip's position on each.
+    /// [`Self::hinge_loads`] of that wing, times the wing's lifting-area scale (lane 0 is the
+    /// right wing, lane 1 the left; exactly 1 without `asymmetry.area`). `inflow(i, positions)`
+    /// returns strip `i`'s freestream and 1/U on each wing, given the strip's position on each.
     #[inline(always)]
     pub(crate) fn integrate_pair<const FULL: bool, F: PairFlows>(
         &self,
@@ -395,7 +474,12 @@ impl WingModel {
         crank: &CrankMotion,
         inflow: &mut F,
     ) -> [WingLoads; 2] {
-        self.integrate::<F2, FULL, F>(frames, motions, crank, inflow)
+        let [r, l] = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow);
+        if self.area_scale == [1.0, 1.0] {
+            [r, l]
+        } else {
+            [r.scaled(self.area_scale[0]), l.scaled(self.area_scale[1])]
+        }
     }
 
     /// The strip loop behind [`Self::loads`] (`FULL`), [`Self::hinge_loads`] and
@@ -483,6 +567,11 @@ impl WingModel {
                 }
                 couple = couple + s.dm_le;
                 couple_q = couple_q + s.dm_le_qdd;
+                for l in 0..T::N {
+                    let (n, cr, sr) = (&frames[l].normal, s.cos_rel.get(l), s.sin_rel.get(l));
+                    let n_c = Vector3::new(n.x * cr - sr, n.y * cr, n.z * cr);
+                    out[l].added_mass.add_strip(s.apparent_mass.get(l), n_c, &pos[l]);
+                }
                 lift = lift + dl;
                 lift_q = lift_q + dl_q;
                 thrust = thrust + dt;
