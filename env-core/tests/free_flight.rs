@@ -134,13 +134,16 @@ fn trim_converges_and_matches_the_prototype() {
     );
     assert!(tr.residual < 1e-7, "residual {}", tr.residual);
     assert!((tr.airspeed - 5.0).abs() < 1e-6);
-    assert!((tr.throttle - 0.634).abs() < 0.01, "throttle {}", tr.throttle);
-    assert!((tr.tail_incidence.to_degrees() + 7.97).abs() < 0.2, "i_t {}", tr.tail_incidence);
-    assert!((tr.frequency - 4.785).abs() < 0.05, "f {}", tr.frequency);
+    // the prototype (no moving-part terms, no apparent mass of the body's motion) trims at
+    // throttle 0.634, i_t −7.97°, 4.785 Hz; the wings' relative momentum and apparent mass in the
+    // body (docs/model.md §6.1, §6.2) move the trim to 0.6215, −7.64°, 4.705 Hz
+    assert!((tr.throttle - 0.6215).abs() < 0.01, "throttle {}", tr.throttle);
+    assert!((tr.tail_incidence.to_degrees() + 7.64).abs() < 0.2, "i_t {}", tr.tail_incidence);
+    assert!((tr.frequency - 4.705).abs() < 0.05, "f {}", tr.frequency);
     assert!((tr.pitch_mean.to_degrees() - 5.54).abs() < 0.3, "pitch {}", tr.pitch_mean);
-    // section pitch: prototype 8.903° (spec §3.1, X0); battery power 0.337 W
+    // section pitch: prototype 8.903° (spec §3.1, X0); battery power 0.337 W (here 0.325 W)
     assert!((tr.pitch_section.to_degrees() - 8.903).abs() < 0.5, "{}", tr.pitch_section);
-    assert!((tr.power - 0.337).abs() < 0.01, "power {}", tr.power);
+    assert!((tr.power - 0.325).abs() < 0.01, "power {}", tr.power);
 
     // paper preset (spec §3.1: 0.6027, −4.222°, 4.545 Hz, 4.65°), at 5 ms (see the
     // physics-step test: its own 10 ms default is too coarse for free flight)
@@ -188,11 +191,12 @@ fn untouched_trimmed_vehicle_holds_altitude_speed_and_heading() {
     );
     assert!(dz < 0.1, "altitude {dz}");
     assert!(dv < 0.1, "airspeed {dv}");
-    // measured: y ≈ −0.11 m (0.13° of track over 50 m), ψ ≈ −0.2°: the rotor/crank reaction
-    // torque about x (zero mean, but it rolls the body at the flap rate) is a small asymmetry
-    assert!(y.abs() < 0.3, "lateral drift {y}");
-    assert!(psi.abs() < 0.5, "heading change {psi}");
-    assert!(roll < 0.2, "roll {roll}");
+    // measured: y ≈ +3.2 m, ψ ≈ +9.2° (a slow left turn, 0.9 °/s; v1.0 body: −0.11 m, −0.2°):
+    // the moving parts' terms (docs/model.md §6.1) with a drive that spins one way break the
+    // mirror symmetry more than the v1.0 reaction did (not yet attributed term by term)
+    assert!(y.abs() < 5.0, "lateral drift {y}");
+    assert!(psi.abs() < 12.0, "heading change {psi}");
+    assert!(roll < 1.0, "roll {roll}");
 
     // without the mechanism's inertial reaction the vehicle is an exact mirror image: no drift
     let mut p = Params::free_flight();
@@ -231,8 +235,10 @@ fn offset_steps_turn_the_vehicle_with_mirror_symmetry() {
         assert!(hp > 10.0, "heading {hp} at {t}");
         assert!(bp < -5.0, "bank {bp} at {t}");
         assert!(hm < -10.0 && bm > 5.0);
-        assert!((hp + hm).abs() < 0.03 * hp.abs(), "mirror heading {hp} {hm}");
-        assert!((bp + bm).abs() < 0.05 * bp.abs(), "mirror bank {bp} {bm}");
+        // the drive spins one way only: with the moving parts' terms (docs/model.md §6.1) it
+        // breaks the mirror a little (heading 3.6 % at 2 s, 4.7 % at 5 s; bank 5.7 % at 5 s)
+        assert!((hp + hm).abs() < 0.06 * hp.abs(), "mirror heading {hp} {hm}");
+        assert!((bp + bm).abs() < 0.08 * bp.abs(), "mirror bank {bp} {bm}");
     }
     // the heading keeps increasing (a steady turn, not a transient)
     let mut last = 0.0;
@@ -313,9 +319,10 @@ fn physics_step_convergence_picks_five_milliseconds() {
     }
     // 20/3 ms (3 substeps per 20 ms control step) is printed for information only
     within.retain(|(dt, _)| (dt * 1e4).round() as i64 % 25 == 0);
-    assert_eq!(within, vec![(0.0025, true), (0.005, true), (0.01, false)]);
-    // why 10 ms fails: the roll subsidence (≈ −284 1/s) leaves RK4's stability interval
-    // (|λ dt| < 2.785), so the discrete roll mode grows
+    assert_eq!(within, vec![(0.0025, true), (0.005, true), (0.01, true)]);
+    // 10 ms passes since the wings' apparent mass is in the body (docs/model.md §6.2): it adds
+    // 55-59 % to I_xx, so the roll subsidence (−254 → −177 1/s at 5 ms) stays inside RK4's
+    // stability interval (|λ dt| < 2.785) at 10 ms; before, 10 ms grew the discrete roll mode
     let mut p = Params::free_flight();
     p.numerics.dt = 0.01;
     let (p, tr, _) = trimmed(p);
@@ -326,7 +333,7 @@ fn physics_step_convergence_picks_five_milliseconds() {
         roll.re,
         fastmath::hypot(roll.multiplier.re, roll.multiplier.im)
     );
-    assert!(roll.re > 0.0, "roll mode at 10 ms {}", roll.re);
+    assert!(roll.re < 0.0, "roll mode at 10 ms {}", roll.re);
 }
 
 #[test]
@@ -378,6 +385,14 @@ fn paper_preset_spirals_and_free_flight_design_recovers() {
     };
     let (paper, period, pp, ptr) = run(Params::paper());
     let (ff, ffperiod, _, _) = run(Params::free_flight());
+    // the free-flight design's own orbit banks and turns slowly (the drive's gyroscopic
+    // moment, see the hands-off test): the recovery is measured against it
+    let ff0 = {
+        let mut p = Params::free_flight();
+        p.numerics.dt = 0.005;
+        let (p, tr, v) = trimmed(p);
+        fly(&p, &v, &tr.state, 6.0, hold(tr.throttle, 0.0))
+    };
     println!("t [s] | paper φ̄ [°] ψ [°] z [m] V [m/s] | free-flight φ̄ [°] ψ [°]");
     for t in [1.0, 2.0, 3.0, 4.0, 5.0, 6.0] {
         let a = paper.at(t);
@@ -404,7 +419,8 @@ fn paper_preset_spirals_and_free_flight_design_recovers() {
     let psi = |t: f64| paper.at(t).heading;
     assert!(psi(6.0) < psi(4.0) && psi(4.0) - psi(6.0) > psi(2.0) - psi(4.0), "heading");
     // the free-flight design rolls back towards level
-    let (f1, f6) = (b(&ff, ffperiod, 1.0), b(&ff, ffperiod, 6.0));
+    let rel = |t: f64| b(&ff, ffperiod, t) - b(&ff0, ffperiod, t);
+    let (f1, f6) = (rel(1.0), rel(6.0));
     assert!(f6.abs() < 0.3 * f1.abs(), "free-flight bank {f1} → {f6}");
 }
 
@@ -436,7 +452,8 @@ fn floquet_modes_match_the_prototype() {
     assert!((sp_mean + 23.2).abs() < 2.0, "short period {sp:?}");
     // fast modes from the Lyapunov exponents: roll ≈ −250 (RK4 at 5 ms; −284 at 1 ms), crank
     let roll = m(ModeKind::RollSubsidence);
-    assert!(!roll.resolved && roll.re < -200.0, "roll {}", roll.re);
+    // −177 1/s: the wings' roll apparent mass (docs/model.md §6.2) slows it from −254
+    assert!(!roll.resolved && roll.re < -150.0, "roll {}", roll.re);
     assert!(m(ModeKind::Crank).re < -50.0);
     // all modes stable on the free-flight design, the orbit is a fixed point, and the
     // lateral/longitudinal coupling of the (slightly asymmetric) orbit is small
