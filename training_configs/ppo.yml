@@ -57,3 +57,19 @@ AIFM/Cruise-v1:
 # Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:
   <<: *ppo-defaults
+
+# Untuned (issue 19): the defaults with the horizon of the altitude-holding tasks (gamma 0.995,
+# as Cruise); not yet trained. The PID baseline's figures are in docs/tasks.md.
+AIFM/Altitude-v1:
+  <<: *ppo-defaults
+  gamma: 0.995
+
+# Untuned (issue 19): as AIFM/Altitude-v1; not yet trained.
+AIFM/Gust-v1:
+  <<: *ppo-defaults
+  gamma: 0.995
+
+# Untuned (issue 19): the defaults (6 s episodes: the default gamma 0.99 spans them); not yet
+# trained.
+AIFM/Recovery-v1:
+  <<: *ppo-defaults

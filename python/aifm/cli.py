@@ -5,7 +5,7 @@
     aifm train    --algo ppo --env AIFM/Heading-v0 [--config FILE] [--n-envs N]
                   [--transport inproc|shm|ray] [--timesteps N] [--seed S] [--out DIR] ...
     aifm evaluate RUN_DIR [--compare pid] [--episodes 100] [--seed S] [--out DIR] ...
-    aifm evaluate --controller pid --env ID [--episodes 100] [--seed S] ...
+    aifm evaluate --controller pid --env ID [--episodes 100] [--seed S] [--setting robust] ...
     aifm evaluate ... --ray [ADDRESS] [--ray-actors N]
     aifm evaluate --onnx FILE [--env ID] [--episodes 100] ...
     aifm export   RUN_DIR --format onnx|flat --out FILE [--model best|final|FILE]
@@ -33,7 +33,7 @@ from pathlib import Path
 from . import _core
 from ._errors import AifmError
 from ._extras import require_extra
-from .envs.registry import ENV_IDS
+from .envs.registry import ENV_IDS, SETTINGS
 from .evaluation.episodes import TEST_SEED
 from .evaluation.evaluate import EvalSettings, check_ray_options, evaluate
 from .runs import ALGOS
@@ -180,6 +180,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="also evaluate these on the same seeds: pid or other run folders",
     )
     e.add_argument("--episodes", type=_pos_int, default=100, help="episodes (default 100)")
+    e.add_argument(
+        "--setting",
+        default="default",
+        choices=SETTINGS,
+        help="evaluation setting: default, or robust (turbulence at least moderate, worst-case "
+        "sensors within their datasheet ranges, domain randomisation on; every id has it)",
+    )
     e.add_argument(
         "--seed",
         type=_nonneg_int,
@@ -482,6 +489,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         controller=a.onnx if a.onnx is not None else a.controller,
         env_id=a.env,
         episodes=a.episodes,
+        setting=a.setting,
         seed=a.seed,
         compare=a.compare,
         out=a.out,

@@ -2,7 +2,8 @@
 SB3's env checkers, observing through the onboard sensors (no air-velocity vector), with
 ``observation="state"`` giving the v0 true-state layout; the version reaches every entry
 point (gymnasium.make, AifmEnv, the native vector env, the SB3 VecEnv, default_config).
-About 30 s on the loaded 2-core machine (7 env constructions and checker runs)."""
+About 45 s on the loaded 2-core machine (10 env constructions and checker runs; the suite's
+new ids, issue 19, run the same checks)."""
 
 from __future__ import annotations
 
@@ -23,9 +24,18 @@ V1_IDS = [i for i, s in ENV_SPECS.items() if s["version"] == 1]
 
 def test_the_registry_is_the_cores_table_with_v0_and_v1_of_every_task() -> None:
     assert [s["id"] for s in _core.env_specs()] == list(ENV_SPECS)
-    assert sorted(V1_IDS) == ["AIFM/Cruise-v1", "AIFM/Heading-v1", "AIFM/Tethered-v1"]
-    assert aifm.ENV_IDS == {t: f"AIFM/{t.capitalize()}-v0" for t in aifm.TASKS}
+    assert sorted(V1_IDS) == [
+        "AIFM/Altitude-v1",
+        "AIFM/Cruise-v1",
+        "AIFM/Gust-v1",
+        "AIFM/Heading-v1",
+        "AIFM/Recovery-v1",
+        "AIFM/Tethered-v1",
+    ]
+    first = {"tethered": 0, "cruise": 0, "heading": 0, "altitude": 1, "gust": 1, "recovery": 1}
+    assert aifm.ENV_IDS == {t: f"AIFM/{t.capitalize()}-v{first[t]}" for t in aifm.TASKS}
     assert LATEST_IDS["heading"] == "AIFM/Heading-v1"
+    assert version_of("gust") == 1
     for env_id, spec in ENV_SPECS.items():
         assert gym.spec(env_id).max_episode_steps == spec["max_episode_steps"]
         assert version_of(env_id) == spec["version"]

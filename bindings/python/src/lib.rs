@@ -43,7 +43,7 @@ pub(crate) fn parse_task(py: Python<'_>, task: &str) -> PyResult<TaskKind> {
         raise(
             py,
             Kind::Config,
-            format!("unknown task {task:?}: expected \"tethered\", \"cruise\" or \"heading\""),
+            format!("unknown task {task:?}: expected one of {}", TaskKind::expected()),
         )
     })
 }
@@ -106,7 +106,7 @@ pub(crate) fn snapshot_dict<'py>(
 
 #[pymethods]
 impl Env {
-    /// `Env(task, config_json=None)`: `task` is "tethered", "cruise" or "heading";
+    /// `Env(task, config_json=None)`: `task` is a task name (`aifm_core::task::TaskKind::name`);
     /// `config_json` a JSON object of overrides of the task's default configuration.
     #[new]
     #[pyo3(signature = (task, config_json=None))]

@@ -31,9 +31,10 @@ use crate::rl::task::{TaskKind, MAX_METRICS, MAX_TERMS};
 /// two threads are 0.61× one at 16 envs, 1.00× at 48, 1.13× at 64, 1.55× at 256; tethered
 /// (≈ 4× cheaper per env) 0.94× at 64, 1.00× at 128, 1.40× at 512.
 pub fn envs_per_thread(task: TaskKind) -> usize {
-    match task {
-        TaskKind::Tethered => 128,
-        TaskKind::Cruise | TaskKind::Heading => 32,
+    if task.is_free_flight() {
+        32
+    } else {
+        128
     }
 }
 

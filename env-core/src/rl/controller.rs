@@ -15,7 +15,17 @@
 //!   cruise episodes in light turbulence; 0.20 gives 94 %, ≥ 0.25 excites the phugoid), K_vz = −0.05 s/m (a slightly *negative* climb-rate damping: the usual
 //!   sign destabilises the phugoid), K_i = 0.01 /(m s), K_b = 0.3;
 //! * tethered: feed-forward plus PI from the frequency error to the throttle and from the
-//!   yaw-moment error to the offset.
+//!   yaw-moment error to the offset;
+//! * altitude: the free-flight loops holding the start heading, with the schedule's climb
+//!   rate fed forward to the throttle (`u += K_ff · ḣ*`);
+//! * gust: the free-flight loops holding the start heading and altitude;
+//! * recovery, a two-phase sequence: (1) roll wings level on the raw (unfiltered) estimate —
+//!   the upset's rates are far above the flap ripple — `c = sat(K_φr·φ − K_pr·p, 5 mm)` (the signs of the bank loop: c > 0 rolls left),
+//!   throttle `u_trim + sat(K_θ·(θ − θ_trim), ±0.35)`, until |φ| < 15° and |p| < 1 rad/s
+//!   for 0.2 s; (2) the cruise loops holding the altitude reached then.
+//!
+//! The gains of the new tasks come from the grid search in `env-core/tests/tasks.rs`
+//! (`baseline_gain_search`, run with `--ignored`; `docs/tasks.md` gives the table).
 
 use crate::rl::task::TaskKind;
 
@@ -73,6 +83,14 @@ pub struct FlightGains {
     pub k_i: f64,
     /// Bank compensation (1/cos φ − 1) → throttle.
     pub k_bank: f64,
+    /// Target climb rate → throttle, feed-forward [s/m] (altitude task).
+    pub k_ff: f64,
+    /// Recovery phase 1: bank → offset [mm/rad].
+    pub k_phi_r: f64,
+    /// Recovery phase 1: roll rate → offset [mm/(rad/s)] (enters with a minus sign).
+    pub k_p_r: f64,
+    /// Recovery phase 1: pitch error → throttle [1/rad].
+    pub k_theta: f64,
 }
 
 impl Default for FlightGains {
@@ -87,6 +105,10 @@ impl Default for FlightGains {
             k_vz: -0.05,
             k_i: 0.01,
             k_bank: 0.3,
+            k_ff: 0.1,
+            k_phi_r: 0.3 * d,
+            k_p_r: 0.05 * d,
+            k_theta: 0.0,
         }
     }
 }
@@ -102,6 +124,10 @@ pub struct Baseline {
     z_int: f64,
     c_int: f64,
     u_int: f64,
+    /// Recovery: control steps spent inside the phase-1 exit condition.
+    level_steps: usize,
+    /// Recovery: in phase 2, holding this altitude error.
+    hold_dz: Option<f64>,
 }
 
 impl Baseline {
@@ -116,6 +142,8 @@ impl Baseline {
             z_int: 0.0,
             c_int: 0.0,
             u_int: 0.0,
+            level_steps: 0,
+            hold_dz: None,
         }
     }
 
@@ -134,12 +162,39 @@ impl Baseline {
     pub fn act(&mut self, obs: &[f64]) -> [f64; 2] {
         match self.task {
             TaskKind::Tethered => self.tethered(obs),
-            TaskKind::Cruise => self.flight(obs, None),
-            TaskKind::Heading => self.flight(obs, Some(obs[20])),
+            TaskKind::Cruise => self.flight(obs, None, 0.0),
+            TaskKind::Heading | TaskKind::Gust => self.flight(obs, Some(obs[20]), 0.0),
+            // obs[23]: the schedule's climb rate
+            TaskKind::Altitude => self.flight(obs, Some(obs[20]), obs[23]),
+            TaskKind::Recovery => self.recovery(obs),
         }
     }
 
-    fn flight(&mut self, o: &[f64], heading_error: Option<f64>) -> [f64; 2] {
+    fn recovery(&mut self, o: &[f64]) -> [f64; 2] {
+        if let Some(dz) = self.hold_dz {
+            let mut h = [0.0; crate::rl::task::MAX_OBS];
+            let n = o.len().min(h.len());
+            h[..n].copy_from_slice(&o[..n]);
+            h[0] -= dz;
+            return self.flight(&h[..n], None, 0.0);
+        }
+        let g = self.gains;
+        // obs: 0 altitude error, 3 roll, 5 roll rate, 20 pitch − trim pitch
+        let (phi, p, dtheta) = (o[3], o[5], o[20]);
+        let c_mm = (g.k_phi_r * phi - g.k_p_r * p).clamp(-5.0, 5.0);
+        let thr = (self.trim_throttle + (g.k_theta * dtheta).clamp(-0.35, 0.35)).clamp(0.0, 1.0);
+        if phi.abs() < 15f64.to_radians() && p.abs() < 1.0 {
+            self.level_steps += 1;
+        } else {
+            self.level_steps = 0;
+        }
+        if self.level_steps as f64 * self.control_dt >= 0.2 - 1e-9 {
+            self.hold_dz = Some(o[0]);
+        }
+        [c_mm / 5.0, 2.0 * thr - 1.0]
+    }
+
+    fn flight(&mut self, o: &[f64], heading_error: Option<f64>, climb: f64) -> [f64; 2] {
         let g = self.gains;
         // obs: 0 altitude error, 1 climb rate, 3 roll, 5 roll rate, 12 frequency
         self.comb.push([o[0], o[1], o[3], o[5]]);
@@ -153,6 +208,7 @@ impl Baseline {
         let ez = -dz;
         self.z_int = (self.z_int + ez * self.control_dt).clamp(-2.0, 2.0);
         let du = g.k_z * ez - g.k_vz * vz
+            + g.k_ff * climb
             + g.k_i * self.z_int
             + g.k_bank * (1.0 / crate::math::portable::cos(phi).max(0.2) - 1.0);
         let thr = (self.trim_throttle + du.clamp(-0.35, 0.35)).clamp(0.0, 1.0);

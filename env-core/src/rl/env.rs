@@ -33,10 +33,13 @@ use crate::model::wind::{Wind, WindConfig};
 use crate::rl::realism::{
     Randomization, SensorConfig, ServoConfig, RANDOMIZATION_DRAWS, V1_RANDOMIZATION_DRAWS,
 };
-use crate::rl::registry::{self, LATEST_VERSION};
+use crate::rl::registry::{self, Setting, LATEST_VERSION};
 use crate::rl::sensors::{Onboard, OnboardConfig, Truth};
+use crate::rl::task::altitude::{AltitudeConfig, AltitudeTask};
 use crate::rl::task::cruise::{CruiseConfig, CruiseTask};
+use crate::rl::task::gust::{GustConfig, GustTask};
 use crate::rl::task::heading::{HeadingConfig, HeadingTask};
+use crate::rl::task::recovery::{RecoveryConfig, RecoveryTask, RECOVERY_START_ALTITUDE_M};
 use crate::rl::task::tethered::{TetheredTask, TetheredTaskConfig};
 use crate::rl::task::{
     self, CycleMean, ObsField, Snapshot, TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS,
@@ -70,6 +73,10 @@ pub struct EnvConfig {
     /// overrides apply.
     #[serde(default)]
     pub version: u32,
+    /// Evaluation setting ([`Setting`]: `"default"` or `"robust"`), applied to the version's
+    /// defaults before the other overrides.
+    #[serde(default)]
+    pub setting: Setting,
     /// Free flight: what the observation is made of (`"state"` or `"sensors"`).
     #[serde(default)]
     pub observation: Observation,
@@ -108,12 +115,21 @@ pub struct EnvConfig {
     pub cruise: CruiseConfig,
     /// Heading task settings.
     pub heading: HeadingConfig,
+    /// Altitude task settings.
+    #[serde(default)]
+    pub altitude: AltitudeConfig,
+    /// Gust task settings.
+    #[serde(default)]
+    pub gust: GustConfig,
+    /// Recovery task settings.
+    #[serde(default)]
+    pub recovery: RecoveryConfig,
 }
 
 impl EnvConfig {
-    /// Defaults of a task (version 0).
+    /// Defaults of a task at its first registered version (0 for the first three tasks).
     pub fn for_task(task: TaskKind) -> Self {
-        Self::for_version(task, 0)
+        Self::for_version(task, registry::first_version(task))
     }
 
     /// Defaults of a task at a configuration version ([`crate::rl::registry`]; versions
@@ -134,6 +150,9 @@ impl EnvConfig {
                     c.randomization = Randomization::v1();
                     c.cruise.action_rate_scale = 0.05;
                     c.heading.action_rate_scale = 0.05;
+                    c.altitude.action_rate_scale = 0.05;
+                    c.gust.action_rate_scale = 0.05;
+                    c.recovery.action_rate_scale = 0.05;
                 }
             }
         }
@@ -151,7 +170,17 @@ impl EnvConfig {
                     ..WindConfig::default()
                 },
             ),
-            TaskKind::Heading => (Params::free_flight(), 1000, WindConfig::default()),
+            TaskKind::Gust => (
+                Params::free_flight(),
+                1000,
+                WindConfig {
+                    turbulence: crate::model::wind::Turbulence::Moderate,
+                    ..WindConfig::default()
+                },
+            ),
+            TaskKind::Heading | TaskKind::Altitude | TaskKind::Recovery => {
+                (Params::free_flight(), 1000, WindConfig::default())
+            }
         };
         Self {
             task,
@@ -163,7 +192,11 @@ impl EnvConfig {
             control_rate_hz: 50.0,
             max_episode_steps: steps,
             trim_airspeed: 5.0,
-            start_altitude: 20.0,
+            start_altitude: if task == TaskKind::Recovery {
+                RECOVERY_START_ALTITUDE_M
+            } else {
+                20.0
+            },
             initial_perturbation: 1.0,
             random_initial_heading: true,
             wind,
@@ -173,6 +206,10 @@ impl EnvConfig {
             tethered: TetheredTaskConfig::default(),
             cruise: CruiseConfig::default(),
             heading: HeadingConfig::default(),
+            altitude: AltitudeConfig::default(),
+            gust: GustConfig::default(),
+            recovery: RecoveryConfig::default(),
+            setting: Setting::Default,
         }
     }
 
@@ -180,7 +217,7 @@ impl EnvConfig {
     /// by key, unknown keys are rejected by name; the result is validated.
     pub fn with_overrides(task: TaskKind, over: serde_json::Value) -> Result<Self, ConfigError> {
         let version = match over.get("version") {
-            None => 0,
+            None => registry::first_version(task),
             Some(v) => match v.as_u64() {
                 Some(n) if n <= LATEST_VERSION as u64 => n as u32,
                 _ => {
@@ -193,7 +230,19 @@ impl EnvConfig {
                 }
             },
         };
-        let base = Self::for_version(task, version);
+        let mut base = Self::for_version(task, version);
+        match over.get("setting") {
+            None => {}
+            Some(v) => match v.as_str().and_then(Setting::parse) {
+                Some(setting) => setting.apply(&mut base),
+                None => {
+                    return Err(ConfigError::Invalid {
+                        field: "setting".into(),
+                        message: format!("{v} is not an evaluation setting (\"default\" or \"robust\")"),
+                    })
+                }
+            },
+        }
         if let Some(t) = over.get("task") {
             if t.as_str() != Some(task.name()) {
                 return Err(ConfigError::Invalid {
@@ -282,6 +331,9 @@ impl EnvConfig {
         self.tethered.validate()?;
         self.cruise.validate()?;
         self.heading.validate()?;
+        self.altitude.validate()?;
+        self.gust.validate()?;
+        self.recovery.validate()?;
         Ok(())
     }
 
@@ -353,6 +405,9 @@ enum Task {
     Tethered(Box<TetheredTask>),
     Cruise(CruiseTask),
     Heading(HeadingTask),
+    Altitude(AltitudeTask),
+    Gust(GustTask),
+    Recovery(RecoveryTask),
 }
 
 /// Optional per-reset overrides.
@@ -442,13 +497,20 @@ impl Env {
                 let wind = Wind::new(cfg.wind.clone(), vehicle.airframe()).map_err(|e| {
                     ConfigError::Invalid { field: "wind".into(), message: e.to_string() }
                 })?;
+                let v = tr.airspeed;
                 let task = match kind {
-                    TaskKind::Cruise => {
-                        Task::Cruise(CruiseTask::new(cfg.cruise.clone(), tr.airspeed, episode_s))
+                    TaskKind::Cruise => Task::Cruise(CruiseTask::new(cfg.cruise.clone(), v, episode_s)),
+                    TaskKind::Altitude => {
+                        Task::Altitude(AltitudeTask::new(cfg.altitude.clone(), v, episode_s))
                     }
-                    _ => {
-                        Task::Heading(HeadingTask::new(cfg.heading.clone(), tr.airspeed, episode_s))
-                    }
+                    TaskKind::Gust => Task::Gust(GustTask::new(cfg.gust.clone(), v, episode_s)),
+                    TaskKind::Recovery => Task::Recovery(RecoveryTask::new(
+                        cfg.recovery.clone(),
+                        v,
+                        tr.pitch_mean,
+                        episode_s,
+                    )),
+                    _ => Task::Heading(HeadingTask::new(cfg.heading.clone(), v, episode_s)),
                 };
                 let x = tr.state;
                 (
@@ -501,6 +563,12 @@ impl Env {
             (TaskKind::Cruise, Observation::Sensors) => &task::cruise::OBS_SENSED,
             (TaskKind::Heading, Observation::State) => &task::heading::OBS,
             (TaskKind::Heading, Observation::Sensors) => &task::heading::OBS_SENSED,
+            (TaskKind::Altitude, Observation::State) => &task::altitude::OBS,
+            (TaskKind::Altitude, Observation::Sensors) => &task::altitude::OBS_SENSED,
+            (TaskKind::Gust, Observation::State) => &task::gust::OBS,
+            (TaskKind::Gust, Observation::Sensors) => &task::gust::OBS_SENSED,
+            (TaskKind::Recovery, Observation::State) => &task::recovery::OBS,
+            (TaskKind::Recovery, Observation::Sensors) => &task::recovery::OBS_SENSED,
         }
     }
 
@@ -525,6 +593,9 @@ impl Env {
             TaskKind::Tethered => &task::tethered::TERMS,
             TaskKind::Cruise => &task::cruise::TERMS,
             TaskKind::Heading => &task::heading::TERMS,
+            TaskKind::Altitude => &task::altitude::TERMS,
+            TaskKind::Gust => &task::gust::TERMS,
+            TaskKind::Recovery => &task::recovery::TERMS,
         }
     }
 
@@ -534,6 +605,9 @@ impl Env {
             TaskKind::Tethered => &task::tethered::METRICS,
             TaskKind::Cruise => &task::cruise::METRICS,
             TaskKind::Heading => &task::heading::METRICS,
+            TaskKind::Altitude => &task::altitude::METRICS,
+            TaskKind::Gust => &task::gust::METRICS,
+            TaskKind::Recovery => &task::recovery::METRICS,
         }
     }
 
@@ -600,6 +674,18 @@ impl Env {
             ],
             Task::Heading(t) => [
                 ("target_heading", t.target_heading, "rad"),
+                ("target_altitude", t.flight.target_altitude, "m"),
+            ],
+            Task::Altitude(t) => [
+                ("target_heading", t.target_heading, "rad"),
+                ("target_altitude", t.target(self.snap.time).0, "m"),
+            ],
+            Task::Gust(t) => [
+                ("target_heading", t.target_heading, "rad"),
+                ("target_altitude", t.flight.target_altitude, "m"),
+            ],
+            Task::Recovery(t) => [
+                ("target_pitch", t.trim_pitch, "rad"),
                 ("target_altitude", t.flight.target_altitude, "m"),
             ],
         }
@@ -698,6 +784,12 @@ impl Env {
                         if let Some(rel) = options.target_heading {
                             t.set_target(heading, rel);
                         }
+                    }
+                    Task::Altitude(t) => t.reset(&mut self.rng, heading, self.cfg.start_altitude),
+                    Task::Gust(t) => t.reset(&mut self.rng, heading, self.cfg.start_altitude),
+                    Task::Recovery(t) => {
+                        t.reset(&mut self.rng, self.cfg.start_altitude);
+                        t.apply(x, heading);
                     }
                     Task::Tethered(_) => unreachable!(),
                 }
@@ -817,9 +909,16 @@ impl Env {
                     (Vector3::from(self.snap.position_w), Vector3::from(self.snap.velocity_w));
                 let mut onboard = self.onboard.as_deref_mut();
                 let g = self.nominal.gravity;
+                let task_gusts = match &self.task {
+                    Task::Gust(tk) => Some(&tk.gusts[..]),
+                    _ => None,
+                };
                 for k in 0..self.substeps {
                     let t = t0 + (k + 1) as f64 * self.dt;
-                    let air = wind.step(t, self.dt, &pos, &vel, &mut self.rng);
+                    let mut air = wind.step(t, self.dt, &pos, &vel, &mut self.rng);
+                    if let Some(gusts) = task_gusts {
+                        add_gusts(&mut air, gusts, t, wind, &pos, &vel);
+                    }
                     let v0 = Vector3::new(x[3], x[4], x[5]);
                     vehicle.step_in(x, &controls, &air, self.dt);
                     if !state_is_sane(x) {
@@ -880,6 +979,9 @@ impl Env {
                 Task::Tethered(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
                 Task::Cruise(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
                 Task::Heading(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
+                Task::Altitude(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
+                Task::Gust(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
+                Task::Recovery(tk) => tk.step(&self.snap, a, prev, cdt, &mut out.terms),
             };
             out.terminated = ts.terminated;
             out.reward = out.terms.iter().sum();
@@ -904,6 +1006,9 @@ impl Env {
                 Task::Tethered(tk) => !diverged && tk.finish(&s, &mut out.metrics),
                 Task::Cruise(tk) => tk.finish(&s, diverged, &mut out.metrics),
                 Task::Heading(tk) => tk.finish(&s, diverged, &mut out.metrics),
+                Task::Altitude(tk) => tk.finish(&s, diverged, &mut out.metrics),
+                Task::Gust(tk) => tk.finish(&s, diverged, &mut out.metrics),
+                Task::Recovery(tk) => tk.finish(&s, diverged, &mut out.metrics),
             };
         }
         Ok(out)
@@ -923,6 +1028,9 @@ impl Env {
             Task::Tethered(t) => t.observe(s, prev, o),
             Task::Cruise(t) => t.observe(s, prev, o),
             Task::Heading(t) => t.observe(s, prev, o),
+            Task::Altitude(t) => t.observe(s, prev, o),
+            Task::Gust(t) => t.observe(s, prev, o),
+            Task::Recovery(t) => t.observe(s, prev, o),
         }
         if let Some(ob) = self.onboard.as_deref() {
             // the sensed layout: the accelerometer in place of the air velocity, the power
@@ -1058,6 +1166,28 @@ impl Env {
                 }
             }
         }
+    }
+}
+
+/// Add a task's discrete gusts (the gust task's, world frame) to the wind's air at time `t`:
+/// at the wings now, at the tail `tail_arm / V` later, V the speed through the air mass as the
+/// wind's own gusts use it (`crate::model::wind::Wind::step`).
+fn add_gusts(
+    air: &mut crate::model::wind::AirSample,
+    gusts: &[crate::model::wind::Gust],
+    t: f64,
+    wind: &Wind,
+    pos: &Vector3<f64>,
+    vel: &Vector3<f64>,
+) {
+    let rel = vel - wind.config().mean_wind_w(pos.z);
+    let speed = rel.norm();
+    let floor = crate::model::wind::DRYDEN_MIN_AIRSPEED_M_S;
+    let speed = if speed.is_finite() { speed.max(floor) } else { floor };
+    let t_tail = t - wind.airframe().tail_arm_m / speed;
+    for g in gusts {
+        air.wings_w += g.velocity_w(t);
+        air.tail_w += g.velocity_w(t_tail);
     }
 }
 

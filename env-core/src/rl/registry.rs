@@ -16,9 +16,21 @@
 //!   their nominal noise (`sensors.noise_scale = 1`). Turbulence (Cruise: light, as in v0)
 //!   and domain randomisation stay options; `randomization` carries the v1 ranges of the
 //!   aerodynamic, tail, battery and servo parameters, used when `randomization.enabled`.
+//! * **v1 only** (`AIFM/Altitude-v1`, `AIFM/Gust-v1`, `AIFM/Recovery-v1`): the task suite's
+//!   first tasks (issue 19), built on the v1 vehicle; their first version is v1.
 //!
-//! A bare task name (`"heading"`) means its v0 id.
+//! The table is generated per task × version ([`ENV_SPECS`] from the task list in
+//! `env_specs!`): an id is `AIFM/<Task>-v<version>`, each task is registered at every version
+//! from its first to [`LATEST_VERSION`]. A bare task name (`"heading"`) means the task's first
+//! registered id (v0 for the first three tasks).
+//!
+//! Every id also has a **robust evaluation setting** ([`Setting::Robust`], `setting =
+//! "robust"` in the configuration): the same for every algorithm, declared here once.
 
+use serde::{Deserialize, Serialize};
+
+use crate::model::wind::Turbulence;
+use crate::rl::env::{EnvConfig, Observation};
 use crate::rl::task::TaskKind;
 
 /// One registered environment id.
@@ -34,25 +46,28 @@ pub struct EnvSpec {
     pub max_episode_steps: usize,
 }
 
+/// The table of ids: for each task (Gymnasium name, time limit in control steps, its
+/// versions) one [`EnvSpec`] per version, id `AIFM/<Name>-v<version>`.
+macro_rules! env_specs {
+    ($($task:ident $steps:literal [$($v:literal),+]);+ $(;)?) => {
+        [$($(EnvSpec {
+            id: concat!("AIFM/", stringify!($task), "-v", stringify!($v)),
+            task: TaskKind::$task,
+            version: $v,
+            max_episode_steps: $steps,
+        },)+)+]
+    };
+}
+
 /// Every registered id, oldest version first per task.
-pub const ENV_SPECS: [EnvSpec; 6] = [
-    EnvSpec {
-        id: "AIFM/Tethered-v0",
-        task: TaskKind::Tethered,
-        version: 0,
-        max_episode_steps: 500,
-    },
-    EnvSpec { id: "AIFM/Cruise-v0", task: TaskKind::Cruise, version: 0, max_episode_steps: 1000 },
-    EnvSpec { id: "AIFM/Heading-v0", task: TaskKind::Heading, version: 0, max_episode_steps: 1000 },
-    EnvSpec {
-        id: "AIFM/Tethered-v1",
-        task: TaskKind::Tethered,
-        version: 1,
-        max_episode_steps: 500,
-    },
-    EnvSpec { id: "AIFM/Cruise-v1", task: TaskKind::Cruise, version: 1, max_episode_steps: 1000 },
-    EnvSpec { id: "AIFM/Heading-v1", task: TaskKind::Heading, version: 1, max_episode_steps: 1000 },
-];
+pub const ENV_SPECS: [EnvSpec; 9] = env_specs! {
+    Tethered 500 [0, 1];
+    Cruise 1000 [0, 1];
+    Heading 1000 [0, 1];
+    Altitude 1500 [1];
+    Gust 1000 [1];
+    Recovery 300 [1];
+};
 
 /// The newest configuration version.
 pub const LATEST_VERSION: u32 = 1;
@@ -62,14 +77,77 @@ pub fn spec(task: TaskKind, version: u32) -> Option<&'static EnvSpec> {
     ENV_SPECS.iter().find(|s| s.task == task && s.version == version)
 }
 
+/// The first registered version of `task` (0 for the first three tasks, 1 for the suite's).
+pub fn first_version(task: TaskKind) -> u32 {
+    ENV_SPECS.iter().filter(|s| s.task == task).map(|s| s.version).min().unwrap_or(0)
+}
+
 /// The spec of an id (`"AIFM/Heading-v1"`, also with an `aifm:` prefix) or of a task name
-/// (its v0 id); None for anything else.
+/// (its first id); None for anything else.
 pub fn lookup(name: &str) -> Option<&'static EnvSpec> {
     let n = name.strip_prefix("aifm:").unwrap_or(name);
     if let Some(s) = ENV_SPECS.iter().find(|s| s.id == n) {
         return Some(s);
     }
-    TaskKind::parse(n).and_then(|t| spec(t, 0))
+    TaskKind::parse(n).and_then(|t| spec(t, first_version(t)))
+}
+
+/// The evaluation setting of an environment: its defaults, or the robust setting every
+/// algorithm is also evaluated in (issue 19).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Setting {
+    /// The id's defaults.
+    #[default]
+    Default,
+    /// Robust evaluation: on top of the id's defaults,
+    /// * turbulence at least MAV-scale moderate ([`Turbulence::Moderate`], W20 = 3 m/s) on
+    ///   free flight (a task's stronger level is kept);
+    /// * domain randomisation on (the version's ranges, [`crate::rl::realism::Randomization`]);
+    /// * worst-case sensors within their datasheet ranges: onboard sensors (v1) with the
+    ///   barometer at the BMP390's ±3 Pa relative accuracy (0.25 m instead of the MS5611's
+    ///   0.10 m), gyro and accelerometer turn-on biases at twice their 1σ calibration residual
+    ///   (the 2σ corner of the part-to-part spread), two physics steps of sensor latency; the
+    ///   true-state observation (v0) and the tethered bed's instruments with their nominal
+    ///   noise and a per-episode bias of 1σ (`sensors.noise_scale`, `sensors.bias_scale` at
+    ///   least 1).
+    Robust,
+}
+
+impl Setting {
+    /// Parse "default" | "robust".
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "default" => Some(Self::Default),
+            "robust" => Some(Self::Robust),
+            _ => None,
+        }
+    }
+
+    /// Apply the setting to a configuration (before the user's overrides).
+    pub fn apply(self, c: &mut EnvConfig) {
+        c.setting = self;
+        if self == Self::Default {
+            return;
+        }
+        c.randomization.enabled = true;
+        if c.task.is_free_flight() {
+            let weaker = matches!(c.wind.turbulence, Turbulence::Off | Turbulence::Light);
+            if weaker {
+                c.wind.turbulence = Turbulence::Moderate;
+            }
+        }
+        if c.observation == Observation::Sensors {
+            let o = &mut c.onboard;
+            o.baro.noise_m = o.baro.noise_m.max(0.25);
+            o.gyro.bias_sigma *= 2.0;
+            o.accelerometer.bias_sigma *= 2.0;
+            o.latency_steps = o.latency_steps.max(2);
+        } else {
+            c.sensors.noise_scale = c.sensors.noise_scale.max(1.0);
+            c.sensors.bias_scale = c.sensors.bias_scale.max(1.0);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -77,11 +155,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_task_has_every_version_once_and_ids_are_unique() {
-        for t in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
-            for v in 0..=LATEST_VERSION {
+    fn every_task_has_every_version_from_its_first_once_and_ids_are_unique() {
+        for t in TaskKind::ALL {
+            for v in first_version(t)..=LATEST_VERSION {
                 assert_eq!(ENV_SPECS.iter().filter(|s| s.task == t && s.version == v).count(), 1);
             }
+            assert!(ENV_SPECS.iter().all(|s| s.task != t || s.version >= first_version(t)));
         }
         for (i, a) in ENV_SPECS.iter().enumerate() {
             assert!(ENV_SPECS[i + 1..].iter().all(|b| b.id != a.id));
@@ -90,5 +169,8 @@ mod tests {
         assert_eq!(lookup("heading").map(|s| s.id), Some("AIFM/Heading-v0"));
         assert_eq!(lookup("aifm:AIFM/Cruise-v1").map(|s| s.version), Some(1));
         assert!(lookup("AIFM/Heading-v9").is_none());
+        assert_eq!(lookup("gust").map(|s| s.id), Some("AIFM/Gust-v1"));
+        assert_eq!(lookup("AIFM/Recovery-v1").map(|s| s.max_episode_steps), Some(300));
+        assert!(lookup("AIFM/Altitude-v0").is_none());
     }
 }

@@ -43,6 +43,19 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
       (MAV-scale) Dryden turbulence.
     * ``heading`` (``AIFM/Heading-v0``): free flight; turn to a random heading within ±180° and
       hold it without losing altitude.
+    * ``altitude`` (``AIFM/Altitude-v1``): free flight; track a random schedule of four altitude
+      steps and ramps of 2-8 m (30 s) with the throttle, holding the start heading. Success:
+      RMS altitude error over the second half < 0.5 m, no crash.
+    * ``gust`` (``AIFM/Gust-v1``): free flight in moderate turbulence; hold altitude and the
+      start heading through three MIL-F-8785C discrete gusts (vertical 0.3-1 m/s, lateral and
+      head/tail 0.5-1.5 m/s, ramp lengths 1-5 m, held 1-3 s). Success: no crash, altitude loss
+      < 1.5 m and heading error < 15° throughout.
+    * ``recovery`` (``AIFM/Recovery-v1``): free flight from a random upset (bank ±120°, pitch
+      ±60° about trim, rates ±3 rad/s, airspeed 2-9 m/s; 40 m up). Success: within 5 s a
+      stretch of 1 s with cycle-mean |bank| < 10°, |pitch − trim pitch| < 10°, |p, q, r| <
+      0.5 rad/s; no ground contact. ``info["altitude_loss_m"]`` at the end.
+
+    docs/tasks.md describes each task (why it is hard, observation, reward, baseline figures).
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)`` (values outside are clipped):
@@ -85,7 +98,14 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     * cruise: ``altitude`` 0.4 (s = 0.5 m), ``airspeed`` 0.3 (s = 0.5 m/s), ``attitude`` 0.2
       (cycle-mean roll, s = 0.15 rad), ``smoothness`` 0.1;
     * heading: ``heading`` 0.5 (s = 0.15 rad), ``altitude`` 0.25 (s = 0.5 m), ``attitude`` 0.15
-      (bank beyond 35°, s = 0.3 rad), ``smoothness`` 0.1.
+      (bank beyond 35°, s = 0.3 rad), ``smoothness`` 0.1;
+    * altitude: ``altitude`` 0.5 (to the schedule, s = 0.5 m), ``heading`` 0.2 (s = 0.15 rad),
+      ``attitude`` 0.2 (cycle-mean roll, s = 0.15 rad), ``smoothness`` 0.1;
+    * gust: ``altitude`` 0.4 (s = 0.5 m), ``heading`` 0.3 (s = 0.15 rad), ``attitude`` 0.2
+      (s = 0.15 rad), ``smoothness`` 0.1;
+    * recovery: ``bank`` 0.3 (cycle-mean, s = 0.2 rad), ``pitch`` 0.25 (about trim, s = 0.2
+      rad), ``rates`` 0.2 (largest cycle-mean body rate, s = 0.5 rad/s), ``altitude`` 0.15
+      (altitude lost, s = 1 m), ``smoothness`` 0.1.
 
     ## Starting State
     Free flight starts on the trimmed periodic orbit at 5 m/s (found once per environment by
@@ -94,10 +114,11 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     with the crank at 4.4 Hz and the gearbox centred.
 
     ## Episode End
-    ``terminated``: free flight leaves its envelope (ground, altitude error > 10 m, bank > 80°,
-    pitch > 60°, airspeed outside 1.5-15 m/s) or the physics diverges (``info["diverged"]``).
-    ``truncated``: the time limit (tethered 10 s, cruise and heading 20 s at 50 Hz) handled by
-    the core. At the episode end ``info`` carries ``is_success`` and the task metrics.
+    ``terminated``: free flight leaves its envelope (ground, altitude error > 10 m (altitude:
+    15 m from the schedule), bank > 80°, pitch > 60°, airspeed outside 1.5-15 m/s; recovery:
+    ground or airspeed > 20 m/s only) or the physics diverges (``info["diverged"]``).
+    ``truncated``: the time limit (tethered 10 s, cruise, heading and gust 20 s, altitude 30 s,
+    recovery 6 s at 50 Hz) handled by the core. At the episode end ``info`` carries ``is_success`` and the task metrics.
 
     ## Reset
     ``reset(seed=None, options=None)``: ``seed`` (integer in 0..=2**64-1) reseeds the core's
@@ -121,10 +142,19 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     config=None, config_file=None, **overrides)``: ``overrides`` are top-level keys of the
     environment configuration (``max_episode_steps``, ``control_rate_hz``, ``wind``,
     ``sensors``, ``actuator_delay_steps``, ``randomization``, ``initial_perturbation``,
-    ``trim_airspeed``, ``start_altitude``, ``tethered``/``cruise``/``heading`` task settings);
+    ``trim_airspeed``, ``start_altitude``, ``tethered``/``cruise``/``heading``/``altitude``/
+    ``gust``/``recovery`` task settings, ``setting``);
     ``params`` and ``params_file`` (TOML or JSON) override vehicle parameters. Unknown keys or
     out-of-range values raise :class:`aifm.ConfigError` naming the key.
     ``aifm.default_config("heading")`` shows every key with its default.
+
+    ``setting="robust"`` (every id): the robust evaluation setting, the same for every
+    algorithm and declared once in the core (``aifm_core::registry::Setting``), applied before
+    the other overrides: turbulence at least MAV-scale moderate (free flight), domain
+    randomisation on (the version's ranges), worst-case sensors within their datasheet ranges
+    (v1 onboard sensors: barometer σ 0.25 m (BMP390 ±3 Pa), gyro and accelerometer turn-on
+    biases at 2σ, two physics steps of latency; v0 and the tethered bed: nominal noise plus a
+    1σ bias). ``aifm evaluate --setting robust`` evaluates in it.
 
     The episode length: ``gymnasium.make(id, max_episode_steps=N)`` (Gymnasium's own keyword,
     which sets its ``TimeLimit`` wrapper) and ``gymnasium.make(id, config={"max_episode_steps":

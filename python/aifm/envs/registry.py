@@ -2,8 +2,8 @@
 
 The ids are declared once, in the core (``aifm_core::registry::ENV_SPECS``, read here through
 ``_core.env_specs()``): :data:`ENV_SPECS` maps every id to its task, configuration version and
-time limit. :data:`ENV_IDS` maps each task name to its v0 id (a bare task name means v0) and
-:data:`LATEST_IDS` to its newest id. Every entry point accepts a task name or an id
+time limit. :data:`ENV_IDS` maps each task name to its first id (a bare task name means it:
+v0 for the first three tasks, v1 for the suite's) and :data:`LATEST_IDS` to its newest id. Every entry point accepts a task name or an id
 (:func:`task_of`, :func:`version_of`).
 
 Version history (each registered id):
@@ -16,6 +16,13 @@ Version history (each registered id):
   estimator (``observation="sensors"``; ``observation="state"`` gives the true-state block),
   servo backlash and deadband, an action-rate reward term (``action_rate_scale=0.05``), the
   v1 randomisation ranges (used with ``randomization.enabled``).
+* ``AIFM/Altitude-v1``, ``AIFM/Gust-v1``, ``AIFM/Recovery-v1`` (issue 19; first version v1):
+  track an altitude schedule with the throttle, hold altitude and heading through discrete
+  gusts, recover from an upset (``docs/tasks.md``).
+
+Every id takes ``setting="robust"`` (:data:`SETTINGS`): the robust evaluation setting the core
+declares (turbulence at least moderate, domain randomisation on, worst-case sensors within
+their datasheet ranges), applied before the other options.
 
 The registered specs point at
 :class:`aifm.envs.env.AifmEnv` and :class:`aifm.envs.vector.AifmVectorEnv`; the strings stored
@@ -37,6 +44,7 @@ __all__ = [
     "ENV_IDS",
     "ENV_SPECS",
     "LATEST_IDS",
+    "SETTINGS",
     "TASKS",
     "default_config",
     "env_id_of",
@@ -51,8 +59,10 @@ ENV_SPECS: dict[str, dict[str, Any]] = {
     s["id"]: {k: v for k, v in s.items() if k != "id"} for s in _core.env_specs()
 }
 TASKS = tuple(dict.fromkeys(s["task"] for s in ENV_SPECS.values()))
-#: Task name -> its v0 id (what a bare task name means).
-ENV_IDS = {t: i for i, s in ENV_SPECS.items() for t in [s["task"]] if s["version"] == 0}
+#: Task name -> its first id (what a bare task name means).
+ENV_IDS = {s["task"]: i for i, s in sorted(ENV_SPECS.items(), key=lambda e: -e[1]["version"])}
+#: The evaluation settings every id takes (``setting=...``; the core's ``registry::Setting``).
+SETTINGS = ("default", "robust")
 #: Task name -> its newest id.
 LATEST_IDS = {s["task"]: i for i, s in sorted(ENV_SPECS.items(), key=lambda e: e[1]["version"])}
 
@@ -77,11 +87,12 @@ def task_of(env: str) -> str:
 
 
 def version_of(env: str) -> int:
-    """The configuration version of an env id (``"AIFM/Heading-v1"`` -> 1); a task name is 0;
-    raises :class:`ConfigError` for anything else."""
-    task_of(env)
-    spec = ENV_SPECS.get(env.removeprefix("aifm:"))
-    return int(spec["version"]) if spec else 0
+    """The configuration version of an env id (``"AIFM/Heading-v1"`` -> 1); a task name is
+    its first id's (``"heading"`` -> 0, ``"gust"`` -> 1); raises :class:`ConfigError` for
+    anything else."""
+    task = task_of(env)
+    spec = ENV_SPECS.get(env.removeprefix("aifm:")) or ENV_SPECS[ENV_IDS[task]]
+    return int(spec["version"])
 
 
 def versioned(env: str, overrides: dict[str, Any], *given: dict[str, Any] | None) -> dict[str, Any]:

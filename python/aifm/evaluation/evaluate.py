@@ -26,7 +26,7 @@ import numpy as np
 from .._errors import ConfigError, MissingDependency
 from .._extras import require_extra
 from .._provenance import versions
-from ..envs.registry import task_of
+from ..envs.registry import SETTINGS, task_of
 from .controllers import make_controller
 from .episodes import TEST_SEED, Controller, Episode, replay, run_episodes, summarize, torch_threads
 from .report import markdown_table, write_pictures, write_report
@@ -48,6 +48,9 @@ class EvalSettings:
         out: the report folder (default ``RUN_DIR/eval`` or ``runs/eval/<controller>_<env>``).
         model: ``best``, ``final`` or a model ``.zip`` of the run.
         env_kwargs: env configuration on top of the run's.
+        setting: ``"default"`` or ``"robust"``: the evaluation setting every id has (the
+            core's robust setting: turbulence, worst-case sensors, domain randomisation; see
+            :class:`aifm.AifmEnv`), applied under ``env_kwargs``.
         plots, video: write the plots, the GIF.
         trace_episode: the index of the episode plotted and rendered.
         frame_stride: render every ``frame_stride``-th step into the GIF.
@@ -74,6 +77,7 @@ class EvalSettings:
     out: str | Path | None = None
     model: str = "best"
     env_kwargs: dict[str, Any] | None = None
+    setting: str = "default"
     plots: bool = True
     video: bool = True
     trace_episode: int = 0
@@ -99,7 +103,18 @@ class EvalSettings:
             raise ConfigError(
                 f"trace episode {self.trace_episode} is not in 0..{self.episodes - 1}"
             )
+        if self.setting not in SETTINGS:
+            raise ConfigError(
+                f"setting = {self.setting!r} is not an evaluation setting: expected one of "
+                f"{', '.join(SETTINGS)}"
+            )
         check_ray_options(self.ray_address, self.ray_actors, self.num_threads)
+
+    def kwargs(self) -> dict[str, Any] | None:
+        """``env_kwargs`` with the setting (None: neither given)."""
+        if self.setting == "default":
+            return self.env_kwargs
+        return {"setting": self.setting, **(self.env_kwargs or {})}
 
 
 def evaluate(settings: EvalSettings | str | Path | None = None, **options: Any) -> dict[str, Any]:
@@ -167,7 +182,7 @@ class _Plan:
 
 def _plan(s: EvalSettings) -> _Plan:
     primary = str(s.run_dir) if s.run_dir is not None else str(s.controller)
-    ctl, eid, kw, desc = make_controller(primary, s.env_id, s.env_kwargs, s.model)
+    ctl, eid, kw, desc = make_controller(primary, s.env_id, s.kwargs(), s.model)
     controllers: list[tuple[Controller, dict[str, Any]]] = [(ctl, desc)]
     for c in s.compare:
         other, oeid, _, odesc = make_controller(c, eid, kw, s.model)
@@ -244,7 +259,8 @@ def _run(s: EvalSettings, plan: _Plan, runner: Runner, where: dict[str, Any]) ->
     elif s.run_dir is not None:
         outp = Path(s.run_dir) / "eval"
     else:
-        outp = Path("runs") / "eval" / f"{labels[0]}_{eid.replace('/', '-')}"
+        suffix = "" if s.setting == "default" else f"_{s.setting}"
+        outp = Path("runs") / "eval" / f"{labels[0]}_{eid.replace('/', '-')}{suffix}"
     outp.mkdir(parents=True, exist_ok=True)
     summaries: dict[str, dict[str, Any]] = {}
     per_episode: dict[str, list[dict[str, Any]]] = {}
@@ -289,6 +305,7 @@ def _run(s: EvalSettings, plan: _Plan, runner: Runner, where: dict[str, Any]) ->
     report: dict[str, Any] = {
         "env_id": eid,
         "task": task,
+        "setting": s.setting,
         "episodes": s.episodes,
         "seeds": [seeds[0], seeds[-1]],
         "env_kwargs": kw,
@@ -300,7 +317,8 @@ def _run(s: EvalSettings, plan: _Plan, runner: Runner, where: dict[str, Any]) ->
         "execution": where,
         "versions": versions(),
     }
-    title = f"{eid}: {s.episodes} episodes, seeds {seeds[0]}..{seeds[-1]}"
+    where_ = "" if s.setting == "default" else f" ({s.setting} setting)"
+    title = f"{eid}{where_}: {s.episodes} episodes, seeds {seeds[0]}..{seeds[-1]}"
     md = markdown_table(summaries, title)
     files = write_report(outp, report, md)
     files += write_pictures(

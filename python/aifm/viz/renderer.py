@@ -31,6 +31,18 @@ from .._errors import ConfigError
 from .._extras import require_extra
 from . import raster as R
 
+#: Frame headline of each task the renderer draws.
+_NAMES = {
+    "tethered": "TETHERED",
+    "cruise": "CRUISE",
+    "heading": "HEADING",
+    "altitude": "ALTITUDE",
+    "gust": "GUST",
+    "recovery": "RECOVERY",
+}
+#: Tasks with a target heading (the heading-error gauge; the others show the airspeed).
+_HEADING_TASKS = ("heading", "altitude", "gust")
+
 __all__ = ["ACCENT", "BACKGROUND", "INK", "STROKE", "Renderer", "flap_angles_deg"]
 
 # ------------------------------------------------------------------------------- colours
@@ -175,8 +187,8 @@ class Renderer:
     """
 
     def __init__(self, task: str, width: int = 480, height: int = 360) -> None:
-        if task not in ("tethered", "cruise", "heading"):
-            raise ConfigError(f"unknown task {task!r}: expected tethered, cruise or heading")
+        if task not in _NAMES:
+            raise ConfigError(f"unknown task {task!r}: expected one of {', '.join(_NAMES)}")
         if not (isinstance(width, int) and isinstance(height, int)) or width < 320 or height < 240:
             raise ConfigError(f"frame size {width}x{height} must be integers >= 320x240")
         self.task, self.width, self.height = task, width, height
@@ -202,7 +214,7 @@ class Renderer:
             self.rear_rect = (rx0, top, W - pad, ry1)
             gauge_box = (rx0, ry1 + 6, W - pad, H - pad)
             labels = ["throttle", "gearbox offset", "altitude error"]
-            labels.append("heading error" if self.task == "heading" else "airspeed")
+            labels.append("heading error" if self.task in _HEADING_TASKS else "airspeed")
             self.chart_rects: list[tuple[int, int, int, int]] = []
         else:
             self.map_rect = None
@@ -241,8 +253,7 @@ class Renderer:
         img = np.empty((self.height, self.width, 3), dtype=np.uint8)
         img[:] = BACKGROUND
         R.fill_rect(img, 0, self.header_h - 3, self.width, self.header_h - 2, LIGHT)
-        names = {"tethered": "TETHERED", "cruise": "CRUISE", "heading": "HEADING"}
-        R.text(img, self.width - 4, 4, names[self.task], MID, 1, align="right")
+        R.text(img, self.width - 4, 4, _NAMES[self.task], MID, 1, align="right")
         R.text(img, self.width - 4, 13, "AIFM", LIGHT, 1, align="right")
         if self.map_rect is not None:
             x0, y0, x1, y1 = self.map_rect
@@ -483,7 +494,7 @@ class Renderer:
             dz = float(pos[2]) - float(state["target_altitude_m"])
             tz = float(state["target_altitude_m"])
             g["altitude error"].draw(img, dz, f"{_signed(dz, 2)} m", 0.0, f"target {tz:.1f} m")
-        if self.task == "heading":
+        if self.task in _HEADING_TASKS:
             psi = float(state.get("heading_rad", 0.0))
             err = math.degrees(_wrap(float(state.get("target_heading_rad", psi)) - psi))
             tdeg = math.degrees(float(state.get("target_heading_rad", psi)))

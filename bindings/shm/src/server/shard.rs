@@ -108,7 +108,7 @@ impl Shard {
             Some(t) => task_of(t).ok_or_else(|| {
                 Reply(
                     status::CONFIG,
-                    format!("unknown task {t:?}: expected \"tethered\", \"cruise\" or \"heading\""),
+                    format!("unknown task {t:?}: expected one of {}", TaskKind::expected()),
                 )
             })?,
             None => cur.map(|c| (c.task, 0)).ok_or_else(|| {

@@ -1,5 +1,5 @@
 //! [`FlightState`]: the bookkeeping the free-flight tasks ([`super::cruise`],
-//! [`super::heading`]) share (targets, altitude-error statistics, action change, crash flag,
+//! [`super::heading`], [`super::altitude`], [`super::gust`], [`super::recovery`]) share (targets, altitude-error statistics, action change, crash flag,
 //! the common metrics and the common part of success), so each task keeps only what is its own.
 //! The common observation block and envelope are [`super::FLIGHT_OBS`], [`super::flight_obs`]
 //! and [`super::flight_envelope_exceeded`].
@@ -93,12 +93,34 @@ impl FlightState {
     /// Record a step (altitude error, action change, envelope); returns the altitude error and
     /// the termination.
     pub fn step(&mut self, s: &Snapshot, action: [f64; 2], prev: [f64; 2]) -> (f64, TaskStep) {
+        let terminated = flight_envelope_exceeded(s, self.target_altitude, self.altitude_band);
+        self.record(s, action, prev, terminated)
+    }
+
+    /// [`Self::step`] with the task's own termination `terminated` instead of the common
+    /// envelope (the recovery task starts outside it).
+    pub fn record(
+        &mut self,
+        s: &Snapshot,
+        action: [f64; 2],
+        prev: [f64; 2],
+        terminated: bool,
+    ) -> (f64, TaskStep) {
         let dh = self.altitude_error(s);
         self.alt.push(dh);
         self.action_change.push(action_change(action, prev));
-        let terminated = flight_envelope_exceeded(s, self.target_altitude, self.altitude_band);
         self.crashed |= terminated;
         (dh, TaskStep { terminated })
+    }
+
+    /// Whether the episode has ended in a crash (termination or divergence) so far.
+    pub fn crashed(&self) -> bool {
+        self.crashed
+    }
+
+    /// Termination band on |altitude error| [m].
+    pub fn altitude_band(&self) -> f64 {
+        self.altitude_band
     }
 
     /// Episode end (`diverged` counts as a crash): write the task's `own` metrics followed by

@@ -8,11 +8,16 @@
 //!
 //! Tasks: [`tethered`] (the paper's test bed: track a yaw moment and a frequency), [`cruise`]
 //! (hold altitude and airspeed in light turbulence), [`heading`] (turn to a random heading and
-//! hold altitude).
+//! hold altitude), [`altitude`] (track a schedule of altitude steps and ramps with the
+//! throttle), [`gust`] (hold altitude and heading through MIL-F-8785C discrete gusts),
+//! [`recovery`] (recover from a random upset).
 
+pub mod altitude;
 pub mod cruise;
 pub mod flight;
+pub mod gust;
 pub mod heading;
+pub mod recovery;
 pub mod tethered;
 
 use serde::{Deserialize, Serialize};
@@ -36,17 +41,23 @@ pub enum TaskKind {
     Cruise,
     /// Free flight: turn to a random heading and hold it.
     Heading,
+    /// Free flight: track a random schedule of altitude steps and ramps, holding the heading.
+    Altitude,
+    /// Free flight: hold altitude and heading through discrete gusts in moderate turbulence.
+    Gust,
+    /// Free flight: recover from a random upset (bank, pitch, rates, airspeed).
+    Recovery,
 }
 
 impl TaskKind {
-    /// Parse "tethered" | "cruise" | "heading" (case-insensitive).
+    /// Every task, in registry order.
+    pub const ALL: [TaskKind; 6] =
+        [Self::Tethered, Self::Cruise, Self::Heading, Self::Altitude, Self::Gust, Self::Recovery];
+
+    /// Parse a task name ([`Self::name`], case-insensitive).
     pub fn parse(s: &str) -> Option<Self> {
-        match s.to_ascii_lowercase().as_str() {
-            "tethered" => Some(Self::Tethered),
-            "cruise" => Some(Self::Cruise),
-            "heading" => Some(Self::Heading),
-            _ => None,
-        }
+        let s = s.to_ascii_lowercase();
+        Self::ALL.into_iter().find(|t| t.name() == s)
     }
     /// Lower-case name.
     pub fn name(&self) -> &'static str {
@@ -54,7 +65,18 @@ impl TaskKind {
             Self::Tethered => "tethered",
             Self::Cruise => "cruise",
             Self::Heading => "heading",
+            Self::Altitude => "altitude",
+            Self::Gust => "gust",
+            Self::Recovery => "recovery",
         }
+    }
+    /// The task names quoted and comma-separated, for error messages.
+    pub fn expected() -> String {
+        Self::ALL.map(|t| format!("{:?}", t.name())).join(", ")
+    }
+    /// A free-flight task (every task but the tethered bed).
+    pub fn is_free_flight(&self) -> bool {
+        *self != Self::Tethered
     }
 }
 

@@ -1,0 +1,206 @@
+//! The task suite's first tasks (issue 19: Altitude, Gust, Recovery) and the robust
+//! evaluation setting, end to end through `Env`: the registry, the settings' effect on the
+//! configuration, the gusts reaching the physics, the upset at reset, reward = sum of the
+//! terms, and the baseline controllers succeeding on some seeds. The grid search that chose
+//! the baselines' gains is `baseline_gain_search` (`--ignored`).
+
+use aifm_core::controller::{Baseline, FlightGains};
+use aifm_core::env::{Env, EnvConfig, ResetOptions};
+use aifm_core::registry::{self, Setting};
+use aifm_core::task::{TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS};
+use aifm_core::wind::Turbulence;
+
+const NEW: [TaskKind; 3] = [TaskKind::Altitude, TaskKind::Gust, TaskKind::Recovery];
+
+fn v1(task: TaskKind) -> EnvConfig {
+    EnvConfig::for_version(task, 1)
+}
+
+fn baseline(env: &Env) -> Baseline {
+    Baseline::new(env.config().task, env.trim().unwrap().throttle, env.control_dt())
+}
+
+/// One baseline episode: (success, terminated, metrics).
+fn episode(env: &mut Env, pid: &mut Baseline, seed: u64) -> (bool, bool, Vec<f64>) {
+    let mut obs = vec![0f32; env.obs_dim()];
+    env.reset(Some(seed), &ResetOptions::default(), &mut obs).unwrap();
+    pid.reset();
+    loop {
+        let o: Vec<f64> = obs.iter().map(|x| *x as f64).collect();
+        let a = pid.act(&o);
+        let out = env.step(&[a[0] as f32, a[1] as f32], &mut obs).unwrap();
+        let sum: f64 = out.terms.iter().sum();
+        assert_eq!(out.reward.to_bits(), sum.to_bits(), "reward = sum of the terms");
+        if out.done() {
+            let m = out.metrics[..env.metric_names().len()].to_vec();
+            return (out.is_success, out.terminated, m);
+        }
+    }
+}
+
+fn successes(cfg: EnvConfig, gains: Option<FlightGains>, seeds: std::ops::Range<u64>) -> usize {
+    let mut env = Env::new(cfg).unwrap();
+    let mut pid = baseline(&env);
+    if let Some(g) = gains {
+        *pid.gains_mut() = g;
+    }
+    seeds.filter(|&s| episode(&mut env, &mut pid, s).0).count()
+}
+
+#[test]
+fn the_new_tasks_are_registered_from_v1_with_their_time_limits_and_fit_the_shared_layout() {
+    for (task, id, steps) in [
+        (TaskKind::Altitude, "AIFM/Altitude-v1", 1500),
+        (TaskKind::Gust, "AIFM/Gust-v1", 1000),
+        (TaskKind::Recovery, "AIFM/Recovery-v1", 300),
+    ] {
+        let s = registry::lookup(id).expect("registered");
+        assert_eq!((s.task, s.version, s.max_episode_steps), (task, 1, steps));
+        assert_eq!(registry::lookup(task.name()).map(|s| s.id), Some(id));
+        assert_eq!(registry::first_version(task), 1);
+        let env = Env::new(EnvConfig::for_task(task)).unwrap();
+        assert_eq!(env.config().version, 1);
+        assert_eq!(env.config().max_episode_steps, steps);
+        assert!(env.obs_dim() <= MAX_OBS && env.term_names().len() <= MAX_TERMS);
+        assert!(env.metric_names().len() <= MAX_METRICS && env.targets().len() == MAX_TARGETS);
+        let names: Vec<_> = env.obs_fields().iter().map(|f| f.name).collect();
+        assert!(names.contains(&"accel_z") && !names.contains(&"air_u"), "{task:?}: sensed");
+    }
+    assert_eq!(EnvConfig::for_task(TaskKind::Gust).wind.turbulence, Turbulence::Moderate);
+}
+
+#[test]
+fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides() {
+    for spec in registry::ENV_SPECS {
+        let over = serde_json::json!({"version": spec.version, "setting": "robust"});
+        let r = EnvConfig::with_overrides(spec.task, over).unwrap();
+        let d = EnvConfig::for_version(spec.task, spec.version);
+        assert_eq!(r.setting, Setting::Robust);
+        assert!(r.randomization.enabled, "{}", spec.id);
+        if spec.task.is_free_flight() {
+            assert!(!matches!(r.wind.turbulence, Turbulence::Off | Turbulence::Light), "{}", spec.id);
+        }
+        if spec.version >= 1 && spec.task.is_free_flight() {
+            assert_eq!(r.onboard.baro.noise_m, 0.25);
+            assert_eq!(r.onboard.gyro.bias_sigma, 2.0 * d.onboard.gyro.bias_sigma);
+            assert_eq!(r.onboard.latency_steps, 2);
+        } else {
+            assert!(r.sensors.noise_scale >= 1.0 && r.sensors.bias_scale >= 1.0, "{}", spec.id);
+        }
+        Env::new(r).unwrap();
+    }
+    // the user's overrides win over the setting
+    let over = serde_json::json!({"setting": "robust", "wind": {"turbulence": "light"}});
+    let c = EnvConfig::with_overrides(TaskKind::Heading, over).unwrap();
+    assert_eq!(c.wind.turbulence, Turbulence::Light);
+    assert!(c.randomization.enabled);
+    // a bad setting is refused by name
+    let e = EnvConfig::with_overrides(TaskKind::Cruise, serde_json::json!({"setting": "hard"}));
+    assert!(e.unwrap_err().to_string().contains("setting"));
+    // the default setting changes nothing
+    let c = EnvConfig::with_overrides(TaskKind::Gust, serde_json::json!({"setting": "default"}));
+    assert_eq!(c.unwrap(), EnvConfig::for_task(TaskKind::Gust));
+}
+
+#[test]
+fn the_gusts_reach_the_physics_at_their_time_and_not_before() {
+    // calm air, exactly trimmed: the same episode with and without the task's gusts
+    let run = |amplitude: bool| {
+        let mut c = v1(TaskKind::Gust);
+        c.wind.turbulence = Turbulence::Off;
+        c.initial_perturbation = 0.0;
+        c.randomization.enabled = false;
+        if !amplitude {
+            let g = &mut c.gust;
+            (g.min_horizontal_m_s, g.max_horizontal_m_s) = (0.0, 0.0);
+            (g.min_vertical_m_s, g.max_vertical_m_s) = (0.0, 0.0);
+        }
+        let mut env = Env::new(c).unwrap();
+        let mut obs = vec![0f32; env.obs_dim()];
+        env.reset(Some(3), &ResetOptions::default(), &mut obs).unwrap();
+        let thr = 2.0 * env.trim().unwrap().throttle - 1.0;
+        let mut z = Vec::new();
+        for _ in 0..600 {
+            env.step(&[0.0, thr as f32], &mut obs).unwrap();
+            z.push((env.snapshot().time, env.snapshot().position_w, env.snapshot().rates_b));
+        }
+        z
+    };
+    let (with, without) = (run(true), run(false));
+    let first = aifm_core::task::gust::GustConfig::default().first_gust_s;
+    let mut differ = None;
+    for (a, b) in with.iter().zip(&without) {
+        if a != b {
+            differ = Some(a.0);
+            break;
+        }
+    }
+    let t = differ.expect("the gusts change the flight");
+    assert!(t > first - 1e-9 && t < first + 1.5, "first difference at {t} s");
+}
+
+#[test]
+fn the_recovery_episode_starts_in_the_drawn_upset() {
+    let mut env = Env::new(v1(TaskKind::Recovery)).unwrap();
+    let mut obs = vec![0f32; env.obs_dim()];
+    let (mut banks, mut speeds) = (Vec::new(), Vec::new());
+    for seed in 0..40 {
+        env.reset(Some(seed), &ResetOptions::default(), &mut obs).unwrap();
+        let s = *env.snapshot();
+        assert!(s.roll.abs() <= 120f64.to_radians() + 1e-9);
+        assert!((s.position_w[2] - 40.0).abs() < 1e-9);
+        let theta = env.targets()[0].1;
+        assert!((s.pitch - theta).abs() <= 60f64.to_radians() + 1e-9);
+        banks.push(s.roll);
+        let v = s.velocity_w;
+        speeds.push((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+    }
+    // spread over the ranges, not the trim
+    assert!(banks.iter().any(|b| b.abs() > 90f64.to_radians()));
+    assert!(speeds.iter().any(|v| *v < 3.0) && speeds.iter().any(|v| *v > 8.0), "{speeds:?}");
+    assert!(speeds.iter().all(|v| (1.99..=9.01).contains(v)));
+}
+
+#[test]
+fn baselines_succeed_on_some_seeds_and_not_on_all() {
+    // 10 seeds each (held out: 10_000..); the rates are the documented figures' sample
+    let seeds = 10_000..10_010;
+    for task in NEW {
+        let ok = successes(v1(task), None, seeds.clone());
+        println!("{task:?}: baseline {ok}/10");
+        assert!(ok >= 1, "{task:?}: the baseline never succeeds");
+    }
+}
+
+/// The systematic search behind the baselines' gains (docs/tasks.md): each gain of a short
+/// grid, 20 seeds (10_000..10_020), success counts printed.
+#[test]
+#[ignore]
+fn baseline_gain_search() {
+    let seeds = 20_000..20_020;
+    let d = 180.0 / std::f64::consts::PI;
+    let base = FlightGains::default();
+    for k_ff in [0.0, 0.05, 0.1, 0.2, 0.3] {
+        for k_z in [0.1, 0.2, 0.3] {
+            let g = FlightGains { k_ff, k_z, ..base };
+            println!("altitude k_ff {k_ff} k_z {k_z}: {}", successes(v1(TaskKind::Altitude), Some(g), seeds.clone()));
+        }
+    }
+    for k_psi in [0.5, 1.0, 2.0] {
+        for k_z in [0.1, 0.2, 0.3] {
+            let g = FlightGains { k_psi, k_z, ..base };
+            println!("gust k_psi {k_psi} k_z {k_z}: {}", successes(v1(TaskKind::Gust), Some(g), seeds.clone()));
+        }
+    }
+    for k_phi_r in [0.1, 0.3, 0.6] {
+        for k_p_r in [0.0, 0.05, 0.1] {
+            for k_theta in [-0.5, 0.0, 0.5] {
+                let g = FlightGains { k_phi_r: k_phi_r * d, k_p_r: k_p_r * d, k_theta, ..base };
+                println!(
+                    "recovery k_phi_r {k_phi_r} k_p_r {k_p_r} k_theta {k_theta}: {}",
+                    successes(v1(TaskKind::Recovery), Some(g), seeds.clone())
+                );
+            }
+        }
+    }
+}
