@@ -289,19 +289,19 @@ fn forced_divergence_ends_with_a_finite_observation() {
     for kind in TASKS {
         let mut cfg = EnvConfig::for_task(kind);
         match kind {
-            // an absurd 10 km/s vertical gust from t = 0.1 s
-            TaskKind::Cruise | TaskKind::Heading => {
+            // a 100 V battery on the tethered bed: the crank runs away at full throttle
+            TaskKind::Tethered => {
+                cfg.params.motor.battery_ocv = aifm_core::params::BatteryOcv::Constant;
+                cfg.params.motor.battery_voltage = 100.0;
+            }
+            // free flight: an absurd 10 km/s vertical gust from t = 0.1 s
+            _ => {
                 cfg.wind.gusts = vec![Gust {
                     start_s: 0.1,
                     duration_s: 0.2,
                     amplitude_w: [0.0, 0.0, 1e4],
                     ..Gust::default()
                 }]
-            }
-            // a 100 V battery on the tethered bed: the crank runs away at full throttle
-            TaskKind::Tethered => {
-                cfg.params.motor.battery_ocv = aifm_core::params::BatteryOcv::Constant;
-                cfg.params.motor.battery_voltage = 100.0;
             }
         }
         let mut env = make(cfg);

@@ -39,12 +39,28 @@ fn episode(env: &mut Env, pid: &mut Baseline, seed: u64) -> (bool, bool, Vec<f64
 }
 
 fn successes(cfg: EnvConfig, gains: Option<FlightGains>, seeds: std::ops::Range<u64>) -> usize {
+    summary(cfg, gains, seeds).0
+}
+
+/// Successes, crashes and the mean of the first metric over `seeds`.
+fn summary(
+    cfg: EnvConfig,
+    gains: Option<FlightGains>,
+    seeds: std::ops::Range<u64>,
+) -> (usize, usize, f64) {
     let mut env = Env::new(cfg).unwrap();
     let mut pid = baseline(&env);
     if let Some(g) = gains {
         *pid.gains_mut() = g;
     }
-    seeds.filter(|&s| episode(&mut env, &mut pid, s).0).count()
+    let (mut ok, mut crashed, mut m0, n) = (0, 0, 0.0, seeds.end - seeds.start);
+    for s in seeds {
+        let (success, terminated, m) = episode(&mut env, &mut pid, s);
+        ok += success as usize;
+        crashed += terminated as usize;
+        m0 += m[0] / n as f64;
+    }
+    (ok, crashed, m0)
 }
 
 #[test]
@@ -78,7 +94,11 @@ fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides() {
         assert_eq!(r.setting, Setting::Robust);
         assert!(r.randomization.enabled, "{}", spec.id);
         if spec.task.is_free_flight() {
-            assert!(!matches!(r.wind.turbulence, Turbulence::Off | Turbulence::Light), "{}", spec.id);
+            assert!(
+                !matches!(r.wind.turbulence, Turbulence::Off | Turbulence::Light),
+                "{}",
+                spec.id
+            );
         }
         if spec.version >= 1 && spec.task.is_free_flight() {
             assert_eq!(r.onboard.baro.noise_m, 0.25);
@@ -162,7 +182,7 @@ fn the_recovery_episode_starts_in_the_drawn_upset() {
 }
 
 #[test]
-fn baselines_succeed_on_some_seeds_and_not_on_all() {
+fn baselines_succeed_on_some_seeds() {
     // 10 seeds each (held out: 10_000..); the rates are the documented figures' sample
     let seeds = 10_000..10_010;
     for task in NEW {
@@ -179,26 +199,33 @@ fn baselines_succeed_on_some_seeds_and_not_on_all() {
 fn baseline_gain_search() {
     let seeds = 20_000..20_020;
     let d = 180.0 / std::f64::consts::PI;
-    let base = FlightGains::default();
-    for k_ff in [0.0, 0.05, 0.1, 0.2, 0.3] {
+    let base = FlightGains::default(); // each task's search varies these around the defaults
+    let only = std::env::var("AIFM_SEARCH").unwrap_or_default();
+    for k_ff in
+        [0.0, 0.05, 0.1, 0.2, 0.3].into_iter().filter(|_| only.is_empty() || only == "altitude")
+    {
         for k_z in [0.1, 0.2, 0.3] {
             let g = FlightGains { k_ff, k_z, ..base };
-            println!("altitude k_ff {k_ff} k_z {k_z}: {}", successes(v1(TaskKind::Altitude), Some(g), seeds.clone()));
+            let r = summary(v1(TaskKind::Altitude), Some(g), seeds.clone());
+            println!(
+                "altitude k_ff {k_ff} k_z {k_z}: (successes, crashes, mean second-half RMS) {r:?}"
+            );
         }
     }
     for k_psi in [0.5, 1.0, 2.0] {
         for k_z in [0.1, 0.2, 0.3] {
             let g = FlightGains { k_psi, k_z, ..base };
-            println!("gust k_psi {k_psi} k_z {k_z}: {}", successes(v1(TaskKind::Gust), Some(g), seeds.clone()));
+            let r = summary(v1(TaskKind::Gust), Some(g), seeds.clone());
+            println!("gust k_psi {k_psi} k_z {k_z}: (successes, crashes, mean max loss) {r:?}");
         }
     }
     for k_phi_r in [0.1, 0.3, 0.6] {
         for k_p_r in [0.0, 0.05, 0.1] {
             for k_theta in [-0.5, 0.0, 0.5] {
                 let g = FlightGains { k_phi_r: k_phi_r * d, k_p_r: k_p_r * d, k_theta, ..base };
+                let r = summary(v1(TaskKind::Recovery), Some(g), seeds.clone());
                 println!(
-                    "recovery k_phi_r {k_phi_r} k_p_r {k_p_r} k_theta {k_theta}: {}",
-                    successes(v1(TaskKind::Recovery), Some(g), seeds.clone())
+                    "recovery k_phi_r {k_phi_r} k_p_r {k_p_r} k_theta {k_theta}: (successes, crashes, mean recovery time) {r:?}"
                 );
             }
         }

@@ -105,10 +105,25 @@ impl Default for FlightGains {
             k_vz: -0.05,
             k_i: 0.01,
             k_bank: 0.3,
-            k_ff: 0.1,
+            k_ff: 0.3,
             k_phi_r: 0.3 * d,
-            k_p_r: 0.05 * d,
+            k_p_r: 0.1 * d,
             k_theta: 0.0,
+        }
+    }
+}
+
+impl FlightGains {
+    /// The gains of `task`'s baseline (from `baseline_gain_search`, 20 seeds): the defaults,
+    /// except Altitude (K_z = 0.10 /m with K_ff = 0.3 s/m: 4 of 20 seeds, 0.20 with 0.3: 1)
+    /// Gust (K_z = 0.10 /m: the Cruise-tuned 0.20 loses more altitude through the gusts, 0
+    /// of 20 seeds against 1) and Recovery (K_θ = 0.5 /rad: 13 of 20 seeds against 8 at 0).
+    pub fn for_task(task: TaskKind) -> Self {
+        let d = Self::default();
+        match task {
+            TaskKind::Altitude | TaskKind::Gust => Self { k_z: 0.10, ..d },
+            TaskKind::Recovery => Self { k_theta: 0.5, ..d },
+            _ => d,
         }
     }
 }
@@ -137,7 +152,7 @@ impl Baseline {
             task,
             trim_throttle,
             control_dt,
-            gains: FlightGains::default(),
+            gains: FlightGains::for_task(task),
             comb: Comb::new(),
             z_int: 0.0,
             c_int: 0.0,

@@ -238,7 +238,9 @@ impl EnvConfig {
                 None => {
                     return Err(ConfigError::Invalid {
                         field: "setting".into(),
-                        message: format!("{v} is not an evaluation setting (\"default\" or \"robust\")"),
+                        message: format!(
+                            "{v} is not an evaluation setting (\"default\" or \"robust\")"
+                        ),
                     })
                 }
             },
@@ -499,7 +501,9 @@ impl Env {
                 })?;
                 let v = tr.airspeed;
                 let task = match kind {
-                    TaskKind::Cruise => Task::Cruise(CruiseTask::new(cfg.cruise.clone(), v, episode_s)),
+                    TaskKind::Cruise => {
+                        Task::Cruise(CruiseTask::new(cfg.cruise.clone(), v, episode_s))
+                    }
                     TaskKind::Altitude => {
                         Task::Altitude(AltitudeTask::new(cfg.altitude.clone(), v, episode_s))
                     }

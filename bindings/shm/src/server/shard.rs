@@ -108,7 +108,10 @@ impl Shard {
             Some(t) => task_of(t).ok_or_else(|| {
                 Reply(
                     status::CONFIG,
-                    format!("unknown task {t:?}: expected one of {}", TaskKind::expected()),
+                    format!(
+                        "unknown task {t:?}: expected one of {}",
+                        aifm_core::task::TaskKind::expected()
+                    ),
                 )
             })?,
             None => cur.map(|c| (c.task, 0)).ok_or_else(|| {

@@ -74,11 +74,11 @@ impl Default for AltitudeConfig {
             max_step_m: 8.0,
             max_offset_m: 10.0,
             step_probability: 0.5,
-            min_ramp_m_s: 0.3,
+            min_ramp_m_s: 0.5,
             max_ramp_m_s: 1.0,
-            first_change_s: 3.0,
-            change_interval_s: 7.0,
-            jitter_s: 2.0,
+            first_change_s: 2.0,
+            change_interval_s: 3.5,
+            jitter_s: 1.0,
             success_altitude_rms: 0.5,
             altitude_band: 15.0,
             action_rate_scale: 0.0,
@@ -278,12 +278,8 @@ impl AltitudeTask {
     /// Success and metrics at the episode end.
     pub fn finish(&mut self, s: &Snapshot, diverged: bool, metrics: &mut [f64]) -> bool {
         let alt = self.flight.altitude();
-        let own = [
-            self.alt_tail.rms(),
-            alt.rms(),
-            alt.max_abs(),
-            self.max_heading_error.to_degrees(),
-        ];
+        let own =
+            [self.alt_tail.rms(), alt.rms(), alt.max_abs(), self.max_heading_error.to_degrees()];
         self.flight.finish(s, diverged, own, metrics)
             && self.alt_tail.rms() < self.cfg.success_altitude_rms
     }
@@ -319,7 +315,9 @@ mod tests {
                     // a ramp: the rate times the time, then held at its size
                     let half = 0.5 * c.delta_m.abs() / c.rate_m_s;
                     let (h, r) = c.at(c.start_s + half);
-                    assert!((h - 0.5 * c.delta_m).abs() < 1e-9 && (r.abs() - c.rate_m_s).abs() < 1e-12);
+                    assert!(
+                        (h - 0.5 * c.delta_m).abs() < 1e-9 && (r.abs() - c.rate_m_s).abs() < 1e-12
+                    );
                     assert_eq!(c.at(c.start_s + 3.0 * half), (c.delta_m, 0.0));
                 }
             }
