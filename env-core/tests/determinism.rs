@@ -25,6 +25,7 @@ mod common;
 use aifm_core::controller::Baseline;
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
 use aifm_core::realism::SensorConfig;
+use aifm_core::registry;
 use aifm_core::task::TaskKind;
 use aifm_core::wind::{Gust, GustShape, Turbulence};
 use common::{check_golden, hashed_action, Fnv1a};
@@ -34,8 +35,8 @@ const SEED: u64 = 77;
 /// Amplitude of the perturbation added to the baseline's action.
 const NUDGE: f64 = 0.15;
 
-fn config(task: TaskKind) -> EnvConfig {
-    let mut c = EnvConfig::for_task(task);
+fn config(task: TaskKind, version: u32) -> EnvConfig {
+    let mut c = EnvConfig::for_version(task, version);
     c.sensors = SensorConfig { noise_scale: 1.0, bias_scale: 1.0, delay_steps: 1 };
     c.actuator_delay_steps = 1;
     c.wind.turbulence = Turbulence::Moderate;
@@ -70,9 +71,9 @@ fn hash_env(h: &mut Fnv1a, env: &Env) {
     }
 }
 
-/// Digest and length (control steps) of one full episode of `task`.
-fn episode(task: TaskKind) -> (u64, usize) {
-    let cfg = config(task);
+/// Digest and length (control steps) of one full episode of `task` at configuration `version`.
+fn episode(task: TaskKind, version: u32) -> (u64, usize) {
+    let cfg = config(task, version);
     let mut env = Env::new(cfg.clone()).expect("valid configuration");
     let trim_throttle = env.trim().map_or(0.5, |t| t.throttle);
     let mut ctl = Baseline::new(task, trim_throttle, env.control_dt());
@@ -102,11 +103,21 @@ fn episode(task: TaskKind) -> (u64, usize) {
 
 #[test]
 fn a_full_turbulent_noisy_randomised_episode_of_every_task_matches_its_golden_digest() {
-    for task in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
-        let (d, steps) = episode(task);
-        assert_eq!(episode(task), (d, steps), "{task:?}: rerun differs");
-        println!("{task:?}: {steps} control steps, digest {d:016x}");
-        let name = task.name();
+    // every registered (task, version): v0 and v1 of the first three, v1 of the suite's others
+    // (v1: onboard sensors and estimator, servo play, the v1 drivetrain)
+    for spec in registry::ENV_SPECS {
+        let (task, version) = (spec.task, spec.version);
+        if task == TaskKind::Tethered && version == 1 {
+            continue; // v1 only turns the sensor noise on, which this configuration does anyway
+        }
+        let (d, steps) = episode(task, version);
+        assert_eq!(episode(task, version), (d, steps), "{task:?} v{version}: rerun differs");
+        println!("{task:?} v{version}: {steps} control steps, digest {d:016x}");
+        let name = if version == 0 {
+            task.name().to_string()
+        } else {
+            format!("{}_v{version}", task.name())
+        };
         check_golden(
             &format!("{}/tests/golden/episode_{name}.digest", env!("CARGO_MANIFEST_DIR")),
             d,
