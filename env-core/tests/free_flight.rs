@@ -323,10 +323,7 @@ fn physics_step_convergence_picks_three_substeps_per_control_step() {
             }
         }
     }
-    assert_eq!(
-        within,
-        vec![(0.0025, true), (0.005, true), (1.0 / 150.0, true), (0.01, true)]
-    );
+    assert_eq!(within, vec![(0.0025, true), (0.005, true), (1.0 / 150.0, true), (0.01, true)]);
     // 10 ms passes since the wings' apparent mass is in the body (docs/model.md §6.2): it adds
     // 55-59 % to I_xx, so the roll subsidence (≈ −284 1/s without it) stays inside RK4's
     // stability interval (|λ dt| < 2.785) at 10 ms; before, 10 ms grew the discrete roll mode
@@ -457,11 +454,10 @@ fn floquet_modes_match_the_prototype() {
         fa.modes.iter().filter(|x| x.kind == ModeKind::ShortPeriod).map(|x| x.re).collect();
     let sp_mean = sp.iter().sum::<f64>() / sp.len() as f64;
     assert!((sp_mean + 23.2).abs() < 2.0, "short period {sp:?}");
-    // fast modes from the Lyapunov exponents: roll ≈ −177 (RK4 at the default 20/3 ms: its
-    // amplification factor R(λ dt) = 0.30 per step at λ dt = −1.89, −254 at 5 ms, −284 at
-    // 1 ms; docs/flight_modes.md), crank
+    // fast modes from the Lyapunov exponents: roll ≈ −171 1/s at the default 20/3 ms (the
+    // wings' roll apparent mass, docs/model.md §6.2, adds 55-59 % to I_xx: without it −284 at
+    // 1 ms, and RK4's amplification at 20/3 ms made it −177), crank
     let roll = m(ModeKind::RollSubsidence);
-    // the wings' roll apparent mass (docs/model.md §6.2) slows it further
     assert!(!roll.resolved && roll.re < -150.0, "roll {}", roll.re);
     assert!(m(ModeKind::Crank).re < -50.0);
     // all modes stable on the free-flight design, the orbit is a fixed point, and the
