@@ -57,7 +57,12 @@ pub(crate) fn check(
 
 /// [`check`] for a count (steps, a version number): `value` in `[lo, hi]`, reported in the same
 /// [`ConfigError::OutOfRange`] form.
-pub(crate) fn check_count(field: &str, value: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
+pub(crate) fn check_count(
+    field: &str,
+    value: usize,
+    lo: usize,
+    hi: usize,
+) -> Result<(), ConfigError> {
     if (lo..=hi).contains(&value) {
         Ok(())
     } else {

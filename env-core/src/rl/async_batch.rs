@@ -26,7 +26,9 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 
-use crate::rl::batch::{step_row, step_rows, AutoresetMode, BatchBuffers, BatchEnv, BatchOut, Slot};
+use crate::rl::batch::{
+    step_row, step_rows, AutoresetMode, BatchBuffers, BatchEnv, BatchOut, Slot,
+};
 use crate::rl::env::{EnvConfig, EnvError, ResetOptions, ACTION_DIM};
 use crate::rl::task::{MAX_METRICS, MAX_TERMS};
 
@@ -128,15 +130,8 @@ fn run(cell: &mut Cell, job: Job, mode: AutoresetMode, d: usize) {
             let o = out.out();
             let a: &[f32] = &action[..];
             let opts = ResetOptions::default();
-            let mut rows = step_rows!(
-                std::slice::from_mut(slot),
-                a,
-                o,
-                d,
-                iter_mut,
-                chunks,
-                chunks_mut
-            );
+            let mut rows =
+                step_rows!(std::slice::from_mut(slot), a, o, d, iter_mut, chunks, chunks_mut);
             match rows.next() {
                 Some(row) => step_row(mode, &opts, row),
                 None => Ok(()),
@@ -409,7 +404,11 @@ impl AsyncBatchEnv {
     /// (zero elsewhere). Refused when fewer than `batch_size` envs are in flight. If an env's
     /// step failed, its error is returned after the batch is collected (the other rows are
     /// valid; that env is idle again).
-    pub fn recv(&mut self, env_ids: &mut [usize], out: &mut BatchOut<'_>) -> Result<(), AsyncError> {
+    pub fn recv(
+        &mut self,
+        env_ids: &mut [usize],
+        out: &mut BatchOut<'_>,
+    ) -> Result<(), AsyncError> {
         let (b, d) = (self.batch_size, self.obs_dim);
         if env_ids.len() != b {
             return Err(EnvError::Buffer { got: env_ids.len(), expected: b }.into());

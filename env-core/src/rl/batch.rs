@@ -206,7 +206,11 @@ macro_rules! step_rows {
 pub(crate) use step_rows;
 
 /// Step one env (or reset it, if a `NextStep` reset is pending) and fill its output rows.
-pub(crate) fn step_row(mode: AutoresetMode, opts: &ResetOptions, row: StepRow<'_>) -> Result<(), EnvError> {
+pub(crate) fn step_row(
+    mode: AutoresetMode,
+    opts: &ResetOptions,
+    row: StepRow<'_>,
+) -> Result<(), EnvError> {
     let ((((((((((((slot, a), o), fo), te), me), r), tm), tr), dv), dn), su), wr) = row;
     *wr = false;
     if slot.pending_reset {
