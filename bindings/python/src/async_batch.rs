@@ -105,13 +105,18 @@ impl AsyncBatchEnv {
         actions: PyReadonlyArray2<'py, f32>,
         env_ids: PyReadonlyArray1<'py, i64>,
     ) -> PyResult<()> {
-        let ids = env_ids.as_slice().map_err(|e| raise(py, Kind::Action, format!("env_ids: {e}")))?;
+        let ids =
+            env_ids.as_slice().map_err(|e| raise(py, Kind::Action, format!("env_ids: {e}")))?;
         let shape = actions.shape().to_vec();
         if shape != [ids.len(), 2] {
             return Err(raise(
                 py,
                 Kind::Action,
-                format!("actions have shape {shape:?}, expected ({}, 2) for {} env ids", ids.len(), ids.len()),
+                format!(
+                    "actions have shape {shape:?}, expected ({}, 2) for {} env ids",
+                    ids.len(),
+                    ids.len()
+                ),
             ));
         }
         let n = self.inner.len();

@@ -54,11 +54,7 @@ pub(crate) fn configs_of(
         ));
     }
     if num_threads > 1024 {
-        return Err(raise(
-            py,
-            Kind::Config,
-            format!("num_threads = {num_threads} must be ≤ 1024"),
-        ));
+        return Err(raise(py, Kind::Config, format!("num_threads = {num_threads} must be ≤ 1024")));
     }
     let configs: Vec<EnvConfig> = match configs_json {
         Some(list) => {
@@ -66,10 +62,7 @@ pub(crate) fn configs_of(
                 return Err(raise(
                     py,
                     Kind::Config,
-                    format!(
-                        "configs has {} entries, expected num_envs = {num_envs}",
-                        list.len()
-                    ),
+                    format!("configs has {} entries, expected num_envs = {num_envs}", list.len()),
                 ));
             }
             let mut v = Vec::with_capacity(num_envs);

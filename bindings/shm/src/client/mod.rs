@@ -841,16 +841,10 @@ impl Client {
             let s = &conn.shards[k];
             let w = self.waiting;
             let sent = send(s)?;
-            let (header, payload) = wait_for(
-                &conn.node,
-                s,
-                &w,
-                w.spin_max,
-                timeout,
-                what,
-                &self.interrupt,
-                || receive(s, &sent),
-            )?;
+            let (header, payload) =
+                wait_for(&conn.node, s, &w, w.spin_max, timeout, what, &self.interrupt, || {
+                    receive(s, &sent)
+                })?;
             let mut extra = 0;
             while let Ok(Some(_)) = receive(s, &sent) {
                 extra += 1;
