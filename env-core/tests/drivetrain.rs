@@ -234,7 +234,7 @@ fn v1_drive_trims_with_more_battery_power_than_v0() {
     );
     assert_eq!(u1, t1.throttle);
     // the back-driven part of each cycle now loses power in the gear instead of creating it,
-    // and R_b dissipates: more battery power for the same flight (+0.9 %)
+    // and R_b dissipates: more battery power for the same flight (+1.1 %: 0.3290 against 0.3253 W)
     assert!(t1.power > t0.power * 1.005, "{} vs {}", t1.power, t0.power);
     // the mid-pack cell (3.84 V open circuit, ≈ 3.79 V under load) needs less duty than 3.7 V
     assert!(t1.throttle < t0.throttle);

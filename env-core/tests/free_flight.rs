@@ -145,8 +145,9 @@ fn trim_converges_and_matches_the_prototype() {
     assert!((tr.pitch_section.to_degrees() - 8.903).abs() < 0.5, "{}", tr.pitch_section);
     assert!((tr.power - 0.325).abs() < 0.01, "power {}", tr.power);
 
-    // paper preset (spec §3.1: 0.6027, −4.222°, 4.545 Hz, 4.65°), at 5 ms (see the
-    // physics-step test: its own 10 ms default is too coarse for free flight)
+    // paper preset (spec §3.1: 0.6027, −4.222°, 4.545 Hz, 4.65°), at 5 ms, the prototype's step
+    // (its own 10 ms default is inside RK4's stability interval too, discrete roll −128.2 1/s,
+    // docs/flight_modes.md "Physics step", but no turn-convergence run backs it for this preset)
     let mut p = Params { motor: Motor::v0(), ..Params::paper() };
     p.numerics.dt = 0.005;
     let (_, tr, _) = trimmed(p);
@@ -325,7 +326,7 @@ fn physics_step_convergence_picks_three_substeps_per_control_step() {
     }
     assert_eq!(within, vec![(0.0025, true), (0.005, true), (1.0 / 150.0, true), (0.01, true)]);
     // 10 ms passes since the wings' apparent mass is in the body (docs/model.md §6.2): it adds
-    // 55-59 % to I_xx, so the roll subsidence (≈ −284 1/s without it) stays inside RK4's
+    // 55-59 % to I_xx, so the roll subsidence (−283 1/s without it) stays inside RK4's
     // stability interval (|λ dt| < 2.785) at 10 ms; before, 10 ms grew the discrete roll mode
     let mut p = Params::free_flight();
     p.numerics.dt = 0.01;
@@ -455,8 +456,8 @@ fn floquet_modes_match_the_prototype() {
     let sp_mean = sp.iter().sum::<f64>() / sp.len() as f64;
     assert!((sp_mean + 23.2).abs() < 2.0, "short period {sp:?}");
     // fast modes from the Lyapunov exponents: roll ≈ −171 1/s at the default 20/3 ms (the
-    // wings' roll apparent mass, docs/model.md §6.2, adds 55-59 % to I_xx: without it −284 at
-    // 1 ms, and RK4's amplification at 20/3 ms made it −177), crank
+    // wings' roll apparent mass, docs/model.md §6.2, adds 55-59 % to I_xx: −179 at 1 ms, −283
+    // without it), crank
     let roll = m(ModeKind::RollSubsidence);
     assert!(!roll.resolved && roll.re < -150.0, "roll {}", roll.re);
     assert!(m(ModeKind::Crank).re < -50.0);

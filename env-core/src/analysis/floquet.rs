@@ -112,8 +112,9 @@ impl ReducedState {
 
 /// Multipliers below this are not resolved by the one-cycle finite-difference monodromy (its
 /// entries are of order 1 and carry errors of about 1e-9 or more; non-normality amplifies
-/// them): at 4.8 Hz this is Re λ ≲ −33 1/s. The roll subsidence (≈ −280 1/s, μ ≈ 1e-26) and
-/// the crank mode (≈ −80 1/s) are such modes.
+/// them): at the 4.7 Hz trim this is Re λ ≲ −33 1/s. The roll subsidence (≈ −179 1/s at dt
+/// 1 ms, −171 at the free-flight default 20/3 ms; μ ≈ 3e-17) and the crank mode (≈ −88 1/s)
+/// are such modes.
 pub const UNRESOLVED_MULTIPLIER: f64 = 1e-3;
 
 /// Settings of the analysis.
@@ -683,7 +684,7 @@ pub fn exponents(p: &Params, airspeed: f64) -> Result<Vec<Mode>, FloquetError> {
 /// On a periodic orbit these are the real parts of the Floquet exponents (a complex pair twice;
 /// a coordinate along the flow such as [`ReducedState::CrankAngle`] adds a zero). Unlike the
 /// eigenvalues of the one-cycle monodromy, whose resolution ends near |μ| ≈ 1e-9
-/// (Re λ ≈ −100 1/s at 4.8 Hz) because the FD matrix has entries of order 1, they resolve the
+/// (Re λ ≈ −100 1/s at 4.7 Hz) because the FD matrix has entries of order 1, they resolve the
 /// fast modes (roll subsidence, crank) too. Sorted from the largest down.
 ///
 /// Only the most negative exponents converge quickly (the frame aligns at the rate of their gap

@@ -661,10 +661,12 @@ impl Params {
         let mut p = Self::paper();
         p.wing.root_dihedral = 15.0f64.to_radians();
         p.tail = Tail::default();
-        // the coupled body adds fast modes (roll subsidence ≈ −284 1/s) and flap-rate bobbing:
-        // 20/3 ms (3 RK4 steps per 20 ms control step, |λ dt| = 1.9 inside RK4's 2.785) matches
-        // 1 ms to 0.02° of heading 5 s into a turn; at 10 ms RK4 turns the roll subsidence
-        // into a spurious unstable mode (28° off) (`tests/free_flight.rs`, docs/flight_modes.md)
+        // the coupled body adds fast modes (roll subsidence −179 1/s at 1 ms; −283 without the
+        // wings' apparent mass in its mass matrix, docs/model.md §6.2) and flap-rate bobbing:
+        // 20/3 ms (3 RK4 steps per 20 ms control step, λ dt = −1.19 inside RK4's −2.785, a
+        // discrete −171 1/s roll mode) matches 1 ms to 0.005° of heading 5 s into a turn; 10 ms
+        // is inside the stability interval too (λ dt = −1.79, a discrete −125.8 1/s roll mode,
+        // 0.002° off), the limit is 15.5 ms (`tests/free_flight.rs`, docs/flight_modes.md)
         p.numerics.dt = 1.0 / 150.0;
         p
     }
