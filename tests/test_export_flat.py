@@ -75,3 +75,25 @@ def test_bad_flat_files_are_config_errors(tmp_path: Path) -> None:
         _core.MlpPolicy(str(tmp_path / "junk.safetensors"))
     with pytest.raises(ConfigError, match="cannot read"):
         _core.MlpPolicy(str(tmp_path / "missing.safetensors"))
+
+
+def test_a_flat_file_loads_back_into_the_actor_it_was_written_from(tiny_run: Path) -> None:
+    from aifm.export.flat import load_flat
+    from aifm.export.onnx import save_onnx
+
+    flat = export(tiny_run, tiny_run.parent / "roundtrip.safetensors", "flat")
+    actor, back = actor_from_run(tiny_run), load_flat(flat)
+    for a, b in zip(actor.weights + actor.biases, back.weights + back.biases, strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert back.obs_mean is not None and actor.obs_mean is not None
+    assert np.array_equal(back.obs_mean, actor.obs_mean)
+    assert (back.algo, back.env_id, back.activation, back.output, back.clip_obs) == (
+        actor.algo, actor.env_id, actor.activation, actor.output, actor.clip_obs
+    )
+    # the ONNX graph rebuilt from the file acts as the run's own export
+    obs = _observations(64)
+    rebuilt = save_onnx(back, tiny_run.parent / "rebuilt.onnx")
+    direct = export(tiny_run, tiny_run.parent / "direct.onnx", "onnx")
+    assert np.array_equal(OnnxController(rebuilt).predict(obs), OnnxController(direct).predict(obs))
+    with pytest.raises(ConfigError, match="not an aifm flat policy"):
+        load_flat(tiny_run.parent / "direct.onnx")

@@ -35,7 +35,7 @@ import numpy as np
 from .._extras import require_extra
 from .actor import Actor, metadata
 
-__all__ = ["FORMAT", "flat_tensors", "save_flat"]
+__all__ = ["FORMAT", "flat_tensors", "load_flat", "save_flat"]
 
 FORMAT = "aifm-policy-flat/1"
 
@@ -70,3 +70,45 @@ def save_flat(actor: Actor, path: str | Path) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     save_file(flat_tensors(actor), str(p), metadata=meta)
     return p
+
+
+def load_flat(path: str | Path) -> Actor:
+    """The :class:`~aifm.export.actor.Actor` a flat file holds (the inverse of
+    :func:`save_flat`): e.g. to build its ONNX graph again with
+    :func:`aifm.export.onnx.to_onnx` without the training run. A file that is not
+    :data:`FORMAT` is a :class:`~aifm.ConfigError`."""
+    require_extra("export", "reading a flat weight export", "safetensors.numpy")
+    import json
+
+    from safetensors import safe_open
+    from safetensors.numpy import load_file
+
+    from .._errors import ConfigError
+
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            meta = f.metadata() or {}
+        t = load_file(str(path))
+    except Exception as e:  # safetensors' own error types differ between versions
+        raise ConfigError(f"{path}: not an aifm flat policy (cannot read it: {e})") from e
+    if meta.get("format") != FORMAT:
+        raise ConfigError(
+            f"{path}: not an aifm flat policy (format {meta.get('format')!r}, expected {FORMAT!r})"
+        )
+    n = int(meta["n_layers"])
+    return Actor(
+        algo=meta["algo"],
+        env_id=meta["env_id"],
+        env_kwargs=json.loads(meta["env_kwargs"]),
+        weights=[t[f"weight.{k}"] for k in range(n)],
+        biases=[t[f"bias.{k}"] for k in range(n)],
+        activation=meta["activation"],
+        output=meta["output"],
+        action_low=t["action_low"],
+        action_high=t["action_high"],
+        obs_mean=t.get("obs_mean"),
+        obs_std=t.get("obs_std"),
+        clip_obs=float(meta["clip_obs"]),
+        obs_names=json.loads(meta["obs_layout"]),
+        source={"run": meta.get("source_run", ""), "model": meta.get("source_model", "")},
+    )
