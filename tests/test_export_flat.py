@@ -88,7 +88,11 @@ def test_a_flat_file_loads_back_into_the_actor_it_was_written_from(tiny_run: Pat
     assert back.obs_mean is not None and actor.obs_mean is not None
     assert np.array_equal(back.obs_mean, actor.obs_mean)
     assert (back.algo, back.env_id, back.activation, back.output, back.clip_obs) == (
-        actor.algo, actor.env_id, actor.activation, actor.output, actor.clip_obs
+        actor.algo,
+        actor.env_id,
+        actor.activation,
+        actor.output,
+        actor.clip_obs,
     )
     # the ONNX graph rebuilt from the file acts as the run's own export
     obs = _observations(64)

@@ -56,7 +56,7 @@ def test_single_and_native_vector_env_are_bit_identical(env_id: str) -> None:
     single = aifm.AifmEnv(env_id, config=cfg)
     venv = AifmVectorEnv(env_id, num_envs=2, config=cfg)
     o1, i1 = single.reset(seed=7)
-    o2, i2 = venv.reset(seed=[7, 8])
+    o2, _ = venv.reset(seed=[7, 8])
     assert o1.tobytes() == o2[0].tobytes()
     assert any(k.startswith("target_") for k in i1)
     rng = np.random.default_rng(0)

@@ -118,7 +118,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     15 m from the schedule), bank > 80°, pitch > 60°, airspeed outside 1.5-15 m/s; recovery:
     ground or airspeed > 20 m/s only) or the physics diverges (``info["diverged"]``).
     ``truncated``: the time limit (tethered 10 s, cruise, heading and gust 20 s, altitude 30 s,
-    recovery 6 s at 50 Hz) handled by the core. At the episode end ``info`` carries ``is_success`` and the task metrics.
+    recovery 6 s at 50 Hz) handled by the core. At the episode end ``info`` carries
+    ``is_success`` and the task metrics.
 
     ## Reset
     ``reset(seed=None, options=None)``: ``seed`` (integer in 0..=2**64-1) reseeds the core's

@@ -3,7 +3,8 @@
 The ids are declared once, in the core (``aifm_core::registry::ENV_SPECS``, read here through
 ``_core.env_specs()``): :data:`ENV_SPECS` maps every id to its task, configuration version and
 time limit. :data:`ENV_IDS` maps each task name to its first id (a bare task name means it:
-v0 for the first three tasks, v1 for the suite's) and :data:`LATEST_IDS` to its newest id. Every entry point accepts a task name or an id
+v0 for the first three tasks, v1 for the suite's) and :data:`LATEST_IDS` to its newest id.
+Every entry point accepts a task name or an id
 (:func:`task_of`, :func:`version_of`).
 
 Version history (each registered id):
