@@ -105,7 +105,7 @@ fn asynchronous(
         let mut send: Vec<usize> = std::mem::take(&mut held);
         let mut got = ids.clone();
         got.rotate_left(round % batch);
-        if round % 2 == 0 && got.len() > 1 {
+        if round.is_multiple_of(2) && got.len() > 1 {
             held.push(got.pop().unwrap());
         }
         send.extend(got);

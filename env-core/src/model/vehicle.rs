@@ -485,8 +485,7 @@ impl Vehicle {
         let qdd = f.crank_acc;
         let WingMass { m, r, i_cg } = self.wing;
         let mut out = Wrench::default();
-        let mut parts = MovingParts::default();
-        parts.inertia = -self.mean_wing_inertia;
+        let mut parts = MovingParts { inertia: -self.mean_wing_inertia, ..MovingParts::default() };
         for (motion, frame, axis, mean_spar) in [
             (f.kin.right_wing(), &f.right_frame, -Vector3::x(), &self.mean_spar[0]),
             (f.kin.left_wing(), &f.left_frame, Vector3::x(), &self.mean_spar[1]),
