@@ -174,6 +174,9 @@ EXPORT_MISSING = "onnx, onnxruntime, safetensors, minari, stable-baselines3, pyy
         (["train", "--timesteps", "64"],
          "aifm train needs the 'train' extra: pip install 'aifm[train]' "
          f"(missing: {TRAIN_MISSING})"),
+        (["benchmark", "--env", "AIFM/Recovery-v1", "--out", "bench"],
+         "aifm benchmark needs the 'train' extra: pip install 'aifm[train]' "
+         f"(missing: {TRAIN_MISSING})"),
         (["lint-configs", "cfg.yml"],
          "aifm lint-configs needs the 'train' extra: pip install 'aifm[train]' "
          f"(missing: {TRAIN_MISSING})"),
@@ -198,7 +201,7 @@ EXPORT_MISSING = "onnx, onnxruntime, safetensors, minari, stable-baselines3, pyy
          "aifm sim tethered (figure7.png) needs the 'plot' extra: pip install 'aifm[plot]' "
          "(missing: matplotlib)"),
     ],
-    ids=["train", "lint-configs", "evaluate-run", "evaluate-ray", "evaluate-onnx", "export",
+    ids=["train", "benchmark", "lint-configs", "evaluate-run", "evaluate-ray", "evaluate-onnx", "export",
          "record", "rllib", "sim"],
 )  # fmt: skip
 def test_each_command_names_the_extra_it_needs(

@@ -9,6 +9,8 @@
     aifm evaluate ... --ray [ADDRESS] [--ray-actors N]
     aifm evaluate --onnx FILE [--env ID] [--episodes 100] ...
     aifm export   RUN_DIR --format onnx|flat --out FILE [--model best|final|FILE]
+    aifm benchmark --env ID [--algo ppo] [--seeds 0,1,2] --out DIR [--setting robust]
+                  [--timesteps N] [--episodes 100] ...
     aifm record   --controller pid|RUN_DIR|FILE.onnx --env ID --episodes N --out DATASET_ID
     aifm rllib    [--env AIFM/Heading-v0] [--config training_configs/rllib_ppo.yml] ...
     aifm serve    --num-envs N [--env ID] [--workers W] [--run-id ID] ...
@@ -239,6 +241,56 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--ray-actors", type=_pos_int, default=None, help="Ray actors (default: one per CPU)"
     )
+
+    b = sub.add_parser(
+        "benchmark",
+        help="train on several seeds, evaluate the runs and the baseline in both settings",
+        description="Train ALGO with its shipped config once per seed, evaluate every run and "
+        "the PID baseline on the same held-out seeds in the default and robust settings; "
+        "writes results.json, results.md and learning_curve.png into --out "
+        "(docs/training.md).",
+    )
+    b.add_argument("--env", required=True, help=f"env id ({envs})")
+    b.add_argument("--algo", default="ppo", help=f"algorithm ({', '.join(ALGOS)}; default ppo)")
+    b.add_argument(
+        "--seeds", default="0,1,2", metavar="S,S,...", help="training seeds (default 0,1,2)"
+    )
+    b.add_argument("--out", required=True, metavar="DIR", help="benchmark folder (new or empty)")
+    b.add_argument(
+        "--setting",
+        default=None,
+        help=f"evaluate in this setting only ({', '.join(SETTINGS)}; default both)",
+    )
+    b.add_argument("--timesteps", type=_pos_int, default=None, help="override n_timesteps")
+    b.add_argument(
+        "--episodes",
+        type=_pos_int,
+        default=100,
+        help=f"held-out episodes per controller and setting (seeds {TEST_SEED}..; default 100)",
+    )
+    b.add_argument(
+        "--eval-freq",
+        type=_pos_int,
+        default=50_000,
+        help="env steps between the runs' periodic evaluations (the learning curve; default 50000)",
+    )
+    b.add_argument(
+        "--eval-episodes",
+        type=_pos_int,
+        default=20,
+        help="episodes per periodic evaluation, on the validation seeds (default 20)",
+    )
+    b.add_argument(
+        "--hyperparams",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help="override entries of the shipped config (as aifm train; recorded in results.json)",
+    )
+    b.add_argument(
+        "--num-threads", type=_nonneg_int, default=0, help="env workers of each training"
+    )
+    b.add_argument("--no-progress", action="store_true", help="no progress bars")
 
     x = sub.add_parser(
         "export",
@@ -507,6 +559,33 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_benchmark(a: argparse.Namespace) -> int:
+    require_extra("train", "aifm benchmark")  # SB3, torch, PyYAML, tqdm
+    from .training.benchmark import BenchmarkSettings, benchmark
+    from .training.hyperparams import parse_overrides
+
+    res = benchmark(
+        BenchmarkSettings(
+            env_id=a.env,
+            out=a.out,
+            algo=a.algo,
+            seeds=a.seeds,
+            settings=SETTINGS if a.setting is None else (a.setting,),
+            timesteps=a.timesteps,
+            episodes=a.episodes,
+            eval_freq=a.eval_freq,
+            eval_episodes=a.eval_episodes,
+            hyperparams=parse_overrides(a.hyperparams),
+            num_threads=a.num_threads,
+            progress=not a.no_progress,
+        )
+    )
+    print(Path(res["files"][1]).read_text())
+    for f in res["files"]:
+        print(f)
+    return 0
+
+
 def _cmd_export(a: argparse.Namespace) -> int:
     require_extra("export", "aifm export")
     from .export import export
@@ -600,6 +679,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_serve(a)
         if a.command == "export":
             return _cmd_export(a)
+        if a.command == "benchmark":
+            return _cmd_benchmark(a)
         if a.command == "record":
             require_extra("export", "aifm record")
             from .datasets import record_from_args
