@@ -201,8 +201,8 @@ EXPORT_MISSING = "onnx, onnxruntime, safetensors, minari, stable-baselines3, pyy
          "aifm sim tethered (figure7.png) needs the 'plot' extra: pip install 'aifm[plot]' "
          "(missing: matplotlib)"),
     ],
-    ids=["train", "benchmark", "lint-configs", "evaluate-run", "evaluate-ray", "evaluate-onnx", "export",
-         "record", "rllib", "sim"],
+    ids=["train", "benchmark", "lint-configs", "evaluate-run", "evaluate-ray", "evaluate-onnx",
+         "export", "record", "rllib", "sim"],
 )  # fmt: skip
 def test_each_command_names_the_extra_it_needs(
     user: dict[str, object], args: list[str], message: str
