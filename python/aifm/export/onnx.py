@@ -114,8 +114,16 @@ def to_onnx(actor: Actor) -> Any:
         ]
     else:  # SB3's unscale_action: low + (0.5 * (y + 1.0) * (high - low)), float32
         f32 = np.float32
+        # onnxruntime's vectorised Tanh can return 1 ulp beyond ±1 (torch's does not), which
+        # the rescale would carry outside the action bounds: clamp it to [−1, 1] first
         nodes += [
-            helper.make_node("Tanh", [x], ["squashed"]),
+            helper.make_node("Tanh", [x], ["tanh_raw"]),
+            helper.make_node(
+                "Max", ["tanh_raw", const("minus_one", np.array(-1.0, f32))], ["tanh_lo"]
+            ),
+            helper.make_node(
+                "Min", ["tanh_lo", const("plus_one", np.array(1.0, f32))], ["squashed"]
+            ),
             helper.make_node("Add", ["squashed", const("one", np.array(1.0, f32))], ["plus1"]),
             helper.make_node("Mul", [const("half", np.array(0.5, f32)), "plus1"], ["half_y"]),
             helper.make_node("Mul", ["half_y", const("span", (high - low).astype(f32))], ["s"]),
