@@ -326,8 +326,11 @@ def test_save_png_round_trips(tmp_path: Path) -> None:
 def testexample_frames(tmp_path: Path) -> None:
     paths = example_frames(tmp_path)
     assert sorted(p.name for p in paths) == [
+        "frame_altitude.png",
         "frame_cruise.png",
+        "frame_gust.png",
         "frame_heading.png",
+        "frame_recovery.png",
         "frame_tethered.png",
     ]
     for p in paths:

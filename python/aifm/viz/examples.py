@@ -1,7 +1,7 @@
-"""Example frames of the three tasks under the baseline controller:
-``python -m aifm.viz.examples DIR`` writes ``frame_heading.png``, ``frame_cruise.png`` (after
-2 s of flight) and ``frame_tethered.png`` (after 4.5 s, so its strip charts show a target
-step)."""
+"""Example frames of every task under the baseline controller:
+``python -m aifm.viz.examples DIR`` writes ``frame_<task>.png`` for each task's first id:
+heading and cruise after 2 s of flight, altitude and gust after 3 s, recovery after 1 s (the
+upset being flown out), tethered after 4.5 s (so its strip charts show a target step)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,14 @@ from .raster import save_png
 
 __all__ = ["example_frames"]
 
-_EXAMPLE_SECONDS = {"tethered": 4.5, "cruise": 2.0, "heading": 2.0}
+_EXAMPLE_SECONDS = {
+    "tethered": 4.5,
+    "cruise": 2.0,
+    "heading": 2.0,
+    "altitude": 3.0,
+    "gust": 3.0,
+    "recovery": 1.0,
+}
 
 
 def example_frames(out_dir: str | Path, seed: int = 0) -> list[Path]:
