@@ -45,6 +45,9 @@ CURRENT: str = "AifmVectorEnv"
 GYM_CLASSES = ("AifmVectorEnv", "ShmVectorEnv", "RayVectorEnv")
 SB3_CLASSES = ("AifmVecEnv", "ShmVecEnv", "RayVecEnv")
 
+#: The envs the factories made for the current test (``conftest.py`` closes them after it).
+MADE: list[Any] = []
+
 
 def _config_of(thunk: Any) -> tuple[str, dict[str, Any], int | None]:
     """The task, configuration and seed of the env a thunk makes (skips for a non-aifm env)."""
@@ -87,6 +90,7 @@ def AsyncVectorEnv(
     class's business, the flag is ignored)."""
     task, kw, seed = _config_of(env_fns[0])
     venv = _vector(task, len(env_fns), autoreset_mode, kw)
+    MADE.append(venv)
     if seed is not None:  # make_env seeds each env and its action space: do the same
         seeds = [getattr(f, "aifm_seed", None) for f in env_fns]
         venv.reset(seed=seeds)
@@ -164,7 +168,9 @@ def _vec(task: str, n: int, kw: dict[str, Any]) -> Any:
 def DummyVecEnv(env_fns: list[Any], **_: Any) -> Any:
     """SB3's ``DummyVecEnv(env_fns)`` signature; builds :data:`CURRENT`."""
     task, kw, _seed = _config_of(env_fns[0])
-    return _vec(task, len(env_fns), kw)
+    venv = _vec(task, len(env_fns), kw)
+    MADE.append(venv)
+    return venv
 
 
 SubprocVecEnv = DummyVecEnv

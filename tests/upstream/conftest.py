@@ -4,9 +4,10 @@ image or dict spaces, subprocess start methods).
 
 Gymnasium's tests (``gymnasium/``) run over ``AifmVectorEnv``, ``ShmVectorEnv`` and
 ``RayVectorEnv``; stable-baselines3's (``sb3/``) over ``AifmVecEnv``, ``ShmVecEnv`` and
-``RayVecEnv`` (the Ray ones only with ``AIFM_UPSTREAM_RAY=1``, not in ``make test``: run so,
-their factories built the local class over a stale core in the first try, to be looked into;
-Ray's own parity tests are in tests/transports/ray).
+``RayVecEnv``. The Ray classes carry the marker ``ray``: ``make pytest-ray`` runs them (in the
+Ray venv), ``make pytest`` does not. They share one local Ray instance for the session
+(:func:`_ray_session`), and every env a test made is closed after it (the upstream tests do not
+always close theirs, and a leaked actor would hold its CPU until the end of the session).
 """
 
 from __future__ import annotations
@@ -73,10 +74,7 @@ SKIP: dict[str, str] = {
 
 
 def _classes(path: Path) -> tuple[str, ...]:
-    classes = factories.SB3_CLASSES if "sb3" in path.parts else factories.GYM_CLASSES
-    if not os.environ.get("AIFM_UPSTREAM_RAY"):
-        classes = tuple(c for c in classes if not c.startswith("Ray"))
-    return classes
+    return factories.SB3_CLASSES if "sb3" in path.parts else factories.GYM_CLASSES
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
@@ -104,14 +102,15 @@ def aifm_class(request: pytest.FixtureRequest) -> str:
     return request.param
 
 
-@pytest.fixture(autouse=True, scope="session")
-def _ray_down() -> object:
+@pytest.fixture(scope="session")
+def _ray_session() -> object:
+    """One local Ray instance for every Ray test of the session (4 logical CPUs: a test may
+    hold two batches of one actor each, and nothing else runs in it), shut down at the end."""
+    ray = pytest.importorskip("ray")
+    if not ray.is_initialized():
+        ray.init(num_cpus=4, include_dashboard=False, log_to_driver=False)
     yield None
-    if "ray" in sys.modules:
-        import ray
-
-        if ray.is_initialized():
-            ray.shutdown()
+    ray.shutdown()
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -149,9 +148,14 @@ def _shm_domain() -> object:
 
 
 @pytest.fixture(autouse=True)
-def _stop_servers(aifm_class: str) -> object:
-    """The upstream tests do not always close their envs: stop the servers a test started."""
+def _close_envs(request: pytest.FixtureRequest, aifm_class: str) -> object:
+    """The upstream tests do not always close their envs: close every env the factories made
+    for this test (the actors of a Ray env, the servers of a shm env)."""
+    if aifm_class.startswith("Ray"):
+        request.getfixturevalue("_ray_session")
     yield None
+    while factories.MADE:
+        factories.MADE.pop().close()
     if aifm_class.startswith("Shm"):
         from aifm.shm import vector
 
