@@ -485,11 +485,12 @@ impl Vehicle {
         let qdd = f.crank_acc;
         let WingMass { m, r, i_cg } = self.wing;
         let mut out = Wrench::default();
-        let mut parts = MovingParts::default();
-        parts.inertia = -self.mean_wing_inertia;
+        let mut parts = MovingParts { inertia: -self.mean_wing_inertia, ..Default::default() };
+        // the frames by value: references into `f` kept in this array made the caller store the
+        // whole `FlapOutput` (and spill around the strip kernel): 9.4 k instructions per step
         for (motion, frame, axis, mean_spar) in [
-            (f.kin.right_wing(), &f.right_frame, -Vector3::x(), &self.mean_spar[0]),
-            (f.kin.left_wing(), &f.left_frame, Vector3::x(), &self.mean_spar[1]),
+            (f.kin.right_wing(), f.right_frame, -Vector3::x(), &self.mean_spar[0]),
+            (f.kin.left_wing(), f.left_frame, Vector3::x(), &self.mean_spar[1]),
         ] {
             let wd = motion.d[0] * q1d;
             let wdd = motion.d[1] * q1d * q1d + motion.d[0] * qdd;
