@@ -234,7 +234,8 @@ pub struct AddedMass {
     pub tt: Matrix3<f64>,
     /// Σ m_a n_c (p × n_c)ᵀ [kg m].
     pub tr: Matrix3<f64>,
-    /// Σ m_a (p × n_c)(p × n_c)ᵀ [kg m²].
+    /// Σ m_a (p × n_c)(p × n_c)ᵀ [kg m²], summed on the lower triangle (the upper mirrors it;
+    /// summed there its entries would differ only in rounding).
     pub rr: Matrix3<f64>,
 }
 
@@ -253,7 +254,23 @@ impl AddedMass {
         let mq = q * m_a;
         self.tt += mn * n_c.transpose();
         self.tr += mn * q.transpose();
-        self.rr += mq * q.transpose();
+        // rr's lower triangle only: its (i, j) and (j, i) differ only in rounding, the body's
+        // Cholesky reads the lower one, and `mirror_rr` copies it up once after the strips
+        for i in 0..3 {
+            for j in 0..=i {
+                self.rr[(i, j)] += mq[i] * q[j];
+            }
+        }
+    }
+
+    /// Fill rr's upper triangle from its lower one (after the last [`Self::add_strip`]).
+    #[inline(always)]
+    fn mirror_rr(&mut self) {
+        for i in 0..3 {
+            for j in 0..i {
+                self.rr[(j, i)] = self.rr[(i, j)];
+            }
+        }
     }
 
     /// The 6×6 symmetric matrix `[[tt, tr], [trᵀ, rr]]` of this and `other` together.
@@ -599,6 +616,9 @@ impl WingModel {
                 o.thrust_qdd = thrust_q.get(l);
             }
             o.attached = attached.get(l) / self.n as f64;
+            if FULL {
+                o.added_mass.mirror_rr();
+            }
         }
         out
     }
