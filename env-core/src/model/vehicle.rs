@@ -229,12 +229,46 @@ struct WingMass {
 }
 
 impl WingMass {
-    /// Inertia about the reference point of a wing with its hinge at `hinge` and spar `spar`.
+    /// Inertia about the reference point of a wing with its hinge at `hinge` and spar `spar`:
+    /// `(|ρ|² 1 − ρ ρᵀ) m + (1 − s sᵀ) i_cg` with ρ = hinge + r s.
+    #[inline(always)]
     fn inertia(&self, hinge: &Vector3<f64>, spar: &Vector3<f64>) -> Matrix3<f64> {
         let rho = hinge + spar * self.r;
-        (Matrix3::identity() * rho.norm_squared() - rho * rho.transpose()) * self.m
-            + (Matrix3::identity() - spar * spar.transpose()) * self.i_cg
+        let n2 = rho.norm_squared();
+        // entry (i, j) of the matrix form, each product once (ρ_i ρ_j = ρ_j ρ_i exactly): the
+        // identity's 1 and 0 kept as operands so the bits match `(1 |ρ|² − ρ ρᵀ) m + ...`
+        symmetric(|i, j| {
+            let one = if i == j { 1.0 } else { 0.0 };
+            (one * n2 - rho[i] * rho[j]) * self.m + (one - spar[i] * spar[j]) * self.i_cg
+        })
     }
+
+    /// d/dt of [`Self::inertia`] relative to the body with ρ̇ = r ṡ:
+    /// `(2 ρ·ρ̇ 1 − ρ̇ ρᵀ − ρ ρ̇ᵀ) m − (ṡ sᵀ + s ṡᵀ) i_cg`.
+    #[inline(always)]
+    fn inertia_rate(
+        &self,
+        rho: &Vector3<f64>,
+        rho_dot: &Vector3<f64>,
+        spar: &Vector3<f64>,
+        spar_dot: &Vector3<f64>,
+    ) -> Matrix3<f64> {
+        let d = 2.0 * rho.dot(rho_dot);
+        // symmetric bit for bit: (z − a) − b = (z − b) − a with z = 0 · d off the diagonal
+        symmetric(|i, j| {
+            let one = if i == j { 1.0 } else { 0.0 };
+            (one * d - rho_dot[i] * rho[j] - rho[i] * rho_dot[j]) * self.m
+                - (spar_dot[i] * spar[j] + spar[i] * spar_dot[j]) * self.i_cg
+        })
+    }
+}
+
+/// The symmetric 3×3 matrix with entry `f(i, j)` at (i, j) and (j, i), i ≥ j (6 evaluations).
+#[inline(always)]
+fn symmetric(f: impl Fn(usize, usize) -> f64) -> Matrix3<f64> {
+    let (xx, yy, zz) = (f(0, 0), f(1, 1), f(2, 2));
+    let (yx, zx, zy) = (f(1, 0), f(2, 0), f(2, 1));
+    Matrix3::new(xx, yx, zx, yx, yy, zy, zx, zy, zz)
 }
 
 impl Vehicle {
@@ -506,11 +540,7 @@ impl Vehicle {
             parts.first_moment += (s - mean_spar) * (m * r);
             parts.first_moment_rate += rho_dot * m;
             parts.inertia += self.wing.inertia(&frame.hinge, s);
-            parts.inertia_rate += (Matrix3::identity() * (2.0 * rho.dot(&rho_dot))
-                - rho_dot * rho.transpose()
-                - rho * rho_dot.transpose())
-                * m
-                - (s_dot * s.transpose() + s * s_dot.transpose()) * i_cg;
+            parts.inertia_rate += self.wing.inertia_rate(&rho, &rho_dot, s, &s_dot);
             parts.momentum += rho.cross(&rho_dot) * m + axis * (i_cg * wd);
         }
         // the drive's angular momentum −h q̇1 x̂ (rotor and crank about −x as q1 grows, CCW
