@@ -401,6 +401,7 @@ impl TetheredBed {
             [0.0, -self.gravity],
             Vector3::zeros(),
             &mut self.inflow(),
+            true,
         )
     }
 
@@ -494,6 +495,7 @@ impl TetheredBed {
                 [0.0, -self.gravity],
                 Vector3::zeros(),
                 &mut self.inflow(),
+                false,
             );
             let m = o.motor;
             let dc = self.servo.rate(s[2], self.cfg.offset);

@@ -169,6 +169,7 @@ impl FlappingModel {
             gravity_yz,
             hinge_centre,
             &mut PerSide(inflow),
+            true,
         )
     }
 
@@ -194,13 +195,15 @@ impl FlappingModel {
             gravity_yz,
             hinge_centre,
             &mut PerSide(inflow),
+            false,
         );
         CrankOutput { crank_acc: o.crank_acc, crank_torque: o.crank_torque, motor: o.motor }
     }
 
     /// [`Self::evaluate`] with an inflow that gives strip `i` of both wings at once (positions and
     /// frames right, left) and also returns 1/U; `FULL = false` fills only the crank equation
-    /// (wing loads hold their hinge terms alone).
+    /// (wing loads hold their hinge terms alone); `added_mass = false` leaves the wings'
+    /// [`WingLoads::added_mass`] zero (a caller that does not move the body by it).
     #[inline(always)]
     pub(crate) fn evaluate_with<const FULL: bool, F: FlapInflow>(
         &self,
@@ -211,6 +214,7 @@ impl FlappingModel {
         gravity_yz: V2,
         hinge_centre: Vector3<f64>,
         inflow: &mut F,
+        added_mass: bool,
     ) -> FlapOutput {
         let (sin_q1, cos_q1) = crate::math::portable::sin_cos(q1);
         let kin = self.geometry.pair(cos_q1, sin_q1, c);
@@ -225,6 +229,7 @@ impl FlappingModel {
             [&rm, &lm],
             &crank,
             &mut WithFrames(inflow, frames),
+            added_mass,
         );
         let q0 = r0.hinge * rm.d[0] + l0.hinge * lm.d[0];
         let added_inertia = -(r0.hinge_qdd * rm.d[0] + l0.hinge_qdd * lm.d[0]);

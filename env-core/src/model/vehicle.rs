@@ -389,13 +389,16 @@ impl Vehicle {
     /// the returned [`BodyState`] carries it, so [`Self::derivative`] hands
     /// [`body::derivative`] the normalised quaternion (not the raw stage one): the quaternion
     /// rate is `½ q̂ ⊗ (0, ω)` with `q̂ = q · (1/|q|)`. The step renormalises after each RK4 step.
+    /// The wings' apparent mass against the body's acceleration is not summed here (the
+    /// `FlapOutput`'s `added_mass` is zero; [`Self::moving_parts`] gives it): loads and
+    /// diagnostics do not depend on it, and this runs once per control step for the observation.
     pub fn evaluate(
         &self,
         x: &[f64; NX],
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w));
+        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w), false);
         (f, d, g, b)
     }
 
@@ -406,7 +409,7 @@ impl Vehicle {
         u: &Controls,
         air: &AirSample,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, air);
+        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, air, false);
         (f, d, g, b)
     }
 
@@ -426,18 +429,20 @@ impl Vehicle {
     pub fn moving_parts(&self, x: &[f64; NX]) -> (MovingParts, Matrix6<f64>) {
         let u = Controls::default();
         let air = AirSample::uniform(Vector3::zeros());
-        let (flap, _, _, _, parts) = self.evaluate_with::<false>(x, &u, &air);
+        let (flap, _, _, _, parts) = self.evaluate_with::<false>(x, &u, &air, self.apparent_mass);
         (parts, self.added_mass(&flap))
     }
 
     /// [`Self::evaluate`]; with `DIAG = false` the diagnostics that the state derivative does not
-    /// use (airspeed, α, β) are left at zero.
+    /// use (airspeed, α, β) are left at zero; with `added_mass = false` the wings' apparent mass
+    /// against the body's acceleration is not summed (zero in the `FlapOutput`).
     #[inline(always)]
     fn evaluate_with<const DIAG: bool>(
         &self,
         x: &[f64; NX],
         u: &Controls,
         air: &AirSample,
+        added_mass: bool,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState, MovingParts) {
         let mut a = [0.0; 13];
         a.copy_from_slice(&x[..13]);
@@ -463,6 +468,7 @@ impl Vehicle {
             [-g_b.y, g_b.z],
             self.hinge - cg,
             &mut BodyInflow { rel_air, w_b },
+            added_mass,
         );
         let wings = Wrench {
             force: flap.right.force + flap.left.force,
@@ -590,7 +596,8 @@ impl Vehicle {
         u: &Controls,
         air: &AirSample,
     ) -> ([f64; NX], Diagnostics) {
-        let (flap, diag, _g_b, bs, parts) = self.evaluate_with::<DIAG>(x, u, air);
+        let (flap, diag, _g_b, bs, parts) =
+            self.evaluate_with::<DIAG>(x, u, air, self.apparent_mass);
         let force = diag.force();
         let moment = diag.wings.moment
             + diag.reaction.moment

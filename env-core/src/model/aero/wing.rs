@@ -454,6 +454,7 @@ impl WingModel {
             [motion, motion],
             crank,
             &mut OneWing(inflow),
+            true,
         )[0]
     }
 
@@ -475,6 +476,7 @@ impl WingModel {
             [motion, motion],
             crank,
             &mut OneWing(inflow),
+            false,
         )[0]
     }
 
@@ -483,6 +485,7 @@ impl WingModel {
     /// [`Self::hinge_loads`] of that wing, times the wing's lifting-area scale (lane 0 is the
     /// right wing, lane 1 the left; exactly 1 without `asymmetry.area`). `inflow(i, positions)`
     /// returns strip `i`'s freestream and 1/U on each wing, given the strip's position on each.
+    /// `added_mass = false` leaves [`WingLoads::added_mass`] zero (and skips its sums).
     #[inline(always)]
     pub(crate) fn integrate_pair<const FULL: bool, F: PairFlows>(
         &self,
@@ -490,8 +493,9 @@ impl WingModel {
         motions: [&WingMotion; 2],
         crank: &CrankMotion,
         inflow: &mut F,
+        added_mass: bool,
     ) -> [WingLoads; 2] {
-        let [r, l] = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow);
+        let [r, l] = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow, added_mass);
         if self.area_scale == [1.0, 1.0] {
             [r, l]
         } else {
@@ -508,6 +512,7 @@ impl WingModel {
         motions: [&WingMotion; 2],
         crank: &CrankMotion,
         inflow: &mut F,
+        added_mass: bool,
     ) -> [WingLoads; 2] {
         let c = T::splat;
         let lane = |f: &dyn Fn(&WingMotion) -> f64| {
@@ -584,10 +589,12 @@ impl WingModel {
                 }
                 couple = couple + s.dm_le;
                 couple_q = couple_q + s.dm_le_qdd;
-                for l in 0..T::N {
-                    let (n, cr, sr) = (&frames[l].normal, s.cos_rel.get(l), s.sin_rel.get(l));
-                    let n_c = Vector3::new(n.x * cr - sr, n.y * cr, n.z * cr);
-                    out[l].added_mass.add_strip(s.apparent_mass.get(l), n_c, &pos[l]);
+                if added_mass {
+                    for l in 0..T::N {
+                        let (n, cr, sr) = (&frames[l].normal, s.cos_rel.get(l), s.sin_rel.get(l));
+                        let n_c = Vector3::new(n.x * cr - sr, n.y * cr, n.z * cr);
+                        out[l].added_mass.add_strip(s.apparent_mass.get(l), n_c, &pos[l]);
+                    }
                 }
                 lift = lift + dl;
                 lift_q = lift_q + dl_q;
@@ -616,7 +623,7 @@ impl WingModel {
                 o.thrust_qdd = thrust_q.get(l);
             }
             o.attached = attached.get(l) / self.n as f64;
-            if FULL {
+            if FULL && added_mass {
                 o.added_mass.mirror_rr();
             }
         }
