@@ -219,7 +219,8 @@ pub struct WingLoads {
     pub hinge_qdd: f64,
     /// Mean attached-flow weight over the strips (1 = fully attached).
     pub attached: f64,
-    /// The wing's apparent mass against the body's own acceleration (docs/model.md §6.2).
+    /// The wing's apparent mass against the body's own acceleration (docs/model.md §6.2); zero
+    /// where the caller does not sum it (the hinge-only loads, `Vehicle::evaluate`).
     pub added_mass: AddedMass,
 }
 
@@ -274,14 +275,14 @@ impl AddedMass {
     }
 
     /// The 6×6 symmetric matrix `[[tt, tr], [trᵀ, rr]]` of this and `other` together.
+    #[inline(always)]
     pub fn matrix_with(&self, other: &AddedMass) -> Matrix6<f64> {
-        let mut m = Matrix6::zeros();
-        let tr = self.tr + other.tr;
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.tt + other.tt));
-        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr);
-        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.transpose());
-        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(self.rr + other.rr));
-        m
+        Matrix6::from_fn(|r, c| match (r < 3, c < 3) {
+            (true, true) => self.tt[(r, c)] + other.tt[(r, c)],
+            (true, false) => self.tr[(r, c - 3)] + other.tr[(r, c - 3)],
+            (false, true) => self.tr[(c, r - 3)] + other.tr[(c, r - 3)],
+            (false, false) => self.rr[(r - 3, c - 3)] + other.rr[(r - 3, c - 3)],
+        })
     }
 
     fn scaled(&self, k: f64) -> AddedMass {
@@ -495,12 +496,11 @@ impl WingModel {
         inflow: &mut F,
         added_mass: bool,
     ) -> [WingLoads; 2] {
-        let [r, l] = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow, added_mass);
-        if self.area_scale == [1.0, 1.0] {
-            [r, l]
-        } else {
-            [r.scaled(self.area_scale[0]), l.scaled(self.area_scale[1])]
+        let mut out = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow, added_mass);
+        if self.area_scale != [1.0, 1.0] {
+            out = [out[0].scaled(self.area_scale[0]), out[1].scaled(self.area_scale[1])];
         }
+        out
     }
 
     /// The strip loop behind [`Self::loads`] (`FULL`), [`Self::hinge_loads`] and
