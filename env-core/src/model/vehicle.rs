@@ -229,12 +229,46 @@ struct WingMass {
 }
 
 impl WingMass {
-    /// Inertia about the reference point of a wing with its hinge at `hinge` and spar `spar`.
+    /// Inertia about the reference point of a wing with its hinge at `hinge` and spar `spar`:
+    /// `(|ρ|² 1 − ρ ρᵀ) m + (1 − s sᵀ) i_cg` with ρ = hinge + r s.
+    #[inline(always)]
     fn inertia(&self, hinge: &Vector3<f64>, spar: &Vector3<f64>) -> Matrix3<f64> {
         let rho = hinge + spar * self.r;
-        (Matrix3::identity() * rho.norm_squared() - rho * rho.transpose()) * self.m
-            + (Matrix3::identity() - spar * spar.transpose()) * self.i_cg
+        let n2 = rho.norm_squared();
+        // entry (i, j) of the matrix form, each product once (ρ_i ρ_j = ρ_j ρ_i exactly): the
+        // identity's 1 and 0 kept as operands so the bits match `(1 |ρ|² − ρ ρᵀ) m + ...`
+        symmetric(|i, j| {
+            let one = if i == j { 1.0 } else { 0.0 };
+            (one * n2 - rho[i] * rho[j]) * self.m + (one - spar[i] * spar[j]) * self.i_cg
+        })
     }
+
+    /// d/dt of [`Self::inertia`] relative to the body with ρ̇ = r ṡ:
+    /// `(2 ρ·ρ̇ 1 − ρ̇ ρᵀ − ρ ρ̇ᵀ) m − (ṡ sᵀ + s ṡᵀ) i_cg`.
+    #[inline(always)]
+    fn inertia_rate(
+        &self,
+        rho: &Vector3<f64>,
+        rho_dot: &Vector3<f64>,
+        spar: &Vector3<f64>,
+        spar_dot: &Vector3<f64>,
+    ) -> Matrix3<f64> {
+        let d = 2.0 * rho.dot(rho_dot);
+        // symmetric bit for bit: (z − a) − b = (z − b) − a with z = 0 · d off the diagonal
+        symmetric(|i, j| {
+            let one = if i == j { 1.0 } else { 0.0 };
+            (one * d - rho_dot[i] * rho[j] - rho[i] * rho_dot[j]) * self.m
+                - (spar_dot[i] * spar[j] + spar[i] * spar_dot[j]) * self.i_cg
+        })
+    }
+}
+
+/// The symmetric 3×3 matrix with entry `f(i, j)` at (i, j) and (j, i), i ≥ j (6 evaluations).
+#[inline(always)]
+fn symmetric(f: impl Fn(usize, usize) -> f64) -> Matrix3<f64> {
+    let (xx, yy, zz) = (f(0, 0), f(1, 1), f(2, 2));
+    let (yx, zx, zy) = (f(1, 0), f(2, 0), f(2, 1));
+    Matrix3::new(xx, yx, zx, yx, yy, zy, zx, zy, zz)
 }
 
 impl Vehicle {
@@ -355,13 +389,16 @@ impl Vehicle {
     /// the returned [`BodyState`] carries it, so [`Self::derivative`] hands
     /// [`body::derivative`] the normalised quaternion (not the raw stage one): the quaternion
     /// rate is `½ q̂ ⊗ (0, ω)` with `q̂ = q · (1/|q|)`. The step renormalises after each RK4 step.
+    /// The wings' apparent mass against the body's acceleration is not summed here (the
+    /// `FlapOutput`'s `added_mass` is zero; [`Self::moving_parts`] gives it): loads and
+    /// diagnostics do not depend on it, and this runs once per control step for the observation.
     pub fn evaluate(
         &self,
         x: &[f64; NX],
         u: &Controls,
         wind_w: &Vector3<f64>,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w));
+        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, &AirSample::uniform(*wind_w), false);
         (f, d, g, b)
     }
 
@@ -372,7 +409,7 @@ impl Vehicle {
         u: &Controls,
         air: &AirSample,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState) {
-        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, air);
+        let (f, d, g, b, _) = self.evaluate_with::<true>(x, u, air, false);
         (f, d, g, b)
     }
 
@@ -392,18 +429,20 @@ impl Vehicle {
     pub fn moving_parts(&self, x: &[f64; NX]) -> (MovingParts, Matrix6<f64>) {
         let u = Controls::default();
         let air = AirSample::uniform(Vector3::zeros());
-        let (flap, _, _, _, parts) = self.evaluate_with::<false>(x, &u, &air);
+        let (flap, _, _, _, parts) = self.evaluate_with::<false>(x, &u, &air, self.apparent_mass);
         (parts, self.added_mass(&flap))
     }
 
     /// [`Self::evaluate`]; with `DIAG = false` the diagnostics that the state derivative does not
-    /// use (airspeed, α, β) are left at zero.
+    /// use (airspeed, α, β) are left at zero; with `added_mass = false` the wings' apparent mass
+    /// against the body's acceleration is not summed (zero in the `FlapOutput`).
     #[inline(always)]
     fn evaluate_with<const DIAG: bool>(
         &self,
         x: &[f64; NX],
         u: &Controls,
         air: &AirSample,
+        added_mass: bool,
     ) -> (FlapOutput, Diagnostics, Vector3<f64>, BodyState, MovingParts) {
         let mut a = [0.0; 13];
         a.copy_from_slice(&x[..13]);
@@ -429,6 +468,7 @@ impl Vehicle {
             [-g_b.y, g_b.z],
             self.hinge - cg,
             &mut BodyInflow { rel_air, w_b },
+            added_mass,
         );
         let wings = Wrench {
             force: flap.right.force + flap.left.force,
@@ -485,10 +525,12 @@ impl Vehicle {
         let qdd = f.crank_acc;
         let WingMass { m, r, i_cg } = self.wing;
         let mut out = Wrench::default();
-        let mut parts = MovingParts { inertia: -self.mean_wing_inertia, ..MovingParts::default() };
+        let mut parts = MovingParts { inertia: -self.mean_wing_inertia, ..Default::default() };
+        // the frames by value: references into `f` kept in this array made the caller store the
+        // whole `FlapOutput` (and spill around the strip kernel): 9.4 k instructions per step
         for (motion, frame, axis, mean_spar) in [
-            (f.kin.right_wing(), &f.right_frame, -Vector3::x(), &self.mean_spar[0]),
-            (f.kin.left_wing(), &f.left_frame, Vector3::x(), &self.mean_spar[1]),
+            (f.kin.right_wing(), f.right_frame, -Vector3::x(), &self.mean_spar[0]),
+            (f.kin.left_wing(), f.left_frame, Vector3::x(), &self.mean_spar[1]),
         ] {
             let wd = motion.d[0] * q1d;
             let wdd = motion.d[1] * q1d * q1d + motion.d[0] * qdd;
@@ -504,11 +546,7 @@ impl Vehicle {
             parts.first_moment += (s - mean_spar) * (m * r);
             parts.first_moment_rate += rho_dot * m;
             parts.inertia += self.wing.inertia(&frame.hinge, s);
-            parts.inertia_rate += (Matrix3::identity() * (2.0 * rho.dot(&rho_dot))
-                - rho_dot * rho.transpose()
-                - rho * rho_dot.transpose())
-                * m
-                - (s_dot * s.transpose() + s * s_dot.transpose()) * i_cg;
+            parts.inertia_rate += self.wing.inertia_rate(&rho, &rho_dot, s, &s_dot);
             parts.momentum += rho.cross(&rho_dot) * m + axis * (i_cg * wd);
         }
         // the drive's angular momentum −h q̇1 x̂ (rotor and crank about −x as q1 grows, CCW
@@ -558,7 +596,8 @@ impl Vehicle {
         u: &Controls,
         air: &AirSample,
     ) -> ([f64; NX], Diagnostics) {
-        let (flap, diag, _g_b, bs, parts) = self.evaluate_with::<DIAG>(x, u, air);
+        let (flap, diag, _g_b, bs, parts) =
+            self.evaluate_with::<DIAG>(x, u, air, self.apparent_mass);
         let force = diag.force();
         let moment = diag.wings.moment
             + diag.reaction.moment

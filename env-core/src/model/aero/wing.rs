@@ -219,7 +219,8 @@ pub struct WingLoads {
     pub hinge_qdd: f64,
     /// Mean attached-flow weight over the strips (1 = fully attached).
     pub attached: f64,
-    /// The wing's apparent mass against the body's own acceleration (docs/model.md §6.2).
+    /// The wing's apparent mass against the body's own acceleration (docs/model.md §6.2); zero
+    /// where the caller does not sum it (the hinge-only loads, `Vehicle::evaluate`).
     pub added_mass: AddedMass,
 }
 
@@ -234,7 +235,8 @@ pub struct AddedMass {
     pub tt: Matrix3<f64>,
     /// Σ m_a n_c (p × n_c)ᵀ [kg m].
     pub tr: Matrix3<f64>,
-    /// Σ m_a (p × n_c)(p × n_c)ᵀ [kg m²].
+    /// Σ m_a (p × n_c)(p × n_c)ᵀ [kg m²], summed on the lower triangle (the upper mirrors it;
+    /// summed there its entries would differ only in rounding).
     pub rr: Matrix3<f64>,
 }
 
@@ -253,18 +255,34 @@ impl AddedMass {
         let mq = q * m_a;
         self.tt += mn * n_c.transpose();
         self.tr += mn * q.transpose();
-        self.rr += mq * q.transpose();
+        // rr's lower triangle only: its (i, j) and (j, i) differ only in rounding, the body's
+        // Cholesky reads the lower one, and `mirror_rr` copies it up once after the strips
+        for i in 0..3 {
+            for j in 0..=i {
+                self.rr[(i, j)] += mq[i] * q[j];
+            }
+        }
+    }
+
+    /// Fill rr's upper triangle from its lower one (after the last [`Self::add_strip`]).
+    #[inline(always)]
+    fn mirror_rr(&mut self) {
+        for i in 0..3 {
+            for j in 0..i {
+                self.rr[(j, i)] = self.rr[(i, j)];
+            }
+        }
     }
 
     /// The 6×6 symmetric matrix `[[tt, tr], [trᵀ, rr]]` of this and `other` together.
+    #[inline(always)]
     pub fn matrix_with(&self, other: &AddedMass) -> Matrix6<f64> {
-        let mut m = Matrix6::zeros();
-        let tr = self.tr + other.tr;
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.tt + other.tt));
-        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&tr);
-        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.transpose());
-        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(self.rr + other.rr));
-        m
+        Matrix6::from_fn(|r, c| match (r < 3, c < 3) {
+            (true, true) => self.tt[(r, c)] + other.tt[(r, c)],
+            (true, false) => self.tr[(r, c - 3)] + other.tr[(r, c - 3)],
+            (false, true) => self.tr[(c, r - 3)] + other.tr[(c, r - 3)],
+            (false, false) => self.rr[(r - 3, c - 3)] + other.rr[(r - 3, c - 3)],
+        })
     }
 
     fn scaled(&self, k: f64) -> AddedMass {
@@ -437,6 +455,7 @@ impl WingModel {
             [motion, motion],
             crank,
             &mut OneWing(inflow),
+            true,
         )[0]
     }
 
@@ -458,6 +477,7 @@ impl WingModel {
             [motion, motion],
             crank,
             &mut OneWing(inflow),
+            false,
         )[0]
     }
 
@@ -466,6 +486,7 @@ impl WingModel {
     /// [`Self::hinge_loads`] of that wing, times the wing's lifting-area scale (lane 0 is the
     /// right wing, lane 1 the left; exactly 1 without `asymmetry.area`). `inflow(i, positions)`
     /// returns strip `i`'s freestream and 1/U on each wing, given the strip's position on each.
+    /// `added_mass = false` leaves [`WingLoads::added_mass`] zero (and skips its sums).
     #[inline(always)]
     pub(crate) fn integrate_pair<const FULL: bool, F: PairFlows>(
         &self,
@@ -473,13 +494,13 @@ impl WingModel {
         motions: [&WingMotion; 2],
         crank: &CrankMotion,
         inflow: &mut F,
+        added_mass: bool,
     ) -> [WingLoads; 2] {
-        let [r, l] = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow);
-        if self.area_scale == [1.0, 1.0] {
-            [r, l]
-        } else {
-            [r.scaled(self.area_scale[0]), l.scaled(self.area_scale[1])]
+        let mut out = self.integrate::<F2, FULL, F>(frames, motions, crank, inflow, added_mass);
+        if self.area_scale != [1.0, 1.0] {
+            out = [out[0].scaled(self.area_scale[0]), out[1].scaled(self.area_scale[1])];
         }
+        out
     }
 
     /// The strip loop behind [`Self::loads`] (`FULL`), [`Self::hinge_loads`] and
@@ -491,6 +512,7 @@ impl WingModel {
         motions: [&WingMotion; 2],
         crank: &CrankMotion,
         inflow: &mut F,
+        added_mass: bool,
     ) -> [WingLoads; 2] {
         let c = T::splat;
         let lane = |f: &dyn Fn(&WingMotion) -> f64| {
@@ -567,10 +589,12 @@ impl WingModel {
                 }
                 couple = couple + s.dm_le;
                 couple_q = couple_q + s.dm_le_qdd;
-                for l in 0..T::N {
-                    let (n, cr, sr) = (&frames[l].normal, s.cos_rel.get(l), s.sin_rel.get(l));
-                    let n_c = Vector3::new(n.x * cr - sr, n.y * cr, n.z * cr);
-                    out[l].added_mass.add_strip(s.apparent_mass.get(l), n_c, &pos[l]);
+                if added_mass {
+                    for l in 0..T::N {
+                        let (n, cr, sr) = (&frames[l].normal, s.cos_rel.get(l), s.sin_rel.get(l));
+                        let n_c = Vector3::new(n.x * cr - sr, n.y * cr, n.z * cr);
+                        out[l].added_mass.add_strip(s.apparent_mass.get(l), n_c, &pos[l]);
+                    }
                 }
                 lift = lift + dl;
                 lift_q = lift_q + dl_q;
@@ -599,6 +623,9 @@ impl WingModel {
                 o.thrust_qdd = thrust_q.get(l);
             }
             o.attached = attached.get(l) / self.n as f64;
+            if FULL && added_mass {
+                o.added_mass.mirror_rr();
+            }
         }
         out
     }
