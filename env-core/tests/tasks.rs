@@ -193,7 +193,7 @@ fn baselines_succeed_on_some_seeds() {
 }
 
 /// The systematic search behind the baselines' gains (docs/tasks.md): each gain of a short
-/// grid, 20 seeds (10_000..10_020), success counts printed.
+/// grid, 20 seeds (20_000..20_020), success counts printed.
 #[test]
 #[ignore]
 fn baseline_gain_search() {

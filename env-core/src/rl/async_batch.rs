@@ -8,7 +8,7 @@
 //!   stepped by the same per-env function (`batch::step_row`: action, autoreset, output rows),
 //!   on its own random stream: its results depend only on its seed and its own action
 //!   sequence, never on the arrival order, the thread count or which other envs were sent
-//!   (`tests/batch.rs` checks the bits against `BatchEnv`).
+//!   (`tests/async_batch.rs` checks the bits against `BatchEnv`).
 //! * Protocol (checked; a refused call changes nothing): [`AsyncBatchEnv::async_reset`] resets
 //!   every env (none may be in flight) and puts all of them in flight; [`AsyncBatchEnv::recv`]
 //!   needs at least `batch_size` envs in flight; [`AsyncBatchEnv::send`] takes env ids that

@@ -88,7 +88,9 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     ``cruise`` adds the cycle-mean airspeed error (21 entries); ``heading`` adds the heading
     error ψ* − ψ and its sine and cosine (23 entries); ``tethered`` has its own 12 entries
     (frequency and yaw-moment errors, values, targets, offset, flap phase, previous action,
-    motor current).
+    motor current). The suite's tasks use the v1 sensed layout only (``docs/tasks.md``):
+    ``altitude`` 26 entries, ``gust`` 25, ``recovery`` 23. On the v1 ids the sensed layout
+    replaces indices 8-10 by the accelerometer and appends motor current and battery voltage.
 
     ## Rewards
     The sum of named, bounded terms reported in ``info["reward_<term>"]`` (sum in [0, 1]):
@@ -110,8 +112,9 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting State
     Free flight starts on the trimmed periodic orbit at 5 m/s (found once per environment by
     a Newton search on the flapping 6-DOF model), 20 m up, with a random heading and small
-    random perturbations of attitude, speed, rates and crank speed. The tethered task starts
-    with the crank at 4.4 Hz and the gearbox centred.
+    random perturbations of attitude, speed, rates and crank speed; recovery starts 40 m up
+    in a drawn upset (bank to ±120°, pitch ±60°, rates to ±3 rad/s, airspeed 2-9 m/s). The
+    tethered task starts with the crank at 4.4 Hz and the gearbox centred.
 
     ## Episode End
     ``terminated``: free flight leaves its envelope (ground, altitude error > 10 m (altitude:
@@ -168,7 +171,9 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     default), so video recorders play in real time.
 
     ## Version History
-    * v1 (``AIFM/Cruise-v1``, ``AIFM/Heading-v1``, ``AIFM/Tethered-v1``; ``version=1``): the
+    * v1 (``AIFM/Cruise-v1``, ``AIFM/Heading-v1``, ``AIFM/Tethered-v1``, and the suite's
+      ``AIFM/Altitude-v1``, ``AIFM/Gust-v1``, ``AIFM/Recovery-v1`` from their first version,
+      ``docs/tasks.md``; ``version=1``): the
       free-flight observation comes from the onboard sensors and estimator
       (``observation="sensors"``: gyro and accelerometer averaged over the control step,
       Mahony roll/pitch/heading, baro/accelerometer altitude and climb rate, pitot airspeed,
@@ -179,7 +184,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
       layout (debugging, privileged critics). ``obs_fields`` lists either layout with units
       and σ.
     * v0: never released (kept so earlier runs reproduce): true-state observation, quadratic
-      smoothness term, ideal servo. A bare task name (``"heading"``) means v0.
+      smoothness term, ideal servo. A bare task name means the task's first id (``"heading"``
+      is v0, ``"gust"`` v1).
     """
 
     #: ``render_fps`` is set per instance to the control rate (one frame per ``step``); the
