@@ -140,7 +140,7 @@ fn reset_and_step_do_not_allocate() {
     // a dropped pool's threads exit in the background (and allocate while they do): keep every
     // batch alive until the end
     let mut keep = Vec::new();
-    for task in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
+    for task in TaskKind::ALL {
         for realism in [false, true] {
             let what = format!("{task:?}, realism {realism}");
             let cfg = config(task, realism);
@@ -212,7 +212,7 @@ fn reset_and_step_do_not_allocate() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 6);
+    assert_eq!(checked, 2 * TaskKind::ALL.len());
 }
 
 /// Heap bytes `f` leaves allocated on this thread (allocated minus freed).
