@@ -91,8 +91,14 @@ def test_record_cli_and_clear_errors(
     assert r.returncode == 2 and "exists already" in r.stderr and "--force" in r.stderr
     r = subprocess.run([*cmd[:-1], "aifm/robust-v0", "--setting", "robust"], capture_output=True,
                        text=True, env=env, timeout=300, check=False)  # fmt: skip
-    assert r.returncode == 2 and "'robust' does not exist" in r.stderr
-    assert "nominal" in r.stderr
+    assert r.returncode == 0, r.stderr
+    robust = minari.load_dataset("aifm/robust-v0")
+    assert robust.env_spec.kwargs.get("setting") == "robust"  # the episodes replay as flown
+    robust_obs = next(iter(robust.iterate_episodes())).observations
+    nominal_obs = next(iter(ds.iterate_episodes())).observations
+    assert not np.array_equal(robust_obs, nominal_obs)  # same seed, another world
+    with pytest.raises(ConfigError, match="'nominal' does not exist.*default, robust"):
+        record("pid", "aifm/x-v0", env_id="AIFM/Heading-v0", episodes=1, setting="nominal")
     with pytest.raises(ConfigError, match="dataset id"):
         record("pid", "no version", env_id="AIFM/Heading-v0", episodes=1)
     with pytest.raises(ConfigError, match="episodes"):

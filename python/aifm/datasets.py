@@ -32,10 +32,12 @@ __all__ = ["RECORD_SEED", "SETTINGS", "add_record_arguments", "record", "record_
 RECORD_SEED = 3_000_000
 """First seed of ``aifm record`` (training, validation and ``aifm evaluate`` use others)."""
 
-SETTINGS: dict[str, dict[str, Any]] = {"nominal": {}}
+SETTINGS: dict[str, dict[str, Any]] = {"default": {}, "robust": {"setting": "robust"}}
 """Named env settings ``--setting`` accepts, each a set of env overrides on top of the
-controller's env kwargs. ``nominal``: the env as configured. (A ``robust`` setting, with
-randomisation and sensor realism, comes with a later issue; until then it is refused.)"""
+controller's env kwargs: the registry's evaluation settings (:data:`aifm.envs.registry.SETTINGS`,
+as ``aifm evaluate --setting``). ``default``: the env as configured; ``robust``: the robust
+evaluation setting (``docs/tasks.md``: turbulence at least moderate, worst-case sensors, domain
+randomisation on)."""
 
 
 def _minari() -> Any:
@@ -51,7 +53,7 @@ def record(
     env_id: str | None = None,
     episodes: int = 10,
     seed: int = RECORD_SEED,
-    setting: str = "nominal",
+    setting: str = "default",
     model: str = "best",
     env_kwargs: dict[str, Any] | None = None,
     data_format: str = "hdf5",
@@ -70,7 +72,6 @@ def record(
     if setting not in SETTINGS:
         raise ConfigError(
             f"--setting {setting!r} does not exist: the settings are {', '.join(SETTINGS)}"
-            + (" (robust comes with a later issue)" if setting == "robust" else "")
         )
     episodes = check_int("episodes", episodes, 1, 10**9)
     seed = check_int("seed", seed, 0, SEED_MAX - episodes + 1)
@@ -157,8 +158,9 @@ def add_record_arguments(p: argparse.ArgumentParser, envs: str) -> None:
     )
     p.add_argument(
         "--setting",
-        default="nominal",
-        help=f"env setting: {', '.join(SETTINGS)} (default nominal; robust comes later)",
+        default="default",
+        choices=tuple(SETTINGS),
+        help="env setting: default (the env as configured) or robust (docs/tasks.md)",
     )
     p.add_argument("--model", default="best", help="best (default), final or a model .zip")
     p.add_argument(
