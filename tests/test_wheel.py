@@ -101,7 +101,8 @@ def test_every_env_id_makes_and_steps_from_the_installed_wheel(user: dict[str, o
         user,
         "import json, gymnasium as gym, aifm\n"
         "res = {'file': aifm.__file__}\n"
-        "for eid in aifm.ENV_IDS.values():\n"
+        "from aifm.envs.registry import ENV_SPECS\n"
+        "for eid in ENV_SPECS:\n"
         "    env = gym.make(eid)\n"
         "    obs, _ = env.reset(seed=0)\n"
         "    obs, r, term, trunc, _ = env.step(env.action_space.sample())\n"
@@ -111,7 +112,10 @@ def test_every_env_id_makes_and_steps_from_the_installed_wheel(user: dict[str, o
     )
     res = json.loads(out)
     assert Path(res.pop("file")).is_relative_to(Path(str(user["venv"])))
-    assert set(res) == {"AIFM/Tethered-v0", "AIFM/Cruise-v0", "AIFM/Heading-v0"}
+    # every registered id, as the source tree's registry has them (v0, v1 and the suite's)
+    from aifm.envs.registry import ENV_SPECS
+
+    assert set(res) == set(ENV_SPECS) and len(res) == 9
     assert all(n > 0 for n, _ in res.values())
 
 
