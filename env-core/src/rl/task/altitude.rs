@@ -245,11 +245,7 @@ impl AltitudeTask {
     pub fn observe(&self, s: &Snapshot, prev: [f64; 2], out: &mut [f64]) {
         let (h, rate) = self.target(s.time);
         super::flight_obs(s, h, self.flight.trim_airspeed, prev, out);
-        let e = wrap_angle(self.target_heading - s.heading);
-        let (se, ce) = crate::math::portable::sin_cos(e);
-        out[20] = e;
-        out[21] = se;
-        out[22] = ce;
+        super::heading_error_obs(wrap_angle(self.target_heading - s.heading), out);
         out[23] = rate;
     }
 

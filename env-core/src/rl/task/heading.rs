@@ -190,11 +190,7 @@ impl HeadingTask {
     /// Fill the observation.
     pub fn observe(&self, s: &Snapshot, prev: [f64; 2], out: &mut [f64]) {
         self.flight.observe(s, prev, out);
-        let e = self.heading_error(s);
-        let (se, ce) = crate::math::portable::sin_cos(e);
-        out[20] = e;
-        out[21] = se;
-        out[22] = ce;
+        super::heading_error_obs(self.heading_error(s), out);
     }
 
     /// Reward terms and termination.

@@ -607,6 +607,15 @@ pub fn flight_obs(
     out[..v.len()].copy_from_slice(&v);
 }
 
+/// The heading-error entries after the shared 20-entry flight block: `e` [rad] (target − ψ,
+/// wrapped), then its sine and cosine (`out[20..23]`; heading, gust and altitude tasks).
+pub fn heading_error_obs(e: f64, out: &mut [f64]) {
+    let (se, ce) = crate::math::portable::sin_cos(e);
+    out[20] = e;
+    out[21] = se;
+    out[22] = ce;
+}
+
 /// Termination of free flight: ground, altitude band, attitude or speed envelope.
 pub fn flight_envelope_exceeded(s: &Snapshot, target_altitude: f64, band: f64) -> bool {
     let dh = s.position_w[2] - target_altitude;
