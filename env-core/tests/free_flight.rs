@@ -272,15 +272,27 @@ fn offset_steps_turn_the_vehicle_with_mirror_symmetry() {
 }
 
 /// Heading [deg] and altitude [m] at 5 s after a +2.5 mm offset step at physics step `dt`
-/// (`None` if the run diverged).
-fn step_response(dt: f64) -> (Option<(f64, f64)>, Trim) {
+/// (`None` if the run diverged), the trim, and the record.
+fn step_response(dt: f64) -> (Option<(f64, f64)>, Trim, Record) {
     let mut p = Params::free_flight();
     p.numerics.dt = dt;
     let (p, tr, v) = trimmed(p);
     let r = fly(&p, &v, &tr.state, 5.0, hold(tr.throttle, 2.5));
     let end = r.at(5.0);
     let ok = !r.diverged && (end.t - 5.0).abs() < 1e-9;
-    (ok.then(|| (end.heading.to_degrees(), end.pos.z)), tr)
+    (ok.then(|| (end.heading.to_degrees(), end.pos.z)), tr, r)
+}
+
+/// Largest |roll − roll_ref| [deg] at the 50 Hz control instants of the 5 s step response:
+/// the whole trajectory, not only its end (an end value can pass by cancellation: the heading
+/// at 5 s is 0.005° off at 20/3 ms and 0.002° at 10 ms).
+fn max_roll_error(r: &Record, reference: &Record) -> f64 {
+    (0..=250)
+        .map(|j| {
+            let t = j as f64 * 0.02;
+            (r.at(t).roll - reference.at(t).roll).abs().to_degrees()
+        })
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -288,17 +300,22 @@ fn physics_step_convergence_picks_three_substeps_per_control_step() {
     // the default is 20/3 ms: 3 RK4 steps (12 derivative evaluations) per 20 ms control step
     let default_dt = Params::free_flight().numerics.dt;
     assert_eq!(default_dt, 1.0 / 150.0);
-    let (reference, _) = step_response(0.001);
+    assert_eq!(default_dt, aifm_core::env::MAX_FREE_FLIGHT_DT);
+    let (reference, _, ref_record) = step_response(0.001);
     let (h_ref, z_ref) = reference.expect("1 ms run");
     println!("dt = 1 ms: ψ(5 s) {h_ref:.3}°, z(5 s) {z_ref:+.4} m");
     let mut within = Vec::new();
-    for dt in [0.0025, 0.005, 1.0 / 150.0, 0.01] {
-        let (r, tr) = step_response(dt);
+    let mut roll_errors = Vec::new();
+    // 12.5 ms is past the knee: the roll mode (λ dt = −2.2) is still stable at the trim, but
+    // the roll trajectory's error jumps ~70× from 10 ms
+    for dt in [0.0025, 0.005, 1.0 / 150.0, 0.01, 0.0125] {
+        let (r, tr, record) = step_response(dt);
         match r {
             Some((h, z)) => {
-                let ok = (h - h_ref).abs() < 0.5 && (z - z_ref).abs() < 0.02;
+                let roll_err = max_roll_error(&record, &ref_record);
+                let ok = (h - h_ref).abs() < 0.5 && (z - z_ref).abs() < 0.02 && roll_err < 0.05;
                 println!(
-                    "dt = {:.2} ms: trim throttle {:.4} f {:.4} Hz; ψ(5 s) {h:.3}° (Δ {:+.3}°), z(5 s) {z:+.4} m (Δ {:+.4} m) → {}",
+                    "dt = {:.2} ms: trim throttle {:.4} f {:.4} Hz; ψ(5 s) {h:.3}° (Δ {:+.3}°), z(5 s) {z:+.4} m (Δ {:+.4} m), max roll error {roll_err:.4}° → {}",
                     dt * 1e3,
                     tr.throttle,
                     tr.frequency,
@@ -307,10 +324,12 @@ fn physics_step_convergence_picks_three_substeps_per_control_step() {
                     if ok { "within" } else { "NOT within" }
                 );
                 within.push((dt, ok));
+                roll_errors.push(roll_err);
                 if dt == default_dt {
-                    // the default's own error, far inside the criterion (0.5°, 2 cm)
+                    // the default's own error, far inside the criterion (0.5°, 2 cm, 0.05°)
                     assert!((h - h_ref).abs() < 0.05, "heading error {}", h - h_ref);
                     assert!((z - z_ref).abs() < 0.002, "altitude error {}", z - z_ref);
+                    assert!(roll_err < 0.005, "roll error {roll_err}");
                 }
             }
             None => {
@@ -324,7 +343,14 @@ fn physics_step_convergence_picks_three_substeps_per_control_step() {
             }
         }
     }
-    assert_eq!(within, vec![(0.0025, true), (0.005, true), (1.0 / 150.0, true), (0.01, true)]);
+    assert_eq!(
+        within,
+        vec![(0.0025, true), (0.005, true), (1.0 / 150.0, true), (0.01, true), (0.0125, false)]
+    );
+    // RK4's global error is O(dt⁴): from 5 ms to 10 ms the roll trajectory's error grows by
+    // more than 2⁴/2 (an integrator of order < 4 would not). 10 ms passes at the trim but is not
+    // the default: the Recovery task's upsets need 20/3 ms (tests/tasks.rs)
+    assert!(roll_errors[3] > 8.0 * roll_errors[1], "roll errors {roll_errors:?}");
     // 10 ms passes since the wings' apparent mass is in the body (docs/model.md §6.2): it adds
     // 55-59 % to I_xx, so the roll subsidence (−283 1/s without it) stays inside RK4's
     // stability interval (|λ dt| < 2.785) at 10 ms; before, 10 ms grew the discrete roll mode

@@ -665,8 +665,10 @@ impl Params {
         // wings' apparent mass in its mass matrix, docs/model.md §6.2) and flap-rate bobbing:
         // 20/3 ms (3 RK4 steps per 20 ms control step, λ dt = −1.19 inside RK4's −2.785, a
         // discrete −171 1/s roll mode) matches 1 ms to 0.005° of heading 5 s into a turn; 10 ms
-        // is inside the stability interval too (λ dt = −1.79, a discrete −125.8 1/s roll mode,
-        // 0.002° off), the limit is 15.5 ms (`tests/free_flight.rs`, docs/flight_modes.md)
+        // is inside the stability interval at the trim too (λ dt = −1.79, a discrete −125.8 1/s
+        // roll mode, 0.005° of roll off), but not in the Recovery task's upsets: its baseline
+        // crashes on 18 of 100 held-out seeds at 10 ms, on none at 20/3 or 5 ms (`tests/tasks.rs`,
+        // docs/flight_modes.md)
         p.numerics.dt = 1.0 / 150.0;
         p
     }

@@ -48,6 +48,12 @@ use crate::rl::task::{
 /// Number of action entries.
 pub const ACTION_DIM: usize = 2;
 
+/// Largest free-flight physics step [s]: the default, 20/3 ms. RK4 keeps the body's roll
+/// subsidence (−179 1/s at the 5 m/s trim) stable up to 15.5 ms at the trim, but it is faster
+/// in an upset (higher airspeed and rates): at 10 ms the Recovery baseline crashes on 18 of
+/// 100 held-out seeds, at 20/3 ms on none (`tests/tasks.rs`, docs/flight_modes.md).
+pub const MAX_FREE_FLIGHT_DT: f64 = 1.0 / 150.0;
+
 /// What a free-flight environment observes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -280,14 +286,12 @@ impl EnvConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.params.validate()?;
         self.substeps()?;
-        if self.task != TaskKind::Tethered && self.params.numerics.dt > 1.0 / 150.0 + 1e-12 {
-            // RK4 loses the body's roll subsidence (≈ −280 1/s) above ~7 ms: at 10 ms it turns
-            // into a spurious unstable mode (docs/flight_modes.md)
+        if self.task != TaskKind::Tethered && self.params.numerics.dt > MAX_FREE_FLIGHT_DT + 1e-12 {
             return Err(ConfigError::OutOfRange {
                 field: "params.numerics.dt".into(),
                 value: self.params.numerics.dt,
                 lo: 1e-6,
-                hi: 1.0 / 150.0,
+                hi: MAX_FREE_FLIGHT_DT,
             });
         }
         check_count("max_episode_steps", self.max_episode_steps, 1, 10_000_000)?;
