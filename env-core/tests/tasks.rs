@@ -86,7 +86,8 @@ fn the_new_tasks_are_registered_from_v1_with_their_time_limits_and_fit_the_share
 }
 
 #[test]
-fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides() {
+fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides_for_the_final_observation(
+) {
     for spec in registry::ENV_SPECS {
         let over = serde_json::json!({"version": spec.version, "setting": "robust"});
         let r = EnvConfig::with_overrides(spec.task, over).unwrap();
@@ -114,6 +115,15 @@ fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides() {
     let c = EnvConfig::with_overrides(TaskKind::Heading, over).unwrap();
     assert_eq!(c.wind.turbulence, Turbulence::Light);
     assert!(c.randomization.enabled);
+    // the sensor part follows the observation the configuration ends with: the true state
+    // asked for on a v1 id gets its noise and bias (it got none: the setting strengthened the
+    // unused onboard sensors), the onboard sensors asked for on v0 get the datasheet corners
+    let over = serde_json::json!({"version": 1, "setting": "robust", "observation": "state"});
+    let c = EnvConfig::with_overrides(TaskKind::Heading, over).unwrap();
+    assert!(c.sensors.noise_scale >= 1.0 && c.sensors.bias_scale >= 1.0, "{:?}", c.sensors);
+    let over = serde_json::json!({"version": 0, "setting": "robust", "observation": "sensors"});
+    let c = EnvConfig::with_overrides(TaskKind::Cruise, over).unwrap();
+    assert_eq!((c.onboard.baro.noise_m, c.onboard.latency_steps), (0.25, 2));
     // a bad setting is refused by name
     let e = EnvConfig::with_overrides(TaskKind::Cruise, serde_json::json!({"setting": "hard"}));
     assert!(e.unwrap_err().to_string().contains("setting"));

@@ -237,6 +237,13 @@ impl EnvConfig {
             },
         };
         let mut base = Self::for_version(task, version);
+        // the setting's sensor part depends on the observation the configuration ends with
+        // (an invalid value is refused by name by the overlay below)
+        if let Some(o) = over.get("observation") {
+            if let Ok(o) = serde_json::from_value::<Observation>(o.clone()) {
+                base.observation = o;
+            }
+        }
         match over.get("setting") {
             None => {}
             Some(v) => match v.as_str().and_then(Setting::parse) {

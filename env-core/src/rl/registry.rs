@@ -124,7 +124,10 @@ impl Setting {
         }
     }
 
-    /// Apply the setting to a configuration (before the user's overrides).
+    /// Apply the setting to a configuration (before the user's overrides, which win; the
+    /// sensor part follows `c.observation`, which
+    /// [`EnvConfig::with_overrides`](crate::rl::env::EnvConfig::with_overrides) sets to the
+    /// overrides' observation first).
     pub fn apply(self, c: &mut EnvConfig) {
         c.setting = self;
         if self == Self::Default {
