@@ -352,9 +352,13 @@ mod tests {
         let path = (0..300).map(|i| if i < 100 { (60.0, 0.0) } else { (0.0, 0.0) });
         let (ok, t) = run(path);
         assert!(ok && (t - 2.02).abs() < 1e-9, "{ok} {t}");
-        // level only from 5.5 s: started outside the window
-        let (ok, t) = run((0..300).map(|i| if i < 275 { (60.0, 0.0) } else { (0.0, 0.0) }));
-        assert!(!ok && (t - 6.0).abs() < 1e-9, "{ok} {t}");
+        // 8 s of flight, level from 5.5 s and held 2.5 s: held long enough, but started
+        // outside the 5 s window (the case fails without the window check); level from 4.9 s:
+        // inside it
+        let (ok, t) = run((0..400).map(|i| if i < 275 { (60.0, 0.0) } else { (0.0, 0.0) }));
+        assert!(!ok && t.is_finite() && t > 5.0, "{ok} {t}");
+        let (ok, t) = run((0..400).map(|i| if i < 245 { (60.0, 0.0) } else { (0.0, 0.0) }));
+        assert!(ok && (t - 4.92).abs() < 1e-9, "{ok} {t}");
         // level for 0.9 s stretches broken by a 20 ms wobble past 10°: never held 1 s
         let path = (0..300).map(|i| if i % 45 == 44 { (11.0, 0.0) } else { (0.0, 0.0) });
         assert!(!run(path).0);
