@@ -20,6 +20,14 @@ fn async_err(py: Python<'_>, e: AsyncError) -> PyErr {
             raise(py, Kind::Action, e.to_string())
         }
         AsyncError::Order(m) => raise(py, Kind::AsyncOrder, m),
+        AsyncError::Step { env_id, source } => {
+            let e = env_err(py, source);
+            // the message names the env; `env_id` carries it as a value
+            let msg = format!("env {env_id}: {}", e.value(py));
+            let e = PyErr::from_type(e.get_type(py), msg);
+            let _ = e.value(py).setattr("env_id", env_id);
+            e
+        }
     }
 }
 
@@ -133,10 +141,38 @@ impl AsyncBatchEnv {
 
     /// Wait for `batch_size` envs to finish. Returns a dict of fresh arrays: env_id (int64),
     /// obs, rewards, the flags of `BatchEnv.step`, terms (b, n_terms), and — where an episode
-    /// ended — final_obs and metrics (rows of envs that did not finish are zero).
+    /// ended — final_obs and metrics (rows of envs that did not finish are zero). If an env's
+    /// step failed, raises its error (e.g. `ResetNeeded`) with attributes `env_id` and
+    /// `results`, the batch's dict (the failed env's row zero, the others valid).
     fn recv<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let (inner, ids, buf) = (&mut self.inner, &mut self.ids, &mut self.buf);
-        py.detach(|| inner.recv(ids, &mut buf.out())).map_err(|e| async_err(py, e))?;
+        match py.detach(|| inner.recv(ids, &mut buf.out())) {
+            Ok(()) => self.results(py),
+            Err(e @ AsyncError::Step { .. }) => {
+                let err = async_err(py, e);
+                err.value(py).setattr("results", self.results(py)?)?;
+                Err(err)
+            }
+            Err(e) => Err(async_err(py, e)),
+        }
+    }
+
+    /// The true state of env `i` (same dict as `Env.state()`; waits while a worker steps it).
+    fn state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        if i >= self.inner.len() {
+            return Err(raise(
+                py,
+                Kind::Config,
+                format!("env index {i} out of range 0..{}", self.inner.len()),
+            ));
+        }
+        self.inner.with_env(i, |e| crate::snapshot_dict(py, e.snapshot(), e))
+    }
+}
+
+impl AsyncBatchEnv {
+    /// The dict of the last `recv`'s buffers.
+    fn results<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let (b, dim) = (self.inner.batch_size(), self.inner.obs_dim());
         let d = PyDict::new(py);
         let ids: Vec<i64> = self.ids.iter().map(|&i| i as i64).collect();
@@ -158,17 +194,5 @@ impl AsyncBatchEnv {
             )?;
         }
         Ok(d)
-    }
-
-    /// The true state of env `i` (same dict as `Env.state()`; waits while a worker steps it).
-    fn state<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
-        if i >= self.inner.len() {
-            return Err(raise(
-                py,
-                Kind::Config,
-                format!("env index {i} out of range 0..{}", self.inner.len()),
-            ));
-        }
-        self.inner.with_env(i, |e| crate::snapshot_dict(py, e.snapshot(), e))
     }
 }

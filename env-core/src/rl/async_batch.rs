@@ -49,6 +49,16 @@ pub enum AsyncError {
     /// The same env id twice in one `send`.
     #[error("env_id {0} appears more than once in one send()")]
     DuplicateId(usize),
+    /// Env `env_id`'s step failed (e.g. stepped after its episode ended with autoreset
+    /// disabled): returned by `recv` after the whole batch is collected; the other rows are
+    /// valid, that env's row is zero and the env is idle again.
+    #[error("env {env_id}: {source}")]
+    Step {
+        /// The env whose step failed.
+        env_id: usize,
+        /// Its error.
+        source: EnvError,
+    },
     /// The protocol was not followed: `send` to an env whose last result `recv` has not
     /// returned yet, `async_reset` with envs in flight, or `recv` with fewer than `batch_size`
     /// envs in flight (it would wait forever).
@@ -402,8 +412,9 @@ impl AsyncBatchEnv {
     /// `0..batch_size` of `out` (sized for `batch_size` envs, as [`BatchEnv::step`]'s for N),
     /// their ids into `env_ids`. `final_obs` and `metrics` rows hold data only where `done`
     /// (zero elsewhere). Refused when fewer than `batch_size` envs are in flight. If an env's
-    /// step failed, its error is returned after the batch is collected (the other rows are
-    /// valid; that env is idle again).
+    /// step failed, the first such error is returned as [`AsyncError::Step`] after the batch is
+    /// collected: `env_ids` and the other rows are valid, the failed env's row is zero and it
+    /// is idle again.
     pub fn recv(
         &mut self,
         env_ids: &mut [usize],
@@ -446,11 +457,9 @@ impl AsyncBatchEnv {
             self.in_flight -= 1;
             env_ids[k] = i;
             let mut c = lock(&self.cells[i]);
-            if let Some(e) = c.err.take() {
-                first_err.get_or_insert(e);
-            }
+            let failed = c.err.take();
             let src = &c.out;
-            let ended = src.flags[3][0];
+            let ended = src.flags[3][0] && failed.is_none();
             out.obs[k * d..(k + 1) * d].copy_from_slice(&src.obs);
             out.rewards[k] = src.rewards[0];
             out.terms[k * MAX_TERMS..(k + 1) * MAX_TERMS].copy_from_slice(&src.terms);
@@ -470,9 +479,22 @@ impl AsyncBatchEnv {
             out.done[k] = dn[0];
             out.is_success[k] = su[0];
             out.was_reset[k] = wr[0];
+            if let Some(source) = failed {
+                // its row is not a result: the step wrote nothing
+                out.obs[k * d..(k + 1) * d].fill(0.0);
+                out.rewards[k] = 0.0;
+                out.terms[k * MAX_TERMS..(k + 1) * MAX_TERMS].fill(0.0);
+                out.terminated[k] = false;
+                out.truncated[k] = false;
+                out.diverged[k] = false;
+                out.done[k] = false;
+                out.is_success[k] = false;
+                out.was_reset[k] = false;
+                first_err.get_or_insert(AsyncError::Step { env_id: i, source });
+            }
         }
         match first_err {
-            Some(e) => Err(e.into()),
+            Some(e) => Err(e),
             None => Ok(()),
         }
     }
@@ -486,5 +508,45 @@ impl Drop for AsyncBatchEnv {
         for h in self.workers.drain(..) {
             let _ = h.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rl::task::TaskKind;
+
+    #[test]
+    fn a_failed_step_names_its_env_and_keeps_the_other_rows() {
+        // envs 0..3 reset, then env 1 replaced by a fresh env that was never reset: its
+        // worker's step fails (the API refuses such a send, so the failure is made here)
+        let cfg = EnvConfig::for_task(TaskKind::Tethered);
+        let mut a =
+            AsyncBatchEnv::new(vec![cfg.clone(); 3], 1, AutoresetMode::NextStep, 3).expect("batch");
+        let d = a.obs_dim();
+        let mut buf = BatchBuffers::new(3, d);
+        let mut ids = vec![0; 3];
+        a.async_reset(&[Some(1), Some(2), Some(3)]).unwrap();
+        a.recv(&mut ids, &mut buf.out()).unwrap();
+        lock(&a.cells[1]).slot.env = crate::rl::env::Env::new(cfg).unwrap();
+        a.send(&[0.1, 0.2, 0.1, 0.2, 0.1, 0.2], &[0, 1, 2]).unwrap();
+        match a.recv(&mut ids, &mut buf.out()) {
+            Err(AsyncError::Step { env_id: 1, source: EnvError::NeedsReset(_) }) => {}
+            other => panic!("expected env 1's step error, got {other:?}"),
+        }
+        let mut got = ids.clone();
+        got.sort_unstable();
+        assert_eq!(got, vec![0, 1, 2], "every env of the batch comes back");
+        for (k, &i) in ids.iter().enumerate() {
+            let row = &buf.obs[k * d..(k + 1) * d];
+            if i == 1 {
+                assert!(row.iter().all(|x| *x == 0.0) && buf.rewards[k] == 0.0);
+            } else {
+                assert!(row.iter().any(|x| *x != 0.0) && buf.rewards[k] != 0.0, "env {i}");
+            }
+        }
+        // nothing is left in flight: the next send of the two good envs works
+        assert_eq!(a.in_flight, 0);
+        a.send(&[0.0, 0.0, 0.0, 0.0], &[0, 2]).unwrap();
     }
 }

@@ -38,7 +38,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
 from .. import _core
-from .._errors import ActionError, ActionTypeError, ConfigError
+from .._errors import ActionError, ActionTypeError, AifmError, ConfigError
 from .._validate import check_action_values, check_int
 from ..config import build_overrides, to_json
 from .registry import task_of, versioned
@@ -143,9 +143,26 @@ class AifmAsyncVectorEnv:
         ``obs`` (b, obs_dim), ``rewards``, ``terminated``, ``truncated`` and an info dict of
         arrays over those b envs: ``env_id``, ``diverged``, ``was_reset``, ``reward_<term>``;
         where an episode ended ``is_success``, the task metrics and ``final_obs`` (rows of the
-        other envs zero; ``_key`` masks as in Gymnasium's vector infos)."""
+        other envs zero; ``_key`` masks as in Gymnasium's vector infos).
+
+        If an env's step failed (e.g. it was sent an action after its episode ended with
+        autoreset disabled), raises that env's error (:class:`aifm.ResetNeeded` there) after
+        the whole batch is collected: ``err.env_id`` names the env and ``err.results`` holds
+        this method's five return values for the batch, the failed env's row zero and the
+        others valid; every env of the batch is idle again, so nothing is lost."""
         self._check_open()
-        out = self._batch.recv()
+        try:
+            out = self._batch.recv()
+        except AifmError as e:
+            if hasattr(e, "results"):
+                e.results = self._results(e.results)
+            raise
+        return self._results(out)
+
+    def _results(
+        self, out: dict[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """recv's return values from the core's dict."""
         info: dict[str, Any] = {
             "env_id": out["env_id"],
             "diverged": out["diverged"],
