@@ -285,6 +285,8 @@ fn async_send_and_recv_do_not_allocate() {
     });
     assert!(ends >= n, "the envs must autoreset within the test ({ends})");
     // the std channels' waiter lists (not aifm) now and then grow when several threads block
-    // at once (observed: 2 in 36 rounds); one per round would be ours
-    assert!(k < rounds, "async send/recv allocated {k} times in {rounds} rounds");
+    // at once (observed: 0-3 in 36 rounds under load); one per round or per episode end (7)
+    // would be ours
+    println!("async send/recv: {k} allocations in {rounds} rounds ({ends} episode ends)");
+    assert!(k < ends, "async send/recv allocated {k} times in {rounds} rounds");
 }

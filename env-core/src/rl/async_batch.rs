@@ -17,7 +17,9 @@
 //!   thread, so the caller overlaps its own work). Workers take jobs from one bounded queue;
 //!   a finished env's id goes into a bounded completion queue. Both are `std::sync::mpsc`
 //!   `sync_channel`s sized at construction (N jobs can be queued at most, since an env is in
-//!   flight at most once), so a step allocates nothing.
+//!   flight at most once), so a step allocates nothing of aifm's; the std channels' waiter
+//!   lists may now and then grow when several threads block at once (0-2 allocations in 36
+//!   send/recv rounds, `tests/no_alloc.rs`).
 //! * Each env's state and its one-row output live behind its own mutex; a worker holds it
 //!   only while stepping that env, `recv` only while copying its row, so there is no
 //!   contention between envs.
