@@ -45,14 +45,24 @@ AIFM/Cruise-v0:
 AIFM/Tethered-v0:
   <<: *ppo-defaults
 
-# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
-AIFM/Heading-v1:
-  <<: *ppo-defaults
-
-# Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
-AIFM/Cruise-v1:
+# v1 (issue 17; seed 0, 100 held-out seeds, 2026-12-18): the v0 settings reach 0 % success
+# after 1 M steps (return 513 vs the PID's 751; the policy under-throttles and sinks);
+# log_std_init -2 alone: 0 %. gSDE (state-dependent exploration, Raffin et al. 2021, as
+# rl-baselines3-zoo's PyBullet entries) is what makes v1 learnable: 90-96 % validation
+# success from 700 k steps. The 3-seed figures are in docs/training.md.
+AIFM/Heading-v1: &ppo-v1
   <<: *ppo-defaults
   gamma: 0.995
+  use_sde: true
+  sde_sample_freq: 4
+  policy_kwargs:
+    log_std_init: -2.0
+    net_arch: [64, 64]
+    activation_fn: tanh
+
+# As AIFM/Heading-v1 (gamma 0.995 as Cruise-v0: altitude hold needs the longer horizon).
+AIFM/Cruise-v1:
+  <<: *ppo-v1
 
 # Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:

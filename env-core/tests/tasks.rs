@@ -203,7 +203,8 @@ fn baselines_succeed_on_some_seeds() {
 }
 
 /// The systematic search behind the baselines' gains (docs/tasks.md): each gain of a short
-/// grid, 20 seeds (20_000..20_020), success counts printed.
+/// grid, 20 seeds (20_000..20_020), success counts printed. `AIFM_SEARCH=altitude|gust|recovery`
+/// runs one task's grid.
 #[test]
 #[ignore]
 fn baseline_gain_search() {
@@ -211,9 +212,8 @@ fn baseline_gain_search() {
     let d = 180.0 / std::f64::consts::PI;
     let base = FlightGains::default(); // each task's search varies these around the defaults
     let only = std::env::var("AIFM_SEARCH").unwrap_or_default();
-    for k_ff in
-        [0.0, 0.05, 0.1, 0.2, 0.3].into_iter().filter(|_| only.is_empty() || only == "altitude")
-    {
+    let wanted = |task: &str| only.is_empty() || only == task;
+    for k_ff in [0.0, 0.05, 0.1, 0.2, 0.3].into_iter().filter(|_| wanted("altitude")) {
         for k_z in [0.1, 0.2, 0.3] {
             let g = FlightGains { k_ff, k_z, ..base };
             let r = summary(v1(TaskKind::Altitude), Some(g), seeds.clone());
@@ -222,14 +222,14 @@ fn baseline_gain_search() {
             );
         }
     }
-    for k_psi in [0.5, 1.0, 2.0] {
+    for k_psi in [0.5, 1.0, 2.0].into_iter().filter(|_| wanted("gust")) {
         for k_z in [0.1, 0.2, 0.3] {
             let g = FlightGains { k_psi, k_z, ..base };
             let r = summary(v1(TaskKind::Gust), Some(g), seeds.clone());
             println!("gust k_psi {k_psi} k_z {k_z}: (successes, crashes, mean max loss) {r:?}");
         }
     }
-    for k_phi_r in [0.1, 0.3, 0.6] {
+    for k_phi_r in [0.1, 0.3, 0.6].into_iter().filter(|_| wanted("recovery")) {
         for k_p_r in [0.0, 0.05, 0.1] {
             for k_theta in [-0.5, 0.0, 0.5] {
                 let g = FlightGains { k_phi_r: k_phi_r * d, k_p_r: k_p_r * d, k_theta, ..base };
