@@ -228,8 +228,12 @@ fn bytes_here<R>(f: impl FnOnce() -> R) -> (R, usize) {
 fn memory_per_env_is_stated_and_bounded() {
     let _serial = serial();
     // an env's memory: its inline size plus the heap a copy of it holds (an env's clone
-    // allocates exactly its containers; the trim and parameters are inline or shared)
+    // allocates exactly its containers; the configuration and the nominal parameters are
+    // shared by the clones, as a batch of identical configurations shares them)
     let opts = ResetOptions::default();
+    let shared =
+        std::mem::size_of::<EnvConfig>() + std::mem::size_of::<aifm_core::params::Params>();
+    println!("shared by the envs of one configuration: {shared} B (EnvConfig and nominal Params)");
     for task in [TaskKind::Tethered, TaskKind::Cruise, TaskKind::Heading] {
         for realism in [false, true] {
             let mut env = Env::new(config(task, realism)).unwrap();
@@ -243,12 +247,11 @@ fn memory_per_env_is_stated_and_bounded() {
                 "memory per env, {task:?} realism {realism}: {inline} B inline + {heap} B heap = {total} B ({:.2} KiB)",
                 total as f64 / 1024.0
             );
-            // measured: 7.7-8.1 KiB on the v0 defaults (4912 B inline, of which EnvConfig
-            // 1792 B with every task's section and the nominal Params 768 B; 7.1-7.4 KiB before
-            // the task suite's configurations and the body's moving parts: issue 18's 8 KiB
-            // target is missed by up to 152 B), 11.3 KiB with every realism source on (v1
-            // sensors and estimator, moderate turbulence, a gust)
-            let bound = if realism { 12 * 1024 } else { 8 * 1024 + 256 };
+            // measured: 5.2-5.7 KiB on the v0 defaults, 8.8 KiB with every realism source on
+            // (v1 sensors and estimator, moderate turbulence, a gust), plus the 2.5 KiB of
+            // configuration shared per batch; 7.7-8.1 and 11.3 KiB when every env held its
+            // own configuration (EnvConfig 1792 B with every task's section, Params 768 B)
+            let bound = if realism { 9 * 1024 + 256 } else { 6 * 1024 };
             assert!(total <= bound, "{task:?} realism {realism}: {total} B per env");
             drop(copy);
         }

@@ -16,6 +16,8 @@
 //!   observation, never a NaN.
 //! * No allocation per step: buffers are sized at construction.
 
+use std::sync::Arc;
+
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -414,8 +416,10 @@ pub struct ResetOptions {
 /// One environment.
 #[derive(Debug, Clone)]
 pub struct Env {
-    cfg: EnvConfig,
-    nominal: Params,
+    /// The configuration (immutable; shared by the clones a batch makes of one env).
+    cfg: Arc<EnvConfig>,
+    /// The nominal parameters with the trimmed tail incidence (immutable, shared as `cfg`).
+    nominal: Arc<Params>,
     trim: Option<Trim>,
     plant: Plant,
     task: Task,
@@ -528,8 +532,8 @@ impl Env {
             queue_head: 0,
             obs_queue: vec![0.0; obs_dim * (cfg.sensors.delay_steps + 1)],
             obs_head: 0,
-            cfg,
-            nominal,
+            cfg: Arc::new(cfg),
+            nominal: Arc::new(nominal),
             trim: trim_result,
             plant,
             task,
