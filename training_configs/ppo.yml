@@ -45,12 +45,14 @@ AIFM/Cruise-v0:
 AIFM/Tethered-v0:
   <<: *ppo-defaults
 
-# v1 (issue 17; seed 0, 100 held-out seeds, 2026-12-18): the v0 settings reach 0 % success
-# after 1 M steps (return 513 vs the PID's 751; the policy under-throttles and sinks);
-# log_std_init -2 alone: 0 %. gSDE (state-dependent exploration, Raffin et al. 2021, as
-# rl-baselines3-zoo's PyBullet entries) is what makes v1 learnable: 90-96 % validation
-# success from 700 k steps. The 3-seed figures are in docs/training.md.
-AIFM/Heading-v1: &ppo-v1
+# Tuned 2026-12-18 (issue 17, core of 060523e, `aifm benchmark --env AIFM/Heading-v1
+# --seeds 0,1,2`, 100 held-out seeds): 93 / 77 / 91 % success (median 91 %; PID 93 %), energy
+# 0.98x the PID's, motor current > 0 throughout; but mean_abs_action_change 0.46 (PID 0.011):
+# the actions chatter (see docs/training.md, "v1"). Robust setting 18 % (PID 53 %).
+# The v0 settings reach 0 % here (return 513 vs the PID's 751: the policy under-throttles and
+# sinks), log_std_init -2 alone 0 %; gSDE (state-dependent exploration, Raffin et al. 2021, as
+# rl-baselines3-zoo's PyBullet entries) is what makes v1 learnable.
+AIFM/Heading-v1:
   <<: *ppo-defaults
   gamma: 0.995
   use_sde: true
@@ -60,9 +62,14 @@ AIFM/Heading-v1: &ppo-v1
     net_arch: [64, 64]
     activation_fn: tanh
 
-# As AIFM/Heading-v1 (gamma 0.995 as Cruise-v0: altitude hold needs the longer horizon).
+# Tuned 2026-12-18 (issue 17, seed 0, 100 held-out seeds): the v0 settings (gamma 0.995)
+# reach 38 % success (PID 88 %), mean_abs_action_change 0.17; Heading-v1's gSDE entry reaches
+# 10 % validation success. Both hold the airspeed far better than the PID (RMS 0.09 m/s vs
+# 0.39) and the altitude worse (0.68-0.93 m vs 0.41; success needs < 0.5): the reward's
+# airspeed term outweighs the criterion's altitude (docs/training.md, "v1").
 AIFM/Cruise-v1:
-  <<: *ppo-v1
+  <<: *ppo-defaults
+  gamma: 0.995
 
 # Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:
