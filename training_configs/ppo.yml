@@ -65,8 +65,8 @@ AIFM/Heading-v1:
 # Tuned 2026-12-18 (issue 17, seed 0, 100 held-out seeds): the v0 settings (gamma 0.995)
 # reach 38 % success (PID 88 %), mean_abs_action_change 0.17; Heading-v1's gSDE entry reaches
 # 10 % validation success. Both hold the airspeed far better than the PID (RMS 0.09 m/s vs
-# 0.39) and the altitude worse (0.68-0.93 m vs 0.41; success needs < 0.5): the reward's
-# airspeed term outweighs the criterion's altitude (docs/training.md, "v1").
+# 0.39) and the altitude worse (0.68-0.93 m vs 0.41; success needs < 0.5); re-weighting the
+# reward toward altitude gives 41 % (docs/training.md, "Measured results, v1").
 AIFM/Cruise-v1:
   <<: *ppo-defaults
   gamma: 0.995
