@@ -242,29 +242,11 @@ fn baseline_gain_search() {
     }
 }
 
-/// Episodes of the Recovery baseline over `seeds`: (terminated, diverged) counts.
-fn recovery_crashes(dt: f64, seeds: std::ops::Range<u64>) -> (usize, usize) {
+/// Crashes (terminated episodes) of the Recovery baseline over `seeds` at physics step `dt`.
+fn recovery_crashes(dt: f64, seeds: std::ops::Range<u64>) -> usize {
     let mut cfg = v1(TaskKind::Recovery);
     cfg.params.numerics.dt = dt;
-    let mut env = Env::new(cfg).unwrap();
-    let mut pid = baseline(&env);
-    let mut obs = vec![0f32; env.obs_dim()];
-    let (mut terminated, mut diverged) = (0, 0);
-    for seed in seeds {
-        env.reset(Some(seed), &ResetOptions::default(), &mut obs).unwrap();
-        pid.reset();
-        loop {
-            let o: Vec<f64> = obs.iter().map(|x| *x as f64).collect();
-            let a = pid.act(&o);
-            let out = env.step(&[a[0] as f32, a[1] as f32], &mut obs).unwrap();
-            if out.done() {
-                terminated += out.terminated as usize;
-                diverged += out.diverged as usize;
-                break;
-            }
-        }
-    }
-    (terminated, diverged)
+    summary(cfg, None, seeds).1
 }
 
 #[test]
@@ -279,9 +261,9 @@ fn recovery_baseline_never_crashes_at_the_default_physics_step() {
     assert_eq!(default_dt, aifm_core::env::MAX_FREE_FLIGHT_DT);
     let at_default = recovery_crashes(default_dt, seeds.clone());
     let at_5ms = recovery_crashes(0.005, seeds);
-    println!("Recovery baseline (terminated, diverged): 20/3 ms {at_default:?}, 5 ms {at_5ms:?}");
-    assert_eq!(at_default, (0, 0), "crashes at the default step");
-    assert_eq!(at_5ms, (0, 0), "crashes at 5 ms");
+    println!("Recovery baseline crashes: 20/3 ms {at_default}, 5 ms {at_5ms}");
+    assert_eq!(at_default, 0, "crashes at the default step");
+    assert_eq!(at_5ms, 0, "crashes at 5 ms");
     let mut cfg = v1(TaskKind::Recovery);
     cfg.params.numerics.dt = 0.01;
     assert!(Env::new(cfg).is_err(), "the env refuses 10 ms");

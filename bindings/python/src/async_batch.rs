@@ -3,13 +3,12 @@
 //! copies the `batch_size` finished rows into fresh numpy arrays.
 
 use aifm_core::async_batch::{AsyncBatchEnv as CoreAsync, AsyncError};
-use aifm_core::batch::{BatchBuffers, FLAG_NAMES};
-use aifm_core::task::{MAX_METRICS, MAX_TERMS};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use aifm_core::batch::BatchBuffers;
+use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::batch::{configs_of, BatchEnv};
+use crate::batch::{configs_of, out_dict};
 use crate::env_err;
 use crate::errors::{raise, Kind};
 
@@ -171,28 +170,12 @@ impl AsyncBatchEnv {
 }
 
 impl AsyncBatchEnv {
-    /// The dict of the last `recv`'s buffers.
+    /// The dict of the last `recv`'s buffers, with the env ids.
     fn results<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let (b, dim) = (self.inner.batch_size(), self.inner.obs_dim());
-        let d = PyDict::new(py);
+        let widths = (self.inner.obs_dim(), self.n_terms, self.n_metrics);
+        let d = out_dict(py, &self.buf, self.inner.batch_size(), widths)?;
         let ids: Vec<i64> = self.ids.iter().map(|&i| i as i64).collect();
         d.set_item("env_id", PyArray1::from_vec(py, ids))?;
-        d.set_item("obs", PyArray1::from_slice(py, &self.buf.obs).reshape([b, dim])?)?;
-        d.set_item("rewards", PyArray1::from_slice(py, &self.buf.rewards))?;
-        for (name, flags) in FLAG_NAMES.iter().zip(&self.buf.flags) {
-            d.set_item(*name, PyArray1::from_slice(py, flags))?;
-        }
-        d.set_item("terms", BatchEnv::rows(py, &self.buf.terms, b, MAX_TERMS, self.n_terms)?)?;
-        if self.buf.done().iter().any(|x| *x) {
-            d.set_item(
-                "final_obs",
-                PyArray1::from_slice(py, &self.buf.final_obs).reshape([b, dim])?,
-            )?;
-            d.set_item(
-                "metrics",
-                BatchEnv::rows(py, &self.buf.metrics, b, MAX_METRICS, self.n_metrics)?,
-            )?;
-        }
         Ok(d)
     }
 }

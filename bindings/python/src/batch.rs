@@ -178,21 +178,8 @@ impl BatchEnv {
         let mut out = self.buf.out();
         let batch = &mut self.batch;
         py.detach(|| batch.step(a, &mut out)).map_err(|e| env_err(py, e))?;
-        let d = PyDict::new(py);
-        d.set_item("obs", self.obs_array(py, false)?)?;
-        d.set_item("rewards", PyArray1::from_slice(py, &self.buf.rewards))?;
-        for (name, flags) in FLAG_NAMES.iter().zip(&self.buf.flags) {
-            d.set_item(*name, PyArray1::from_slice(py, flags))?;
-        }
-        d.set_item("terms", Self::rows(py, &self.buf.terms, n, MAX_TERMS, self.n_terms)?)?;
-        if self.buf.done().iter().any(|x| *x) {
-            d.set_item("final_obs", self.obs_array(py, true)?)?;
-            d.set_item(
-                "metrics",
-                Self::rows(py, &self.buf.metrics, n, MAX_METRICS, self.n_metrics)?,
-            )?;
-        }
-        Ok(d)
+        let widths = (self.batch.obs_dim(), self.n_terms, self.n_metrics);
+        out_dict(py, &self.buf, n, widths)
     }
 
     /// The true state of env `i` (same dict as `Env.state()`).
@@ -248,6 +235,31 @@ impl BatchEnv {
         }
         Ok(PyArray1::from_vec(py, v).reshape([n, width])?.into_any())
     }
+}
+
+/// The step results of rows `0..n` of `buf` as a dict of fresh arrays: obs (n, obs_dim),
+/// rewards, the flags of [`FLAG_NAMES`], terms (n, n_terms) and, where an episode ended,
+/// final_obs and metrics (n, n_metrics). `widths` = (obs_dim, n_terms, n_metrics). One
+/// conversion for the sync and the async batch.
+pub(crate) fn out_dict<'py>(
+    py: Python<'py>,
+    buf: &BatchBuffers,
+    n: usize,
+    (dim, n_terms, n_metrics): (usize, usize, usize),
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("obs", PyArray1::from_slice(py, &buf.obs[..n * dim]).reshape([n, dim])?)?;
+    d.set_item("rewards", PyArray1::from_slice(py, &buf.rewards[..n]))?;
+    for (name, flags) in FLAG_NAMES.iter().zip(&buf.flags) {
+        d.set_item(*name, PyArray1::from_slice(py, &flags[..n]))?;
+    }
+    d.set_item("terms", BatchEnv::rows(py, &buf.terms, n, MAX_TERMS, n_terms)?)?;
+    if buf.done().iter().any(|x| *x) {
+        let fo = PyArray1::from_slice(py, &buf.final_obs[..n * dim]).reshape([n, dim])?;
+        d.set_item("final_obs", fo)?;
+        d.set_item("metrics", BatchEnv::rows(py, &buf.metrics, n, MAX_METRICS, n_metrics)?)?;
+    }
+    Ok(d)
 }
 
 /// Pure-Rust batch throughput: build `num_envs` envs, reset with seed 0, then run `steps`
