@@ -18,8 +18,8 @@
 //!   a finished env's id goes into a bounded completion queue. Both are `std::sync::mpsc`
 //!   `sync_channel`s sized at construction (N jobs can be queued at most, since an env is in
 //!   flight at most once), so a step allocates nothing of aifm's; the std channels' waiter
-//!   lists may now and then grow when several threads block at once (0-2 allocations in 36
-//!   send/recv rounds, `tests/no_alloc.rs`).
+//!   lists may now and then grow when several threads block at once (0-3 allocations in 36
+//!   send/recv rounds under load, `tests/no_alloc.rs`).
 //! * Each env's state and its one-row output live behind its own mutex; a worker holds it
 //!   only while stepping that env, `recv` only while copying its row, so there is no
 //!   contention between envs.
@@ -51,9 +51,10 @@ pub enum AsyncError {
     /// The same env id twice in one `send`.
     #[error("env_id {0} appears more than once in one send()")]
     DuplicateId(usize),
-    /// Env `env_id`'s step failed (e.g. stepped after its episode ended with autoreset
-    /// disabled): returned by `recv` after the whole batch is collected; the other rows are
-    /// valid, that env's row is zero and the env is idle again.
+    /// Env `env_id`'s job failed on its worker (a reset's error, or a panic while stepping,
+    /// reported as [`EnvError::NeedsReset`]; `send` refuses the actions a step could refuse):
+    /// returned by `recv` after the whole batch is collected; the other rows are valid, that
+    /// env's row is zero and the env is idle again.
     #[error("env {env_id}: {source}")]
     Step {
         /// The env whose step failed.

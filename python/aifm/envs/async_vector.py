@@ -145,9 +145,9 @@ class AifmAsyncVectorEnv:
         where an episode ended ``is_success``, the task metrics and ``final_obs`` (rows of the
         other envs zero; ``_key`` masks as in Gymnasium's vector infos).
 
-        If an env's step failed (e.g. it was sent an action after its episode ended with
-        autoreset disabled), raises that env's error (:class:`aifm.ResetNeeded` there) after
-        the whole batch is collected: ``err.env_id`` names the env and ``err.results`` holds
+        If an env's job failed on its worker (a reset's error, or a panic while stepping,
+        raised as :class:`aifm.ResetNeeded`; :meth:`send` refuses bad actions itself), raises
+        that env's error after the whole batch is collected: ``err.env_id`` names the env and ``err.results`` holds
         this method's five return values for the batch, the failed env's row zero and the
         others valid; every env of the batch is idle again, so nothing is lost."""
         self._check_open()
