@@ -147,9 +147,10 @@ class AifmAsyncVectorEnv:
 
         If an env's job failed on its worker (a reset's error, or a panic while stepping,
         raised as :class:`aifm.ResetNeeded`; :meth:`send` refuses bad actions itself), raises
-        that env's error after the whole batch is collected: ``err.env_id`` names the env and ``err.results`` holds
-        this method's five return values for the batch, the failed env's row zero and the
-        others valid; every env of the batch is idle again, so nothing is lost."""
+        that env's error after the whole batch is collected: ``err.env_id`` names the env and
+        ``err.results`` holds this method's five return values for the batch, the failed
+        env's row zero and the others valid; every env of the batch is idle again, so nothing
+        is lost."""
         self._check_open()
         try:
             out = self._batch.recv()
@@ -162,7 +163,7 @@ class AifmAsyncVectorEnv:
     def _results(
         self, out: dict[str, Any]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """recv's return values from the core's dict."""
+        """The return values of :meth:`recv` from the core's dict."""
         info: dict[str, Any] = {
             "env_id": out["env_id"],
             "diverged": out["diverged"],
