@@ -1,6 +1,7 @@
 # PPO hyperparameters for the aifm environments (rl-baselines3-zoo conventions).
 # Keys: env ids plus `default`; reserved keys n_envs, n_timesteps, policy, normalize, env_kwargs,
-# policy_kwargs, seed (see python/aifm/configs.py); every other key is a PPO keyword.
+# policy_kwargs, seed, smoothness (see python/aifm/training/hyperparams.py); every other key is a
+# PPO keyword.
 # Schedules: lin_<v> decays linearly from v to 0. Read with `aifm train --algo ppo --env ID`.
 # "Held-out" below: `aifm evaluate RUN --episodes 100` (seeds 1000000..1000099, never used in
 # training); validation seeds 2000000.. pick the best model during training.

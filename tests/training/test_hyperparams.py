@@ -13,6 +13,7 @@ from aifm.runs import algo_class, read_yaml
 from aifm.training.hyperparams import (
     RESERVED_KEYS,
     build_model_kwargs,
+    build_policy,
     config_dir,
     lint_file,
     load_hyperparams,
@@ -64,7 +65,7 @@ def test_every_entry_builds_a_model(path: Path) -> None:
     for env_id in aifm.ENV_IDS.values():
         hp = load_hyperparams(algo, env_id, path, {"buffer_size": 1000} if algo != "ppo" else {})
         venv = AifmVecEnv(env_id, n_envs=hp.n_envs, env_kwargs=hp.env_kwargs)
-        model = cls(hp.policy, venv, device="cpu", **build_model_kwargs(hp))
+        model = cls(build_policy(hp), venv, device="cpu", **build_model_kwargs(hp))
         assert model.policy is not None
 
 

@@ -17,6 +17,8 @@ plus the reserved keys of :data:`RESERVED_KEYS`:
 ``seed``                  default seed of the run (the CLI's ``--seed`` wins)
 ``noise_type``            off-policy action noise: ``normal`` or ``ornstein-uhlenbeck``
 ``noise_std``             its standard deviation (action units)
+``smoothness``            ``{coef, sigma}``: the CAPS action-smoothness term of PPO/A2C
+                          (:mod:`aifm.training.smoothness`; needs ``ent_coef > 0``)
 ========================  =================================================================
 
 Schedules are strings: ``lin_3e-4`` decays linearly from 3e-4 to 0 over the run (SB3's
@@ -27,7 +29,8 @@ Schedules are strings: ``lin_3e-4`` decays linearly from 3e-4 to 0 over the run 
 The algorithm table (:data:`aifm.runs.ALGOS`) and YAML reading are in :mod:`aifm.runs` (a run
 folder records them). :func:`load_hyperparams` reads an entry, :func:`lint_file` checks every
 entry of a file (unknown keys, keys the algorithm does not accept, bad values, bad
-``env_kwargs``) and :func:`build_model_kwargs` turns an entry into SB3 constructor keywords.
+``env_kwargs``) and :func:`build_model_kwargs` turns an entry into SB3 constructor keywords
+(:func:`build_policy` its policy).
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ from .._jsonutil import merge
 from ..config import build_overrides, to_json
 from ..envs.registry import ENV_SPECS, task_of, versioned
 from ..runs import ALGOS, algo_class, read_yaml
+from .smoothness import SmoothActorCriticPolicy, check_smoothness
 
 __all__ = [
     "ACTIVATIONS",
@@ -61,6 +65,7 @@ __all__ = [
     "SCHEDULE_KEYS",
     "Hyperparams",
     "build_model_kwargs",
+    "build_policy",
     "config_dir",
     "default_config_file",
     "lint_entry",
@@ -79,6 +84,7 @@ RESERVED_KEYS = (
     "seed",
     "noise_type",
     "noise_std",
+    "smoothness",
 )
 """Keys of an entry that are not SB3 constructor keywords (see the module docstring)."""
 
@@ -367,6 +373,8 @@ def lint_entry(algo: str, env_id: str, entry: Any, where: str = "") -> None:
         std = _as_number(entry.get("noise_std", 0.1), f"{where}.noise_std")
         if std < 0:
             raise ConfigError(f"{where}.noise_std = {std} must be ≥ 0")
+    if "smoothness" in entry:
+        check_smoothness(algo, entry, where)
     if "seed" in entry:
         s = _as_number(entry["seed"], f"{where}.seed", int)
         if s < 0:
@@ -497,6 +505,13 @@ def build_model_kwargs(hp: Hyperparams, n_actions: int = 2) -> dict[str, Any]:
     pk = copy.deepcopy(hp.values.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         pk["activation_fn"] = _activation(pk["activation_fn"], "policy_kwargs.activation_fn")
+    if "smoothness" in hp.values:
+        sm = check_smoothness(hp.algo, hp.values, hp.key)
+        pk.update(
+            smoothness_coef=sm["coef"],
+            smoothness_sigma=sm["sigma"],
+            loss_ent_coef=float(hp.values["ent_coef"]),
+        )
     if pk:
         kw["policy_kwargs"] = pk
     if "noise_type" in hp.values or "noise_std" in hp.values:
@@ -508,3 +523,12 @@ def build_model_kwargs(hp: Hyperparams, n_actions: int = 2) -> dict[str, Any]:
         else:
             kw["action_noise"] = OrnsteinUhlenbeckActionNoise(mean, sigma)
     return kw
+
+
+def build_policy(hp: Hyperparams) -> str | type[Any]:
+    """The ``policy`` argument of the SB3 constructor: the entry's alias, or
+    :class:`~aifm.training.smoothness.SmoothActorCriticPolicy` when it sets ``smoothness``
+    (whose keywords :func:`build_model_kwargs` adds to ``policy_kwargs``)."""
+    if "smoothness" in hp.values:
+        return SmoothActorCriticPolicy
+    return hp.policy

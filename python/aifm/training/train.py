@@ -37,7 +37,13 @@ from ..evaluation.controllers import BaselineController
 from ..evaluation.episodes import VALIDATION_SEED, run_episodes, summarize
 from ..runs import algo_class, run_folder_name, write_yaml
 from .callbacks import EpisodeMetrics, PeriodicEval, TimedVecEnv
-from .hyperparams import Hyperparams, build_model_kwargs, check_env_kwargs, load_hyperparams
+from .hyperparams import (
+    Hyperparams,
+    build_model_kwargs,
+    build_policy,
+    check_env_kwargs,
+    load_hyperparams,
+)
 from .transports import TRANSPORTS, make_vec_env
 
 __all__ = ["TrainResult", "train"]
@@ -294,7 +300,7 @@ def train(
             outer = TimedVecEnv(venv)
             kwargs = build_model_kwargs(hp)
             try:
-                model = cls(hp.policy, outer, seed=seed, device="cpu", verbose=0, **kwargs)
+                model = cls(build_policy(hp), outer, seed=seed, device="cpu", verbose=0, **kwargs)
             except (TypeError, ValueError, AssertionError) as e:
                 raise ConfigError(
                     f"{hp.source}:{hp.key}: {cls.__name__} rejected the entry: {e}"
