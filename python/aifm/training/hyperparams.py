@@ -17,7 +17,7 @@ plus the reserved keys of :data:`RESERVED_KEYS`:
 ``seed``                  default seed of the run (the CLI's ``--seed`` wins)
 ``noise_type``            off-policy action noise: ``normal`` or ``ornstein-uhlenbeck``
 ``noise_std``             its standard deviation (action units)
-``smoothness``            ``{coef, sigma}``: the CAPS action-smoothness term of PPO/A2C
+``smoothness``            ``{coef, sigma, temporal}``: CAPS action smoothness for PPO/A2C
                           (:mod:`aifm.training.smoothness`; needs ``ent_coef > 0``)
 ========================  =================================================================
 
@@ -510,6 +510,7 @@ def build_model_kwargs(hp: Hyperparams, n_actions: int = 2) -> dict[str, Any]:
         pk.update(
             smoothness_coef=sm["coef"],
             smoothness_sigma=sm["sigma"],
+            smoothness_temporal=sm["temporal"],
             loss_ent_coef=float(hp.values["ent_coef"]),
         )
     if pk:

@@ -44,6 +44,7 @@ from .hyperparams import (
     check_env_kwargs,
     load_hyperparams,
 )
+from .smoothness import TemporalPairs
 from .transports import TRANSPORTS, make_vec_env
 
 __all__ = ["TrainResult", "train"]
@@ -331,6 +332,8 @@ def train(
             )
             t_start = time.perf_counter()
             cbs: list[Any] = [evaluator, EpisodeMetrics(metric_names, inner, t_start)]
+            if "smoothness" in hp.values:
+                cbs.append(TemporalPairs())
             if checkpoint_freq > 0:
                 cbs.append(
                     CheckpointCallback(
