@@ -460,9 +460,14 @@ impl AsyncBatchEnv {
             self.in_flight -= 1;
             env_ids[k] = i;
             let mut c = lock(&self.cells[i]);
-            let failed = c.err.take();
+            if let Some(source) = c.err.take() {
+                // its row is not a result: the step wrote nothing
+                out.clear_row(k, d);
+                first_err.get_or_insert(AsyncError::Step { env_id: i, source });
+                continue;
+            }
             let src = &c.out;
-            let ended = src.flags[3][0] && failed.is_none();
+            let ended = src.flags[3][0];
             out.obs[k * d..(k + 1) * d].copy_from_slice(&src.obs);
             out.rewards[k] = src.rewards[0];
             out.terms[k * MAX_TERMS..(k + 1) * MAX_TERMS].copy_from_slice(&src.terms);
@@ -482,19 +487,6 @@ impl AsyncBatchEnv {
             out.done[k] = dn[0];
             out.is_success[k] = su[0];
             out.was_reset[k] = wr[0];
-            if let Some(source) = failed {
-                // its row is not a result: the step wrote nothing
-                out.obs[k * d..(k + 1) * d].fill(0.0);
-                out.rewards[k] = 0.0;
-                out.terms[k * MAX_TERMS..(k + 1) * MAX_TERMS].fill(0.0);
-                out.terminated[k] = false;
-                out.truncated[k] = false;
-                out.diverged[k] = false;
-                out.done[k] = false;
-                out.is_success[k] = false;
-                out.was_reset[k] = false;
-                first_err.get_or_insert(AsyncError::Step { env_id: i, source });
-            }
         }
         match first_err {
             Some(e) => Err(e),

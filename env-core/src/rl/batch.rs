@@ -115,6 +115,26 @@ impl<'a> BatchOut<'a> {
             was_reset,
         }
     }
+
+    /// Zero row `k` of every field (observation width `d`): the row of an env whose step
+    /// wrote no result.
+    pub fn clear_row(&mut self, k: usize, d: usize) {
+        self.obs[k * d..(k + 1) * d].fill(0.0);
+        self.final_obs[k * d..(k + 1) * d].fill(0.0);
+        self.rewards[k] = 0.0;
+        self.terms[k * MAX_TERMS..(k + 1) * MAX_TERMS].fill(0.0);
+        self.metrics[k * MAX_METRICS..(k + 1) * MAX_METRICS].fill(0.0);
+        for flag in [
+            &mut *self.terminated,
+            &mut *self.truncated,
+            &mut *self.diverged,
+            &mut *self.done,
+            &mut *self.is_success,
+            &mut *self.was_reset,
+        ] {
+            flag[k] = false;
+        }
+    }
 }
 
 /// Owned output buffers of a batch of `n` envs (the storage a [`BatchOut`] borrows), sized as
