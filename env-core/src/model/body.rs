@@ -396,8 +396,8 @@ pub fn derivative_moving(
     rhs -= added.fixed_view::<6, 3>(0, 0) * g_b;
     // positive definite for a physical body (the air's part is positive semi-definite); LU
     // only if rounding breaks that
-    let y = match a.cholesky() {
-        Some(c) => c.solve(&rhs),
+    let y = match cholesky_solve6(&a, &rhs) {
+        Some(y) => y,
         None => a.lu().solve(&rhs).unwrap_or_else(Vector6::zeros),
     };
     let a_b = Vector3::new(y[0], y[1], y[2]);
@@ -407,6 +407,58 @@ pub fn derivative_moving(
         d_att: state.att.quaternion() * Quaternion::from_imag(w) * 0.5,
         d_omega_b: Vector3::new(y[3], y[4], y[5]),
     }
+}
+
+/// `a⁻¹ b` for a symmetric positive definite 6×6 `a` (its lower triangle is read), or `None`
+/// where a pivot is not > 0: nalgebra's `a.cholesky()` then `solve(b)`, specialised to 6×6 with
+/// the same operations in the same order (the factor column by column, `L_ij ← −L_jk L_ik +
+/// L_ij` for k < j, the pivot's square root, the column divided by it; forward substitution
+/// `b_r ← −y_i L_ri + b_r`; back substitution with the dot product summed from 0 in increasing
+/// row order), so the bits are those of nalgebra's, without its dynamic-size views.
+#[inline(never)]
+fn cholesky_solve6(a: &Matrix6<f64>, b: &Vector6<f64>) -> Option<Vector6<f64>> {
+    const N: usize = 6;
+    // l[c][r]: column c, row r ≥ c
+    let mut l = [[0.0f64; N]; N];
+    for c in 0..N {
+        for r in c..N {
+            l[c][r] = a[(r, c)];
+        }
+    }
+    for j in 0..N {
+        for k in 0..j {
+            let factor = -l[k][j];
+            for i in j..N {
+                l[j][i] += factor * l[k][i];
+            }
+        }
+        let diag = l[j][j];
+        // nalgebra: `is_zero` then `try_sqrt` (None below 0 and for NaN)
+        if diag <= 0.0 || diag.is_nan() {
+            return None;
+        }
+        let denom = diag.sqrt();
+        l[j][j] = denom;
+        for i in j + 1..N {
+            l[j][i] /= denom;
+        }
+    }
+    let mut y = [b[0], b[1], b[2], b[3], b[4], b[5]];
+    for i in 0..N {
+        let coeff = y[i] / l[i][i];
+        y[i] = coeff;
+        for r in i + 1..N {
+            y[r] += -coeff * l[i][r];
+        }
+    }
+    for i in (0..N).rev() {
+        let mut dot = 0.0;
+        for r in i + 1..N {
+            dot += l[i][r] * y[r];
+        }
+        y[i] = (y[i] - dot) / l[i][i];
+    }
+    Some(Vector6::from(y))
 }
 
 /// Linear momentum [kg m/s] and angular momentum about the world origin [kg m²/s], world frame,
@@ -605,6 +657,33 @@ mod tests {
         let d2 = BodyDerivative::zero().add_scaled(&d, 2.0);
         assert_eq!(d2.to_array()[0..3], [10.0, 0.0, 0.0]);
         assert!(!BodyState { omega_b: Vector3::new(f64::NAN, 0.0, 0.0), ..s }.is_finite());
+    }
+
+    #[test]
+    fn cholesky_solve6_is_nalgebras_bit_for_bit() {
+        // pseudo-random SPD matrices of the mass matrix's scales: B Bᵀ + a diagonal
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..200 {
+            let scale = [1.0, 1e-2, 1e-5][case % 3];
+            let bm = Matrix6::from_fn(|_, _| next() * scale);
+            let mut a = bm * bm.transpose() + Matrix6::identity() * (1e-3 * scale * scale);
+            // an asymmetric upper triangle: only the lower one is read
+            a[(0, 5)] += next();
+            let b = Vector6::from_fn(|_, _| next());
+            let ours = cholesky_solve6(&a, &b).unwrap();
+            let theirs = a.cholesky().unwrap().solve(&b);
+            for i in 0..6 {
+                assert_eq!(ours[i].to_bits(), theirs[i].to_bits(), "case {case} entry {i}");
+            }
+        }
+        assert!(cholesky_solve6(&(-Matrix6::identity()), &Vector6::zeros()).is_none());
+        assert!(cholesky_solve6(&Matrix6::zeros(), &Vector6::zeros()).is_none());
     }
 
     #[test]
