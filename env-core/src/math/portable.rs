@@ -447,10 +447,52 @@ impl Lane for f64 {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct F2(pub [f64; 2]);
 
+/// On x86-64 the lane arithmetic is SSE2's packed instructions, written out (SSE2 is part of the
+/// x86-64 baseline: no target flag). Each is the IEEE operation of `f64` on both lanes, so the
+/// bits of the scalar code; written as two scalar operations the optimiser vectorised only some
+/// chains and split the rest into scalar operations, shuffles and spills (heading-v0 control
+/// step: 104,244 → 95,266 callgrind instructions).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod sse2 {
+    use super::F2;
+    use std::arch::x86_64::{__m128d, _mm_cvtsd_f64, _mm_set_pd, _mm_unpackhi_pd};
+
+    // SAFETY (every `unsafe` block here): these intrinsics need only SSE2, which every x86-64
+    // CPU has (the target's baseline features include it); they take and return values, no
+    // pointers.
+
+    #[inline(always)]
+    pub(super) fn pack(a: F2) -> __m128d {
+        unsafe { _mm_set_pd(a.0[1], a.0[0]) }
+    }
+
+    #[inline(always)]
+    pub(super) fn unpack(v: __m128d) -> F2 {
+        unsafe { F2([_mm_cvtsd_f64(v), _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))]) }
+    }
+
+    macro_rules! op {
+        ($($mm:ident),*) => {$(
+            #[inline(always)]
+            pub(super) fn $mm(a: __m128d, b: __m128d) -> __m128d {
+                unsafe { std::arch::x86_64::$mm(a, b) }
+            }
+        )*};
+    }
+    op!(_mm_add_pd, _mm_sub_pd, _mm_mul_pd, _mm_div_pd);
+}
+
 macro_rules! lane_op {
-    ($tr:ident, $f:ident, $op:tt) => {
+    ($tr:ident, $f:ident, $op:tt, $mm:ident) => {
         impl std::ops::$tr for F2 {
             type Output = F2;
+            #[cfg(target_arch = "x86_64")]
+            #[inline(always)]
+            fn $f(self, o: F2) -> F2 {
+                sse2::unpack(sse2::$mm(sse2::pack(self), sse2::pack(o)))
+            }
+            #[cfg(not(target_arch = "x86_64"))]
             #[inline(always)]
             fn $f(self, o: F2) -> F2 {
                 F2([self.0[0] $op o.0[0], self.0[1] $op o.0[1]])
@@ -458,10 +500,10 @@ macro_rules! lane_op {
         }
     };
 }
-lane_op!(Add, add, +);
-lane_op!(Sub, sub, -);
-lane_op!(Mul, mul, *);
-lane_op!(Div, div, /);
+lane_op!(Add, add, +, _mm_add_pd);
+lane_op!(Sub, sub, -, _mm_sub_pd);
+lane_op!(Mul, mul, *, _mm_mul_pd);
+lane_op!(Div, div, /, _mm_div_pd);
 
 impl std::ops::Neg for F2 {
     type Output = F2;
