@@ -481,7 +481,48 @@ mod sse2 {
         )*};
     }
     op!(_mm_add_pd, _mm_sub_pd, _mm_mul_pd, _mm_div_pd);
+    op!(_mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_xor_pd, _mm_andnot_pd);
+
+    /// −a: the sign bits flipped (what `-x` is on `f64`).
+    #[inline(always)]
+    pub(super) fn neg(a: __m128d) -> __m128d {
+        _mm_xor_pd(a, unsafe { std::arch::x86_64::_mm_set1_pd(-0.0) })
+    }
+
+    /// |a|: the sign bits cleared (what `f64::abs` is).
+    #[inline(always)]
+    pub(super) fn abs(a: __m128d) -> __m128d {
+        _mm_andnot_pd(unsafe { std::arch::x86_64::_mm_set1_pd(-0.0) }, a)
+    }
+
+    #[inline(always)]
+    pub(super) fn sqrt(a: __m128d) -> __m128d {
+        unsafe { std::arch::x86_64::_mm_sqrt_pd(a) }
+    }
+
+    /// Lane-wise `if m { a } else { b }` for a comparison's all-ones / all-zeros lanes `m`.
+    #[inline(always)]
+    pub(super) fn select(m: __m128d, a: __m128d, b: __m128d) -> __m128d {
+        use std::arch::x86_64::{_mm_and_pd, _mm_or_pd};
+        unsafe { _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, b)) }
+    }
+
+    /// The lanes' sign bits (bit 0 lane 0): all-ones lanes of a comparison give 1.
+    #[inline(always)]
+    pub(super) fn movemask(m: __m128d) -> i32 {
+        unsafe { std::arch::x86_64::_mm_movemask_pd(m) }
+    }
 }
+
+/// A per-lane comparison result of [`F2`]: on x86-64 the packed compare's all-ones (true) or
+/// all-zeros (false) lanes.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct M2(std::arch::x86_64::__m128d);
+
+/// A per-lane comparison result of [`F2`].
+#[cfg(not(target_arch = "x86_64"))]
+pub(crate) type M2 = [bool; 2];
 
 macro_rules! lane_op {
     ($tr:ident, $f:ident, $op:tt, $mm:ident) => {
@@ -507,6 +548,12 @@ lane_op!(Div, div, /, _mm_div_pd);
 
 impl std::ops::Neg for F2 {
     type Output = F2;
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn neg(self) -> F2 {
+        sse2::unpack(sse2::neg(sse2::pack(self)))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
     fn neg(self) -> F2 {
         F2([-self.0[0], -self.0[1]])
@@ -514,7 +561,7 @@ impl std::ops::Neg for F2 {
 }
 
 impl Lane for F2 {
-    type Mask = [bool; 2];
+    type Mask = M2;
     const N: usize = 2;
     #[inline(always)]
     fn splat(x: f64) -> Self {
@@ -533,43 +580,91 @@ impl Lane for F2 {
         F2([f(0), f(1)])
     }
     #[inline(always)]
-    fn sqrt(self) -> Self {
-        F2([self.0[0].sqrt(), self.0[1].sqrt()])
-    }
-    #[inline(always)]
     fn max0(self) -> Self {
         F2([self.0[0].max(0.0), self.0[1].max(0.0)])
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        F2([self.0[0].abs(), self.0[1].abs()])
     }
     #[inline(always)]
     fn clamp01(self) -> Self {
         F2([self.0[0].clamp(0.0, 1.0), self.0[1].clamp(0.0, 1.0)])
     }
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn ge(self, o: Self) -> [bool; 2] {
+    fn sqrt(self) -> Self {
+        sse2::unpack(sse2::sqrt(sse2::pack(self)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn abs(self) -> Self {
+        sse2::unpack(sse2::abs(sse2::pack(self)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn ge(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmpge_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn gt(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmpgt_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn le(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmple_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn select(m: M2, a: Self, b: Self) -> Self {
+        sse2::unpack(sse2::select(m.0, sse2::pack(a), sse2::pack(b)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn all(m: M2) -> bool {
+        sse2::movemask(m.0) == 3
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn any(m: M2) -> bool {
+        sse2::movemask(m.0) != 0
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F2([self.0[0].sqrt(), self.0[1].sqrt()])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F2([self.0[0].abs(), self.0[1].abs()])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn ge(self, o: Self) -> M2 {
         [self.0[0] >= o.0[0], self.0[1] >= o.0[1]]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn gt(self, o: Self) -> [bool; 2] {
+    fn gt(self, o: Self) -> M2 {
         [self.0[0] > o.0[0], self.0[1] > o.0[1]]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn le(self, o: Self) -> [bool; 2] {
+    fn le(self, o: Self) -> M2 {
         [self.0[0] <= o.0[0], self.0[1] <= o.0[1]]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn select(m: [bool; 2], a: Self, b: Self) -> Self {
+    fn select(m: M2, a: Self, b: Self) -> Self {
         F2([if m[0] { a.0[0] } else { b.0[0] }, if m[1] { a.0[1] } else { b.0[1] }])
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn all(m: [bool; 2]) -> bool {
+    fn all(m: M2) -> bool {
         m[0] & m[1]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn any(m: [bool; 2]) -> bool {
+    fn any(m: M2) -> bool {
         m[0] | m[1]
     }
     #[inline(always)]
