@@ -129,7 +129,7 @@ impl TailModel {
     /// the air's rotation), wind `wind_b` at the body and `tail_wind_b` at the tail surfaces
     /// [m/s] in body axes, downwash `eps` [rad], with the CG displaced by `cg` from its c = 0
     /// position [m].
-    #[inline(always)]
+    #[inline(never)]
     pub fn loads(
         &self,
         v_b: &Vector3<f64>,
