@@ -481,7 +481,8 @@ mod sse2 {
         )*};
     }
     op!(_mm_add_pd, _mm_sub_pd, _mm_mul_pd, _mm_div_pd);
-    op!(_mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_xor_pd, _mm_andnot_pd);
+    op!(_mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_cmpneq_pd);
+    op!(_mm_xor_pd, _mm_andnot_pd);
 
     /// −a: the sign bits flipped (what `-x` is on `f64`).
     #[inline(always)]
@@ -557,6 +558,33 @@ impl std::ops::Neg for F2 {
     #[inline(always)]
     fn neg(self) -> F2 {
         F2([-self.0[0], -self.0[1]])
+    }
+}
+
+impl F2 {
+    /// Lane-wise <.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn lt(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmplt_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    /// Lane-wise ≠ 0 (true for NaN, as `!=`).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn ne0(self) -> M2 {
+        M2(sse2::_mm_cmpneq_pd(sse2::pack(self), sse2::pack(F2::splat(0.0))))
+    }
+    /// Lane-wise <.
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn lt(self, o: Self) -> M2 {
+        [self.0[0] < o.0[0], self.0[1] < o.0[1]]
+    }
+    /// Lane-wise ≠ 0 (true for NaN, as `!=`).
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn ne0(self) -> M2 {
+        [self.0[0] != 0.0, self.0[1] != 0.0]
     }
 }
 
@@ -670,7 +698,7 @@ impl Lane for F2 {
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
         let q = std::f64::consts::FRAC_PI_4;
-        if self.0[0].abs() <= q && self.0[1].abs() <= q {
+        if Self::all(self.abs().le(F2::splat(q))) {
             sin_cos_reduced(self)
         } else {
             let (a, b) = (sin_cos(self.0[0]), sin_cos(self.0[1]));
@@ -679,8 +707,9 @@ impl Lane for F2 {
     }
     #[inline(always)]
     fn atan2(self, x: Self) -> Self {
-        let ok = |y: f64, x: f64| x.is_finite() && y.is_finite() && y != 0.0;
-        if ok(self.0[0], x.0[0]) && ok(self.0[1], x.0[1]) {
+        // per lane: x and y finite (|·| < ∞ is false for NaN) and y ≠ 0
+        let inf = F2::splat(f64::INFINITY);
+        if Self::all(x.abs().lt(inf)) && Self::all(self.abs().lt(inf)) && Self::all(self.ne0()) {
             atan2_kernel(self, x)
         } else {
             F2([atan2(self.0[0], x.0[0]), atan2(self.0[1], x.0[1])])
@@ -688,8 +717,8 @@ impl Lane for F2 {
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        let ok = |x: f64| x.is_finite() && x.abs() <= 700.0;
-        if ok(self.0[0]) && ok(self.0[1]) {
+        // per lane: finite and |x| ≤ 700, i.e. |x| ≤ 700 (false for NaN and ±∞)
+        if Self::all(self.abs().le(F2::splat(700.0))) {
             exp_kernel(self)
         } else {
             F2([exp(self.0[0]), exp(self.0[1])])
