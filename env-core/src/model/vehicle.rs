@@ -242,25 +242,6 @@ impl WingMass {
             (one * n2 - rho[i] * rho[j]) * self.m + (one - spar[i] * spar[j]) * self.i_cg
         })
     }
-
-    /// d/dt of [`Self::inertia`] relative to the body with ρ̇ = r ṡ:
-    /// `(2 ρ·ρ̇ 1 − ρ̇ ρᵀ − ρ ρ̇ᵀ) m − (ṡ sᵀ + s ṡᵀ) i_cg`.
-    #[inline(always)]
-    fn inertia_rate(
-        &self,
-        rho: &Vector3<f64>,
-        rho_dot: &Vector3<f64>,
-        spar: &Vector3<f64>,
-        spar_dot: &Vector3<f64>,
-    ) -> Matrix3<f64> {
-        let d = 2.0 * rho.dot(rho_dot);
-        // symmetric bit for bit: (z − a) − b = (z − b) − a with z = 0 · d off the diagonal
-        symmetric(|i, j| {
-            let one = if i == j { 1.0 } else { 0.0 };
-            (one * d - rho_dot[i] * rho[j] - rho[i] * rho_dot[j]) * self.m
-                - (spar_dot[i] * spar[j] + spar[i] * spar_dot[j]) * self.i_cg
-        })
-    }
 }
 
 /// The symmetric 3×3 matrix with entry `f(i, j)` at (i, j) and (j, i), i ≥ j (6 evaluations).
@@ -524,31 +505,76 @@ impl Vehicle {
     fn reaction(&self, f: &FlapOutput, q1d: f64) -> (Wrench, MovingParts) {
         let qdd = f.crank_acc;
         let WingMass { m, r, i_cg } = self.wing;
-        let mut out = Wrench::default();
-        let mut parts = MovingParts { inertia: -self.mean_wing_inertia, ..Default::default() };
-        // the frames by value: references into `f` kept in this array made the caller store the
-        // whole `FlapOutput` (and spill around the strip kernel): 9.4 k instructions per step
-        for (motion, frame, axis, mean_spar) in [
-            (f.kin.right_wing(), f.right_frame, -Vector3::x(), &self.mean_spar[0]),
-            (f.kin.left_wing(), f.left_frame, Vector3::x(), &self.mean_spar[1]),
-        ] {
-            let wd = motion.d[0] * q1d;
-            let wdd = motion.d[1] * q1d * q1d + motion.d[0] * qdd;
-            let (s, n) = (&frame.spar, &frame.normal);
-            let rho = frame.hinge + s * r;
-            // ṡ = n q̇_w, ρ̇ = r ṡ, ρ̈ = r (n q̈_w − s q̇_w²)
-            let s_dot = n * wd;
-            let rho_dot = s_dot * r;
-            let a_rel = (n * wdd - s * (wd * wd)) * r;
-            let force = -a_rel * m;
-            out.force += force;
-            out.moment += rho.cross(&force) - axis * (i_cg * wdd);
-            parts.first_moment += (s - mean_spar) * (m * r);
-            parts.first_moment_rate += rho_dot * m;
-            parts.inertia += self.wing.inertia(&frame.hinge, s);
-            parts.inertia_rate += self.wing.inertia_rate(&rho, &rho_dot, s, &s_dot);
-            parts.momentum += rho.cross(&rho_dot) * m + axis * (i_cg * wd);
-        }
+        // both wings at once, lane 0 right, lane 1 left: each lane does the operations of the
+        // nalgebra expressions in the comments, in their order; the sums over the wings (right
+        // first) are made per component at the end
+        let k = F2::splat;
+        let (rm, lm) = (f.kin.right_wing(), f.kin.left_wing());
+        // the frames by value: references into `f` made the caller store the whole
+        // `FlapOutput` (and spill around the strip kernel)
+        let (fr, fl) = (f.right_frame, f.left_frame);
+        let v =
+            |a: &Vector3<f64>, b: &Vector3<f64>| [F2([a.x, b.x]), F2([a.y, b.y]), F2([a.z, b.z])];
+        let (s, n, hinge) =
+            (v(&fr.spar, &fl.spar), v(&fr.normal, &fl.normal), v(&fr.hinge, &fl.hinge));
+        let mean_spar = v(&self.mean_spar[0], &self.mean_spar[1]);
+        // −x̂ (right: −1, −0, −0) and x̂ (left)
+        let axis = [F2([-1.0, 1.0]), F2([-0.0, 0.0]), F2([-0.0, 0.0])];
+        let (d0, d1) = (F2([rm.d[0], lm.d[0]]), F2([rm.d[1], lm.d[1]]));
+        let wd = d0 * k(q1d);
+        let wdd = d1 * k(q1d) * k(q1d) + d0 * k(qdd);
+        let each = |f: &dyn Fn(usize) -> F2| [f(0), f(1), f(2)];
+        let cross = |a: &[F2; 3], b: &[F2; 3]| {
+            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        };
+        // ρ = E + r s; ṡ = n q̇_w, ρ̇ = r ṡ, ρ̈ = r (n q̈_w − s q̇_w²)
+        let rho = each(&|i| hinge[i] + s[i] * k(r));
+        let s_dot = each(&|i| n[i] * wd);
+        let rho_dot = each(&|i| s_dot[i] * k(r));
+        let a_rel = each(&|i| (n[i] * wdd - s[i] * (wd * wd)) * k(r));
+        // force = −a_rel m; moment = ρ × force − axis (i_cg q̈_w)
+        let force = each(&|i| -a_rel[i] * k(m));
+        let rxf = cross(&rho, &force);
+        let iw = k(i_cg) * wdd;
+        let moment = each(&|i| rxf[i] - axis[i] * iw);
+        // S += (s − s̄) (m r), S° += ρ̇ m, h_rel += (ρ × ρ̇) m + axis (i_cg q̇_w)
+        let first = each(&|i| (s[i] - mean_spar[i]) * k(m * r));
+        let first_rate = each(&|i| rho_dot[i] * k(m));
+        let rxr = cross(&rho, &rho_dot);
+        let iwd = k(i_cg) * wd;
+        let momentum = each(&|i| rxr[i] * k(m) + axis[i] * iwd);
+        // `WingMass::inertia(E, s)` and `WingMass::inertia_rate(ρ, ρ̇, s, ṡ)`: ρ·ρ (nalgebra's
+        // `norm_squared`, summed from 0), 2 ρ·ρ̇
+        let n2 = k(0.0) + (rho[0] * rho[0] + rho[1] * rho[1] + rho[2] * rho[2]);
+        let d = k(2.0) * (rho[0] * rho_dot[0] + rho[1] * rho_dot[1] + rho[2] * rho_dot[2]);
+        let one = |i: usize, j: usize| k(if i == j { 1.0 } else { 0.0 });
+        let inertia = |i: usize, j: usize| {
+            (one(i, j) * n2 - rho[i] * rho[j]) * k(m) + (one(i, j) - s[i] * s[j]) * k(i_cg)
+        };
+        let inertia_rate = |i: usize, j: usize| {
+            (one(i, j) * d - rho_dot[i] * rho[j] - rho[i] * rho_dot[j]) * k(m)
+                - (s_dot[i] * s[j] + s[i] * s_dot[j]) * k(i_cg)
+        };
+        let lower =
+            |f: &dyn Fn(usize, usize) -> F2| [f(0, 0), f(1, 0), f(1, 1), f(2, 0), f(2, 1), f(2, 2)];
+        let (di, dr) = (lower(&inertia), lower(&inertia_rate));
+        // the sums over the wings: init, + right, + left
+        let sum = |init: f64, x: F2| (init + x.0[0]) + x.0[1];
+        let vsum = |x: &[F2; 3]| Vector3::new(sum(0.0, x[0]), sum(0.0, x[1]), sum(0.0, x[2]));
+        let mat = |init: &Matrix3<f64>, l: &[F2; 6]| {
+            let e = |i: usize, j: usize| {
+                l[if i >= j { i * (i + 1) / 2 + j } else { j * (j + 1) / 2 + i }]
+            };
+            Matrix3::from_fn(|i, j| sum(init[(i, j)], e(i, j)))
+        };
+        let mut out = Wrench { force: vsum(&force), moment: vsum(&moment) };
+        let mut parts = MovingParts {
+            first_moment: vsum(&first),
+            first_moment_rate: vsum(&first_rate),
+            inertia: mat(&-self.mean_wing_inertia, &di),
+            inertia_rate: mat(&Matrix3::zeros(), &dr),
+            momentum: vsum(&momentum),
+        };
         // the drive's angular momentum −h q̇1 x̂ (rotor and crank about −x as q1 grows, CCW
         // seen from behind; the intermediate shaft against them): reaction +h q̈1 x̂
         out.moment += Vector3::x() * (self.spin_inertia * qdd);
