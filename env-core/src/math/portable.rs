@@ -447,10 +447,94 @@ impl Lane for f64 {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct F2(pub [f64; 2]);
 
+/// On x86-64 the lane arithmetic is SSE2's packed instructions, written out (SSE2 is part of the
+/// x86-64 baseline: no target flag). Each is the IEEE operation of `f64` on both lanes, so the
+/// bits of the scalar code; written as two scalar operations the optimiser vectorised only some
+/// chains and split the rest into scalar operations, shuffles and spills (heading-v0 control
+/// step: 104,244 → 95,266 callgrind instructions).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod sse2 {
+    use super::F2;
+    use std::arch::x86_64::{__m128d, _mm_cvtsd_f64, _mm_set_pd, _mm_unpackhi_pd};
+
+    // SAFETY (every `unsafe` block here): these intrinsics need only SSE2, which every x86-64
+    // CPU has (the target's baseline features include it); they take and return values, no
+    // pointers.
+
+    #[inline(always)]
+    pub(super) fn pack(a: F2) -> __m128d {
+        unsafe { _mm_set_pd(a.0[1], a.0[0]) }
+    }
+
+    #[inline(always)]
+    pub(super) fn unpack(v: __m128d) -> F2 {
+        unsafe { F2([_mm_cvtsd_f64(v), _mm_cvtsd_f64(_mm_unpackhi_pd(v, v))]) }
+    }
+
+    macro_rules! op {
+        ($($mm:ident),*) => {$(
+            #[inline(always)]
+            pub(super) fn $mm(a: __m128d, b: __m128d) -> __m128d {
+                unsafe { std::arch::x86_64::$mm(a, b) }
+            }
+        )*};
+    }
+    op!(_mm_add_pd, _mm_sub_pd, _mm_mul_pd, _mm_div_pd);
+    op!(_mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_cmpneq_pd);
+    op!(_mm_xor_pd, _mm_andnot_pd);
+
+    /// −a: the sign bits flipped (what `-x` is on `f64`).
+    #[inline(always)]
+    pub(super) fn neg(a: __m128d) -> __m128d {
+        _mm_xor_pd(a, unsafe { std::arch::x86_64::_mm_set1_pd(-0.0) })
+    }
+
+    /// |a|: the sign bits cleared (what `f64::abs` is).
+    #[inline(always)]
+    pub(super) fn abs(a: __m128d) -> __m128d {
+        _mm_andnot_pd(unsafe { std::arch::x86_64::_mm_set1_pd(-0.0) }, a)
+    }
+
+    #[inline(always)]
+    pub(super) fn sqrt(a: __m128d) -> __m128d {
+        unsafe { std::arch::x86_64::_mm_sqrt_pd(a) }
+    }
+
+    /// Lane-wise `if m { a } else { b }` for a comparison's all-ones / all-zeros lanes `m`.
+    #[inline(always)]
+    pub(super) fn select(m: __m128d, a: __m128d, b: __m128d) -> __m128d {
+        use std::arch::x86_64::{_mm_and_pd, _mm_or_pd};
+        unsafe { _mm_or_pd(_mm_and_pd(m, a), _mm_andnot_pd(m, b)) }
+    }
+
+    /// The lanes' sign bits (bit 0 lane 0): all-ones lanes of a comparison give 1.
+    #[inline(always)]
+    pub(super) fn movemask(m: __m128d) -> i32 {
+        unsafe { std::arch::x86_64::_mm_movemask_pd(m) }
+    }
+}
+
+/// A per-lane comparison result of [`F2`]: on x86-64 the packed compare's all-ones (true) or
+/// all-zeros (false) lanes.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct M2(std::arch::x86_64::__m128d);
+
+/// A per-lane comparison result of [`F2`].
+#[cfg(not(target_arch = "x86_64"))]
+pub(crate) type M2 = [bool; 2];
+
 macro_rules! lane_op {
-    ($tr:ident, $f:ident, $op:tt) => {
+    ($tr:ident, $f:ident, $op:tt, $mm:ident) => {
         impl std::ops::$tr for F2 {
             type Output = F2;
+            #[cfg(target_arch = "x86_64")]
+            #[inline(always)]
+            fn $f(self, o: F2) -> F2 {
+                sse2::unpack(sse2::$mm(sse2::pack(self), sse2::pack(o)))
+            }
+            #[cfg(not(target_arch = "x86_64"))]
             #[inline(always)]
             fn $f(self, o: F2) -> F2 {
                 F2([self.0[0] $op o.0[0], self.0[1] $op o.0[1]])
@@ -458,21 +542,54 @@ macro_rules! lane_op {
         }
     };
 }
-lane_op!(Add, add, +);
-lane_op!(Sub, sub, -);
-lane_op!(Mul, mul, *);
-lane_op!(Div, div, /);
+lane_op!(Add, add, +, _mm_add_pd);
+lane_op!(Sub, sub, -, _mm_sub_pd);
+lane_op!(Mul, mul, *, _mm_mul_pd);
+lane_op!(Div, div, /, _mm_div_pd);
 
 impl std::ops::Neg for F2 {
     type Output = F2;
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn neg(self) -> F2 {
+        sse2::unpack(sse2::neg(sse2::pack(self)))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
     fn neg(self) -> F2 {
         F2([-self.0[0], -self.0[1]])
     }
 }
 
+impl F2 {
+    /// Lane-wise <.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn lt(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmplt_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    /// Lane-wise ≠ 0 (true for NaN, as `!=`).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn ne0(self) -> M2 {
+        M2(sse2::_mm_cmpneq_pd(sse2::pack(self), sse2::pack(F2::splat(0.0))))
+    }
+    /// Lane-wise <.
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn lt(self, o: Self) -> M2 {
+        [self.0[0] < o.0[0], self.0[1] < o.0[1]]
+    }
+    /// Lane-wise ≠ 0 (true for NaN, as `!=`).
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn ne0(self) -> M2 {
+        [self.0[0] != 0.0, self.0[1] != 0.0]
+    }
+}
+
 impl Lane for F2 {
-    type Mask = [bool; 2];
+    type Mask = M2;
     const N: usize = 2;
     #[inline(always)]
     fn splat(x: f64) -> Self {
@@ -491,49 +608,97 @@ impl Lane for F2 {
         F2([f(0), f(1)])
     }
     #[inline(always)]
-    fn sqrt(self) -> Self {
-        F2([self.0[0].sqrt(), self.0[1].sqrt()])
-    }
-    #[inline(always)]
     fn max0(self) -> Self {
         F2([self.0[0].max(0.0), self.0[1].max(0.0)])
-    }
-    #[inline(always)]
-    fn abs(self) -> Self {
-        F2([self.0[0].abs(), self.0[1].abs()])
     }
     #[inline(always)]
     fn clamp01(self) -> Self {
         F2([self.0[0].clamp(0.0, 1.0), self.0[1].clamp(0.0, 1.0)])
     }
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn ge(self, o: Self) -> [bool; 2] {
+    fn sqrt(self) -> Self {
+        sse2::unpack(sse2::sqrt(sse2::pack(self)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn abs(self) -> Self {
+        sse2::unpack(sse2::abs(sse2::pack(self)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn ge(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmpge_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn gt(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmpgt_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn le(self, o: Self) -> M2 {
+        M2(sse2::_mm_cmple_pd(sse2::pack(self), sse2::pack(o)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn select(m: M2, a: Self, b: Self) -> Self {
+        sse2::unpack(sse2::select(m.0, sse2::pack(a), sse2::pack(b)))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn all(m: M2) -> bool {
+        sse2::movemask(m.0) == 3
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn any(m: M2) -> bool {
+        sse2::movemask(m.0) != 0
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F2([self.0[0].sqrt(), self.0[1].sqrt()])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn abs(self) -> Self {
+        F2([self.0[0].abs(), self.0[1].abs()])
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn ge(self, o: Self) -> M2 {
         [self.0[0] >= o.0[0], self.0[1] >= o.0[1]]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn gt(self, o: Self) -> [bool; 2] {
+    fn gt(self, o: Self) -> M2 {
         [self.0[0] > o.0[0], self.0[1] > o.0[1]]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn le(self, o: Self) -> [bool; 2] {
+    fn le(self, o: Self) -> M2 {
         [self.0[0] <= o.0[0], self.0[1] <= o.0[1]]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn select(m: [bool; 2], a: Self, b: Self) -> Self {
+    fn select(m: M2, a: Self, b: Self) -> Self {
         F2([if m[0] { a.0[0] } else { b.0[0] }, if m[1] { a.0[1] } else { b.0[1] }])
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn all(m: [bool; 2]) -> bool {
+    fn all(m: M2) -> bool {
         m[0] & m[1]
     }
+    #[cfg(not(target_arch = "x86_64"))]
     #[inline(always)]
-    fn any(m: [bool; 2]) -> bool {
+    fn any(m: M2) -> bool {
         m[0] | m[1]
     }
     #[inline(always)]
     fn sin_cos(self) -> (Self, Self) {
         let q = std::f64::consts::FRAC_PI_4;
-        if self.0[0].abs() <= q && self.0[1].abs() <= q {
+        if Self::all(self.abs().le(F2::splat(q))) {
             sin_cos_reduced(self)
         } else {
             let (a, b) = (sin_cos(self.0[0]), sin_cos(self.0[1]));
@@ -542,8 +707,9 @@ impl Lane for F2 {
     }
     #[inline(always)]
     fn atan2(self, x: Self) -> Self {
-        let ok = |y: f64, x: f64| x.is_finite() && y.is_finite() && y != 0.0;
-        if ok(self.0[0], x.0[0]) && ok(self.0[1], x.0[1]) {
+        // per lane: x and y finite (|·| < ∞ is false for NaN) and y ≠ 0
+        let inf = F2::splat(f64::INFINITY);
+        if Self::all(x.abs().lt(inf)) && Self::all(self.abs().lt(inf)) && Self::all(self.ne0()) {
             atan2_kernel(self, x)
         } else {
             F2([atan2(self.0[0], x.0[0]), atan2(self.0[1], x.0[1])])
@@ -551,8 +717,8 @@ impl Lane for F2 {
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        let ok = |x: f64| x.is_finite() && x.abs() <= 700.0;
-        if ok(self.0[0]) && ok(self.0[1]) {
+        // per lane: finite and |x| ≤ 700, i.e. |x| ≤ 700 (false for NaN and ±∞)
+        if Self::all(self.abs().le(F2::splat(700.0))) {
             exp_kernel(self)
         } else {
             F2([exp(self.0[0]), exp(self.0[1])])
