@@ -115,7 +115,7 @@ def test_every_env_id_makes_and_steps_from_the_installed_wheel(user: dict[str, o
     # every registered id, as the source tree's registry has them (v0, v1 and the suite's)
     from aifm.envs.registry import ENV_SPECS
 
-    assert set(res) == set(ENV_SPECS) and len(res) == 9
+    assert set(res) == set(ENV_SPECS) and len(res) == 10
     assert all(n > 0 for n, _ in res.values())
 
 

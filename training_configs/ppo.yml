@@ -91,3 +91,9 @@ AIFM/Gust-v1:
 # trained.
 AIFM/Recovery-v1:
   <<: *ppo-defaults
+
+# Untuned (issue 19): the defaults with a longer horizon (60 s episodes, gates 3-8 s apart:
+# gamma 0.995); not yet trained. The PID baseline's figures are in docs/tasks.md.
+AIFM/Waypoints-v1:
+  <<: *ppo-defaults
+  gamma: 0.995

@@ -56,3 +56,9 @@ AIFM/Cruise-v1:
 # Untuned (issue 17): the v0 settings carried over, not yet measured on v1.
 AIFM/Tethered-v1:
   <<: *sac-defaults
+
+# Untuned (issue 19): the defaults with a longer horizon (60 s episodes: gamma 0.995); not yet
+# trained.
+AIFM/Waypoints-v1:
+  <<: *sac-defaults
+  gamma: 0.995

@@ -1,4 +1,4 @@
-//! The task suite's first tasks (issue 19: Altitude, Gust, Recovery) and the robust
+//! The task suite's tasks (issue 19: Altitude, Gust, Recovery, Waypoints) and the robust
 //! evaluation setting, end to end through `Env`: the registry, the settings' effect on the
 //! configuration, the gusts reaching the physics, the upset at reset, reward = sum of the
 //! terms, and the baseline controllers succeeding on some seeds. The grid search that chose
@@ -10,7 +10,8 @@ use aifm_core::registry::{self, Setting};
 use aifm_core::task::{TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS};
 use aifm_core::wind::Turbulence;
 
-const NEW: [TaskKind; 3] = [TaskKind::Altitude, TaskKind::Gust, TaskKind::Recovery];
+const NEW: [TaskKind; 4] =
+    [TaskKind::Altitude, TaskKind::Gust, TaskKind::Recovery, TaskKind::Waypoints];
 
 fn v1(task: TaskKind) -> EnvConfig {
     EnvConfig::for_version(task, 1)
@@ -69,6 +70,7 @@ fn the_new_tasks_are_registered_from_v1_with_their_time_limits_and_fit_the_share
         (TaskKind::Altitude, "AIFM/Altitude-v1", 1500),
         (TaskKind::Gust, "AIFM/Gust-v1", 1000),
         (TaskKind::Recovery, "AIFM/Recovery-v1", 300),
+        (TaskKind::Waypoints, "AIFM/Waypoints-v1", 3000),
     ] {
         let s = registry::lookup(id).expect("registered");
         assert_eq!((s.task, s.version, s.max_episode_steps), (task, 1, steps));
@@ -203,8 +205,8 @@ fn baselines_succeed_on_some_seeds() {
 }
 
 /// The systematic search behind the baselines' gains (docs/tasks.md): each gain of a short
-/// grid, 20 seeds (20_000..20_020), success counts printed. `AIFM_SEARCH=altitude|gust|recovery`
-/// runs one task's grid.
+/// grid, 20 seeds (20_000..20_020), success counts printed.
+/// `AIFM_SEARCH=altitude|gust|waypoints|recovery` runs one task's grid.
 #[test]
 #[ignore]
 fn baseline_gain_search() {
@@ -227,6 +229,17 @@ fn baseline_gain_search() {
             let g = FlightGains { k_psi, k_z, ..base };
             let r = summary(v1(TaskKind::Gust), Some(g), seeds.clone());
             println!("gust k_psi {k_psi} k_z {k_z}: (successes, crashes, mean max loss) {r:?}");
+        }
+    }
+    for k_psi in [0.5, 1.0, 2.0].into_iter().filter(|_| wanted("waypoints")) {
+        for phi_max in [20.0, 30.0, 40.0] {
+            for k_z in [0.1, 0.2] {
+                let g = FlightGains { k_psi, phi_max: f64::to_radians(phi_max), k_z, ..base };
+                let r = summary(v1(TaskKind::Waypoints), Some(g), seeds.clone());
+                println!(
+                    "waypoints k_psi {k_psi} phi_max {phi_max} k_z {k_z}: (successes, crashes, mean gates passed) {r:?}"
+                );
+            }
         }
     }
     for k_phi_r in [0.1, 0.3, 0.6].into_iter().filter(|_| wanted("recovery")) {
@@ -267,4 +280,73 @@ fn recovery_baseline_never_crashes_at_the_default_physics_step() {
     let mut cfg = v1(TaskKind::Recovery);
     cfg.params.numerics.dt = 0.01;
     assert!(Env::new(cfg).is_err(), "the env refuses 10 ms");
+}
+
+/// The Waypoints env in calm air, exactly trimmed, no randomisation, flown by its baseline
+/// through `gates` (reset option) for `seconds`: the true (time, position, heading) per step.
+fn calm_waypoints_flight(gates: [[f64; 3]; 4], seconds: f64) -> Vec<(f64, [f64; 3], f64)> {
+    let mut c = v1(TaskKind::Waypoints);
+    c.wind.turbulence = Turbulence::Off;
+    c.initial_perturbation = 0.0;
+    c.randomization.enabled = false;
+    let mut env = Env::new(c).unwrap();
+    let mut pid = baseline(&env);
+    // the free-flight loops' default limits (30° bank), not the task's tuned ones
+    *pid.gains_mut() = FlightGains::default();
+    let mut obs = vec![0f32; env.obs_dim()];
+    let opts =
+        ResetOptions { initial_heading: Some(0.0), gates: Some(gates), ..Default::default() };
+    env.reset(Some(5), &opts, &mut obs).unwrap();
+    let mut path = Vec::new();
+    while env.snapshot().time < seconds - 1e-9 {
+        let o: Vec<f64> = obs.iter().map(|x| *x as f64).collect();
+        let a = pid.act(&o);
+        let out = env.step(&[a[0] as f32, a[1] as f32], &mut obs).unwrap();
+        let s = env.snapshot();
+        path.push((s.time, s.position_w, s.heading));
+        assert!(!out.done(), "the measurement flight ended at {} s", s.time);
+    }
+    path
+}
+
+/// (turn radius [m], climb rate [m/s]) of the vehicle under its baseline's limits (30° bank,
+/// throttle trim + 0.35), measured in calm air: the radius of a 180° turn from the ground
+/// speed over the heading rate while the bank loop is saturated (heading error > 60°), the
+/// climb rate as the mean over 2–6 s of a climb toward a gate 8 m up (throttle saturated).
+fn measured_turn_radius_and_climb_rate() -> (f64, f64) {
+    let behind = [[-40.0, 1.0, 0.0], [-80.0, 0.0, 0.0], [-120.0, 0.0, 0.0], [-160.0, 0.0, 0.0]];
+    let turn = calm_waypoints_flight(behind, 8.0);
+    let (mut dist, mut dpsi) = (0.0, 0.0);
+    for w in turn.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let bearing = (-40.0f64 - b.1[0]).hypot(1.0 - b.1[1]);
+        let err = ((1.0 - b.1[1]).atan2(-40.0 - b.1[0]) - b.2 + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        if a.0 > 1.0 && err.abs() > 60f64.to_radians() && bearing > 5.0 {
+            dist += (b.1[0] - a.1[0]).hypot(b.1[1] - a.1[1]);
+            let d = (b.2 - a.2 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            dpsi += d.abs();
+        }
+    }
+    let up = [[200.0, 0.0, 8.0], [400.0, 0.0, 8.0], [600.0, 0.0, 8.0], [800.0, 0.0, 8.0]];
+    let climb = calm_waypoints_flight(up, 6.0);
+    let z = |t: f64| climb.iter().find(|p| p.0 >= t - 1e-9).unwrap().1[2];
+    (dist / dpsi, (z(6.0) - z(2.0)) / 4.0)
+}
+
+#[test]
+fn the_measured_turn_radius_and_climb_rate_hold_and_bound_the_gates() {
+    use aifm_core::task::waypoints::{
+        WaypointsConfig, MEASURED_CLIMB_RATE_M_S, MEASURED_TURN_RADIUS_M,
+    };
+    let (r, climb) = measured_turn_radius_and_climb_rate();
+    println!("measured turn radius {r:.2} m, climb rate {climb:.3} m/s");
+    assert!((r / MEASURED_TURN_RADIUS_M - 1.0).abs() < 0.1, "turn radius {r} m");
+    assert!((climb / MEASURED_CLIMB_RATE_M_S - 1.0).abs() < 0.1, "climb rate {climb} m/s");
+    // the gate placement asks for no tighter turn and no faster climb than measured
+    let c = WaypointsConfig::default();
+    assert!(c.min_leg_m >= 2.0 * r, "a leg of {} m and a turn radius of {r} m", c.min_leg_m);
+    assert!(c.climb_margin * MEASURED_CLIMB_RATE_M_S <= climb);
 }

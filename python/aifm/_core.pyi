@@ -1,6 +1,7 @@
 """Type stubs of the compiled core (``aifm._core``); checked against the module by
 ``python -m mypy.stubtest aifm._core`` in ``make lint``."""
 
+from collections.abc import Sequence
 from typing import Any, Self, final
 
 import numpy as np
@@ -92,11 +93,14 @@ class Env:
         seed: int | None = None,
         target_heading: float | None = None,
         initial_heading: float | None = None,
+        gates: Sequence[Sequence[float]] | None = None,
     ) -> npt.NDArray[np.float32]:
         """Start an episode. ``seed``: 0..=2**64-1; ``target_heading`` [rad]: the heading
         task's target relative to the start heading (> 0 left); ``initial_heading`` [rad]: the
         start heading in the world frame (yaw from world +x, > 0 counter-clockwise seen from
-        above). ``state()["target_heading_rad"]`` is the absolute (world-frame) target."""
+        above). ``state()["target_heading_rad"]`` is the absolute (world-frame) target.
+        ``gates`` (waypoints task): 4 gate centres [m] relative to the start, in the start
+        heading's frame (x forward, y left, z up)."""
     def step(
         self, a0: float, a1: float
     ) -> tuple[

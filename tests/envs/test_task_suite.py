@@ -1,4 +1,4 @@
-"""The task suite's first tasks (issue 19: Altitude-v1, Gust-v1, Recovery-v1) and the robust
+"""The task suite's tasks (issue 19: Altitude-v1, Gust-v1, Recovery-v1, Waypoints-v1) and the robust
 evaluation setting through the Python entry points: ``setting="robust"`` on every id reaches
 the single env, the native vector env and ``aifm evaluate``; the new ids step bit-identically
 in the single and the native vector env; reward = sum of the terms; the metrics and targets
@@ -17,11 +17,16 @@ from aifm.envs.registry import ENV_SPECS, SETTINGS
 from aifm.envs.vector import AifmVectorEnv
 from aifm.evaluation.evaluate import evaluate
 
-NEW_IDS = ["AIFM/Altitude-v1", "AIFM/Gust-v1", "AIFM/Recovery-v1"]
+NEW_IDS = ["AIFM/Altitude-v1", "AIFM/Gust-v1", "AIFM/Recovery-v1", "AIFM/Waypoints-v1"]
 
 
 def test_the_suites_ids_are_registered_with_the_cores_time_limits() -> None:
-    limits = {"AIFM/Altitude-v1": 1500, "AIFM/Gust-v1": 1000, "AIFM/Recovery-v1": 300}
+    limits = {
+        "AIFM/Altitude-v1": 1500,
+        "AIFM/Gust-v1": 1000,
+        "AIFM/Recovery-v1": 300,
+        "AIFM/Waypoints-v1": 3000,
+    }
     for env_id, steps in limits.items():
         assert ENV_SPECS[env_id] == {
             "task": env_id[5:-3].lower(),
@@ -82,3 +87,26 @@ def test_evaluate_setting_robust_runs_the_baseline_in_it(tmp_path: Path) -> None
     assert rep["setting"] == "robust" and rep["env_kwargs"]["setting"] == "robust"
     with pytest.raises(ConfigError, match="setting"):
         evaluate(controller="pid", env_id="AIFM/Gust-v1", episodes=1, setting="hard")
+
+
+def test_waypoints_gates_option_places_the_gates_and_bad_gates_are_refused_by_name() -> None:
+    env = gym.make("AIFM/Waypoints-v1")
+    gates = [[20.0, 0.0, 0.0], [40.0, 0.0, 2.0], [60.0, 0.0, 0.0], [80.0, 0.0, 0.0]]
+    _, info = env.reset(seed=3, options={"initial_heading": 0.0, "gates": gates})
+    # the first gate straight ahead on the start heading, at the start altitude
+    assert abs(info["target_bearing_rad"]) < 0.05
+    assert info["target_altitude_m"] == pytest.approx(env.unwrapped.config["start_altitude"])
+    obs, _ = env.reset(seed=3, options={"initial_heading": 0.0, "gates": gates})
+    names = [f["name"] for f in env.unwrapped.obs_fields]
+    assert obs[names.index("gates_left")] == 4
+    assert 15.0 < obs[names.index("gate_distance")] < 25.0  # 20 m, off by the GNSS error
+    for bad, match in [
+        ([[1.0, 2.0, 3.0]], "shape"),
+        ([[float("nan"), 0.0, 0.0]] * 4, "finite"),
+        ("far", "gates"),
+        ([[0.0, 0.0, -50.0]] * 4, "gates"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            env.reset(seed=3, options={"gates": bad})
+    with pytest.raises(ConfigError, match="waypoints"):
+        gym.make("AIFM/Heading-v1").reset(seed=0, options={"gates": gates})

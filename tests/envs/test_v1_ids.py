@@ -31,8 +31,17 @@ def test_the_registry_is_the_cores_table_with_v0_and_v1_of_every_task() -> None:
         "AIFM/Heading-v1",
         "AIFM/Recovery-v1",
         "AIFM/Tethered-v1",
+        "AIFM/Waypoints-v1",
     ]
-    first = {"tethered": 0, "cruise": 0, "heading": 0, "altitude": 1, "gust": 1, "recovery": 1}
+    first = {
+        "tethered": 0,
+        "cruise": 0,
+        "heading": 0,
+        "altitude": 1,
+        "gust": 1,
+        "recovery": 1,
+        "waypoints": 1,
+    }
     assert aifm.ENV_IDS == {t: f"AIFM/{t.capitalize()}-v{first[t]}" for t in aifm.TASKS}
     assert LATEST_IDS["heading"] == "AIFM/Heading-v1"
     assert version_of("gust") == 1

@@ -146,6 +146,7 @@ impl BatchEnv {
                 .map(|(target_heading, initial_heading)| ResetOptions {
                     target_heading,
                     initial_heading,
+                    ..ResetOptions::default()
                 })
                 .collect()
         });

@@ -194,15 +194,16 @@ impl Env {
     }
 
     /// Start an episode; returns the observation (float32).
-    #[pyo3(signature = (seed=None, target_heading=None, initial_heading=None))]
+    #[pyo3(signature = (seed=None, target_heading=None, initial_heading=None, gates=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seed: Option<u64>,
         target_heading: Option<f64>,
         initial_heading: Option<f64>,
+        gates: Option<[[f64; 3]; aifm_core::task::waypoints::GATES]>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let options = ResetOptions { target_heading, initial_heading };
+        let options = ResetOptions { target_heading, initial_heading, gates };
         let n = self.env.obs_dim();
         let mut obs = [0f32; MAX_OBS];
         let env = &mut self.env;

@@ -19,6 +19,9 @@
 //! * altitude: the free-flight loops holding the start heading, with the schedule's climb
 //!   rate fed forward to the throttle (`u += K_ff · ḣ*`);
 //! * gust: the free-flight loops holding the start heading and altitude;
+//! * waypoints: pure-pursuit guidance — the heading loop's target is the bearing to the next
+//!   gate (its error `obs[20]` from the GNSS-like fix and the magnetometer heading), the
+//!   altitude loop's the gate's altitude;
 //! * recovery, a two-phase sequence: (1) roll wings level on the raw (unfiltered) estimate —
 //!   the upset's rates are far above the flap ripple — `c = sat(K_φr·φ − K_pr·p, 5 mm)` (the signs of the bank loop: c > 0 rolls left),
 //!   throttle `u_trim + sat(K_θ·(θ − θ_trim), ±0.35)`, until |φ| < 15° and |p| < 1 rad/s
@@ -117,11 +120,14 @@ impl FlightGains {
     /// The gains of `task`'s baseline (from `baseline_gain_search`, 20 seeds): the defaults,
     /// except Altitude (K_z = 0.10 /m with K_ff = 0.3 s/m: 4 of 20 seeds, 0.20 with 0.3: 1)
     /// Gust (K_z = 0.10 /m: the Cruise-tuned 0.20 loses more altitude through the gusts, 0
-    /// of 20 seeds against 1) and Recovery (K_θ = 0.5 /rad: 13 of 20 seeds against 8 at 0).
+    /// of 20 seeds against 1), Recovery (K_θ = 0.5 /rad: 13 of 20 seeds against 8 at 0) and
+    /// Waypoints (K_ψ = 2, φ_max = 20°, K_z = 0.10 /m: 17 of 20 seeds and no crash; the
+    /// defaults 11 of 20 with 3 crashes).
     pub fn for_task(task: TaskKind) -> Self {
         let d = Self::default();
         match task {
             TaskKind::Altitude | TaskKind::Gust => Self { k_z: 0.10, ..d },
+            TaskKind::Waypoints => Self { k_psi: 2.0, phi_max: 20f64.to_radians(), k_z: 0.10, ..d },
             TaskKind::Recovery => Self { k_theta: 0.5, ..d },
             _ => d,
         }
@@ -179,6 +185,9 @@ impl Baseline {
             TaskKind::Tethered => self.tethered(obs),
             TaskKind::Cruise => self.flight(obs, None, 0.0),
             TaskKind::Heading | TaskKind::Gust => self.flight(obs, Some(obs[20]), 0.0),
+            // obs[20]: the bearing error to the next gate (pure pursuit), obs[0] the altitude
+            // error to the gate's altitude
+            TaskKind::Waypoints => self.flight(obs, Some(obs[20]), 0.0),
             // obs[23]: the schedule's climb rate
             TaskKind::Altitude => self.flight(obs, Some(obs[20]), obs[23]),
             TaskKind::Recovery => self.recovery(obs),

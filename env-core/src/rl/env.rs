@@ -43,6 +43,7 @@ use crate::rl::task::gust::{GustConfig, GustTask};
 use crate::rl::task::heading::{HeadingConfig, HeadingTask};
 use crate::rl::task::recovery::{RecoveryConfig, RecoveryTask, RECOVERY_START_ALTITUDE_M};
 use crate::rl::task::tethered::{TetheredTask, TetheredTaskConfig};
+use crate::rl::task::waypoints::{self as waypoints_task, WaypointsConfig, WaypointsTask};
 use crate::rl::task::{
     self, CycleMean, ObsField, Snapshot, TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS,
 };
@@ -132,6 +133,9 @@ pub struct EnvConfig {
     /// Recovery task settings.
     #[serde(default)]
     pub recovery: RecoveryConfig,
+    /// Waypoint task settings (and its GNSS-like sensor).
+    #[serde(default)]
+    pub waypoints: WaypointsConfig,
 }
 
 impl EnvConfig {
@@ -161,6 +165,7 @@ impl EnvConfig {
                     c.altitude.action_rate_scale = 0.05;
                     c.gust.action_rate_scale = 0.05;
                     c.recovery.action_rate_scale = 0.05;
+                    c.waypoints.action_rate_scale = 0.05;
                 }
             }
         }
@@ -170,7 +175,7 @@ impl EnvConfig {
     fn v0(task: TaskKind) -> Self {
         let (params, steps, wind) = match task {
             TaskKind::Tethered => (Params::paper(), 500, WindConfig::default()),
-            TaskKind::Cruise => (
+            TaskKind::Cruise | TaskKind::Waypoints => (
                 Params::free_flight(),
                 1000,
                 WindConfig {
@@ -217,6 +222,7 @@ impl EnvConfig {
             altitude: AltitudeConfig::default(),
             gust: GustConfig::default(),
             recovery: RecoveryConfig::default(),
+            waypoints: WaypointsConfig::default(),
             setting: Setting::Default,
         }
     }
@@ -328,6 +334,7 @@ impl EnvConfig {
         self.altitude.validate()?;
         self.gust.validate()?;
         self.recovery.validate()?;
+        self.waypoints.validate(self.control_rate_hz)?;
         Ok(())
     }
 
@@ -402,6 +409,7 @@ enum Task {
     Altitude(AltitudeTask),
     Gust(GustTask),
     Recovery(RecoveryTask),
+    Waypoints(Box<WaypointsTask>),
 }
 
 /// Optional per-reset overrides.
@@ -411,6 +419,9 @@ pub struct ResetOptions {
     pub target_heading: Option<f64>,
     /// Free flight: initial heading [rad].
     pub initial_heading: Option<f64>,
+    /// Waypoint task: the gate centres [m] relative to the start position, in the start
+    /// heading's frame (x forward, y left, z up), instead of the random ones.
+    pub gates: Option<[[f64; 3]; waypoints_task::GATES]>,
 }
 
 /// One environment.
@@ -508,6 +519,13 @@ impl Env {
                         tr.pitch_mean,
                         episode_s,
                     )),
+                    TaskKind::Waypoints => Task::Waypoints(Box::new(WaypointsTask::new(
+                        cfg.waypoints.clone(),
+                        v,
+                        episode_s,
+                        1.0 / cfg.control_rate_hz,
+                        cfg.observation == Observation::Sensors,
+                    ))),
                     _ => Task::Heading(HeadingTask::new(cfg.heading.clone(), v, episode_s)),
                 };
                 let x = tr.state;
@@ -567,6 +585,8 @@ impl Env {
             (TaskKind::Gust, Observation::Sensors) => &task::gust::OBS_SENSED,
             (TaskKind::Recovery, Observation::State) => &task::recovery::OBS,
             (TaskKind::Recovery, Observation::Sensors) => &task::recovery::OBS_SENSED,
+            (TaskKind::Waypoints, Observation::State) => &task::waypoints::OBS,
+            (TaskKind::Waypoints, Observation::Sensors) => &task::waypoints::OBS_SENSED,
         }
     }
 
@@ -594,6 +614,7 @@ impl Env {
             TaskKind::Altitude => &task::altitude::TERMS,
             TaskKind::Gust => &task::gust::TERMS,
             TaskKind::Recovery => &task::recovery::TERMS,
+            TaskKind::Waypoints => &task::waypoints::TERMS,
         }
     }
 
@@ -606,6 +627,7 @@ impl Env {
             TaskKind::Altitude => &task::altitude::METRICS,
             TaskKind::Gust => &task::gust::METRICS,
             TaskKind::Recovery => &task::recovery::METRICS,
+            TaskKind::Waypoints => &task::waypoints::METRICS,
         }
     }
 
@@ -686,6 +708,10 @@ impl Env {
                 ("target_pitch", t.trim_pitch, "rad"),
                 ("target_altitude", t.flight.target_altitude, "m"),
             ],
+            Task::Waypoints(t) => [
+                ("target_bearing", t.target_bearing(), "rad"),
+                ("target_altitude", t.flight.target_altitude, "m"),
+            ],
         }
     }
 
@@ -714,6 +740,18 @@ impl Env {
     ) -> Result<(), EnvError> {
         if obs.len() != self.obs_dim {
             return Err(EnvError::Buffer { got: obs.len(), expected: self.obs_dim });
+        }
+        if let Some(g) = &options.gates {
+            if !matches!(self.task, Task::Waypoints(_)) {
+                return Err(EnvError::Config(ConfigError::Invalid {
+                    field: "reset options gates".into(),
+                    message: format!(
+                        "is an option of the waypoints task, not of {:?}",
+                        self.cfg.task.name()
+                    ),
+                }));
+            }
+            waypoints_task::check_gates(g, self.cfg.start_altitude)?;
         }
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
@@ -788,6 +826,13 @@ impl Env {
                     Task::Recovery(t) => {
                         t.reset(&mut self.rng, self.cfg.start_altitude);
                         t.apply(x, heading);
+                    }
+                    Task::Waypoints(t) => {
+                        let start = [x[0], x[1], x[2]];
+                        t.reset(&mut self.rng, start, heading);
+                        if let Some(g) = &options.gates {
+                            t.set_gates(g, start, heading);
+                        }
                     }
                     Task::Tethered(_) => unreachable!(),
                 }
@@ -980,6 +1025,7 @@ impl Env {
                 Task::Altitude(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
                 Task::Gust(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
                 Task::Recovery(tk) => tk.step(&self.snap, a, prev, cdt, &mut out.terms),
+                Task::Waypoints(tk) => tk.step(&self.snap, a, prev, &mut out.terms),
             };
             out.terminated = ts.terminated;
             out.reward = out.terms.iter().sum();
@@ -1007,6 +1053,7 @@ impl Env {
                 Task::Altitude(tk) => tk.finish(&s, diverged, &mut out.metrics),
                 Task::Gust(tk) => tk.finish(&s, diverged, &mut out.metrics),
                 Task::Recovery(tk) => tk.finish(&s, diverged, &mut out.metrics),
+                Task::Waypoints(tk) => tk.finish(&s, diverged, &mut out.metrics),
             };
         }
         Ok(out)
@@ -1029,6 +1076,7 @@ impl Env {
             Task::Altitude(t) => t.observe(s, prev, o),
             Task::Gust(t) => t.observe(s, prev, o),
             Task::Recovery(t) => t.observe(s, prev, o),
+            Task::Waypoints(t) => t.observe(s, prev, o),
         }
         if let Some(ob) = self.onboard.as_deref() {
             // the sensed layout: the accelerometer in place of the air velocity, the power

@@ -17,7 +17,8 @@
 //!   and domain randomisation stay options; `randomization` carries the v1 ranges of the
 //!   aerodynamic, tail, battery and servo parameters, used when `randomization.enabled`.
 //! * **v1 only** (`AIFM/Altitude-v1`, `AIFM/Gust-v1`, `AIFM/Recovery-v1`): the task suite's
-//!   first tasks (issue 19), built on the v1 vehicle; their first version is v1.
+//!   first tasks (issue 19), built on the v1 vehicle; their first version is v1; likewise
+//!   `AIFM/Waypoints-v1` (gates flown on a GNSS-like position fix).
 //!
 //! The table is generated per task × version ([`ENV_SPECS`] from the task list in
 //! `env_specs!`): an id is `AIFM/<Task>-v<version>`, each task is registered at every version
@@ -60,13 +61,14 @@ macro_rules! env_specs {
 }
 
 /// Every registered id, oldest version first per task.
-pub const ENV_SPECS: [EnvSpec; 9] = env_specs! {
+pub const ENV_SPECS: [EnvSpec; 10] = env_specs! {
     Tethered 500 [0, 1];
     Cruise 1000 [0, 1];
     Heading 1000 [0, 1];
     Altitude 1500 [1];
     Gust 1000 [1];
     Recovery 300 [1];
+    Waypoints 3000 [1];
 };
 
 /// The newest configuration version.
@@ -107,7 +109,9 @@ pub enum Setting {
     /// * worst-case sensors within their datasheet ranges: onboard sensors (v1) with the
     ///   barometer at the BMP390's ±3 Pa relative accuracy (0.25 m instead of the MS5611's
     ///   0.10 m), gyro and accelerometer turn-on biases at twice their 1σ calibration residual
-    ///   (the 2σ corner of the part-to-part spread), two physics steps of sensor latency; the
+    ///   (the 2σ corner of the part-to-part spread), two physics steps of sensor latency, and
+    ///   on the waypoint task the GNSS-like fix's wander and noise doubled and its latency
+    ///   0.2 s (a NEO-M8N-class receiver, [`crate::rl::sensors::gnss`]); the
     ///   true-state observation (v0) and the tethered bed's instruments with their nominal
     ///   noise and a per-episode bias of 1σ (`sensors.noise_scale`, `sensors.bias_scale` at
     ///   least 1).
@@ -146,6 +150,12 @@ impl Setting {
             o.gyro.bias_sigma *= 2.0;
             o.accelerometer.bias_sigma *= 2.0;
             o.latency_steps = o.latency_steps.max(2);
+            if c.task == TaskKind::Waypoints {
+                let g = &mut c.waypoints.gnss;
+                g.wander_m *= 2.0;
+                g.noise_m *= 2.0;
+                g.latency_s = g.latency_s.max(0.2);
+            }
         } else {
             c.sensors.noise_scale = c.sensors.noise_scale.max(1.0);
             c.sensors.bias_scale = c.sensors.bias_scale.max(1.0);
@@ -175,5 +185,9 @@ mod tests {
         assert_eq!(lookup("gust").map(|s| s.id), Some("AIFM/Gust-v1"));
         assert_eq!(lookup("AIFM/Recovery-v1").map(|s| s.max_episode_steps), Some(300));
         assert!(lookup("AIFM/Altitude-v0").is_none());
+        assert_eq!(
+            lookup("waypoints").map(|s| (s.id, s.max_episode_steps)),
+            Some(("AIFM/Waypoints-v1", 3000))
+        );
     }
 }

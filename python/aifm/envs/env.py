@@ -21,7 +21,26 @@ from .registry import task_of, versioned
 
 __all__ = ["AifmEnv"]
 
-_RESET_OPTIONS = {"target_heading", "initial_heading"}
+_RESET_OPTIONS = {"target_heading", "initial_heading", "gates"}
+#: Gates per waypoints episode (``aifm_core::task::waypoints::GATES``).
+_GATES = 4
+
+
+def _check_gates(v: Any) -> list[list[float]]:
+    """The ``gates`` reset option as 4 finite ``[x, y, z]`` lists [m] (the core checks the
+    ranges); raises :class:`ConfigError` naming the problem."""
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"reset option gates must be {_GATES} [x, y, z] triples [m]: {e}") from e
+    if a.shape != (_GATES, 3):
+        raise ConfigError(
+            f"reset option gates must have shape ({_GATES}, 3) ([x, y, z] metres per gate), "
+            f"got {a.shape}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ConfigError("reset option gates must be finite")
+    return [[float(x) for x in row] for row in a]
 
 
 class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -54,6 +73,11 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
       ±60° about trim, rates ±3 rad/s, airspeed 2-9 m/s; 40 m up). Success: within 5 s a
       stretch of 1 s with cycle-mean |bank| < 10°, |pitch − trim pitch| < 10°, |p, q, r| <
       0.5 rad/s; no ground contact. ``info["altitude_loss_m"]`` at the end.
+    * ``waypoints`` (``AIFM/Waypoints-v1``): free flight in light turbulence through 4 random
+      gates in order (spheres of radius 2 m, legs of 15-40 m, turns up to 90°, altitude
+      changes up to 5 m within the measured 0.9 m/s climb rate; the measured turn radius is
+      6.1 m), navigating on a GNSS-like position fix (10 Hz, 0.1 s late, 0.5 m wander and
+      0.2 m noise per axis). Success: every gate passed in order within 60 s, no crash.
 
     docs/tasks.md describes each task (why it is hard, observation, reward, baseline figures).
 
@@ -89,7 +113,10 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     error ψ* − ψ and its sine and cosine (23 entries); ``tethered`` has its own 12 entries
     (frequency and yaw-moment errors, values, targets, offset, flap phase, previous action,
     motor current). The suite's tasks use the v1 sensed layout only (``docs/tasks.md``):
-    ``altitude`` 26 entries, ``gust`` 25, ``recovery`` 23. On the v1 ids the sensed layout
+    ``altitude`` 26 entries, ``gust`` 25, ``recovery`` 23, ``waypoints`` 27 (after the block:
+    the bearing error to the next gate from the GNSS-like fix and the estimated heading, its
+    sine and cosine, the horizontal distance to the gate [m], the gates left; the altitude
+    error is to the next gate's altitude). On the v1 ids the sensed layout
     replaces indices 8-10 by the accelerometer and appends motor current and battery voltage.
 
     ## Rewards
@@ -107,7 +134,11 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
       (s = 0.15 rad), ``smoothness`` 0.1;
     * recovery: ``bank`` 0.3 (cycle-mean, s = 0.2 rad), ``pitch`` 0.25 (about trim, s = 0.2
       rad), ``rates`` 0.2 (largest cycle-mean body rate, s = 0.5 rad/s), ``altitude`` 0.15
-      (altitude lost, s = 1 m), ``smoothness`` 0.1.
+      (altitude lost, s = 1 m), ``smoothness`` 0.1;
+    * waypoints: ``gate`` 0.2 on the step a gate is passed, ``progress`` 0.4·(1 + clamp(closing
+      speed / trim speed, ±1))/2 toward the next gate, ``altitude`` 0.2 (to the gate's, s =
+      1 m), ``attitude`` 0.1 (bank beyond 35°, s = 0.3 rad), ``smoothness`` 0.1; after the
+      last gate ``gate`` and ``progress`` pay their maximum to the time limit.
 
     ## Starting State
     Free flight starts on the trimmed periodic orbit at 5 m/s (found once per environment by
@@ -121,7 +152,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     15 m from the schedule), bank > 80°, pitch > 60°, airspeed outside 1.5-15 m/s; recovery:
     ground or airspeed > 20 m/s only) or the physics diverges (``info["diverged"]``).
     ``truncated``: the time limit (tethered 10 s, cruise, heading and gust 20 s, altitude 30 s,
-    recovery 6 s at 50 Hz) handled by the core. At the episode end ``info`` carries
+    recovery 6 s, waypoints 60 s at 50 Hz) handled by the core; the waypoints episode goes on
+    after its last gate. At the episode end ``info`` carries
     ``is_success`` and the task metrics.
 
     ## Reset
@@ -135,9 +167,14 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
       world +x, > 0 counter-clockwise seen from above); default uniform in ±180°.
     * ``target_heading`` [rad] (``heading`` task): the target *relative to the start heading*
       (> 0 turn left); default uniform in ± ``heading.target_range_deg``.
+    * ``gates`` (``waypoints`` task): 4 gate centres ``[[x, y, z], ...]`` [m] relative to the
+      start position in the start heading's frame (x forward, y left, z up) instead of the
+      random ones (any other task refuses it).
 
     The reset ``info`` holds the task targets ``target_*`` (e.g. ``target_heading_rad``,
-    ``target_altitude_m``). ``info["target_heading_rad"]`` is *absolute*: the world-frame
+    ``target_altitude_m``; waypoints: ``target_bearing_rad``, the world bearing of the next
+    gate from the true position, and ``target_altitude_m``, its altitude).
+    ``info["target_heading_rad"]`` is *absolute*: the world-frame
     heading to reach, start heading + ``target_heading`` wrapped to (−π, π], comparable with
     ``state()["heading_rad"]``.
 
@@ -147,7 +184,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     environment configuration (``max_episode_steps``, ``control_rate_hz``, ``wind``,
     ``sensors``, ``actuator_delay_steps``, ``randomization``, ``initial_perturbation``,
     ``trim_airspeed``, ``start_altitude``, ``tethered``/``cruise``/``heading``/``altitude``/
-    ``gust``/``recovery`` task settings, ``setting``);
+    ``gust``/``recovery``/``waypoints`` task settings (``waypoints.gnss``: the GNSS-like
+    sensor), ``setting``);
     ``params`` and ``params_file`` (TOML or JSON) override vehicle parameters. Unknown keys or
     out-of-range values raise :class:`aifm.ConfigError` naming the key.
     ``aifm.default_config("heading")`` shows every key with its default.
@@ -157,7 +195,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     the other overrides: turbulence at least MAV-scale moderate (free flight), domain
     randomisation on (the version's ranges), worst-case sensors within their datasheet ranges
     (v1 onboard sensors: barometer σ 0.25 m (BMP390 ±3 Pa), gyro and accelerometer turn-on
-    biases at 2σ, two physics steps of latency; v0 and the tethered bed: nominal noise plus a
+    biases at 2σ, two physics steps of latency; waypoints: the GNSS-like fix's wander and noise
+    doubled, 0.2 s latency; v0 and the tethered bed: nominal noise plus a
     1σ bias). ``aifm evaluate --setting robust`` evaluates in it.
 
     The episode length: ``gymnasium.make(id, max_episode_steps=N)`` (Gymnasium's own keyword,
@@ -282,7 +321,10 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"unknown reset option(s) {sorted(unknown)}: expected {sorted(_RESET_OPTIONS)}"
             )
         for k, v in opts.items():
-            opts[k] = check_real(f"reset option {k}", v, "radians")
+            if k == "gates":
+                opts[k] = _check_gates(v)
+            else:
+                opts[k] = check_real(f"reset option {k}", v, "radians")
         if seed is None and not self._seeded:
             # the first reset without a seed seeds from OS entropy (Gymnasium's convention),
             # recorded as np_random_seed so that reset(seed=env.np_random_seed) replays it
@@ -295,7 +337,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             state = self._core.rng_state()
             self._log_rng = (bytes(state[0]), state[1])
-        obs = self._core.reset(seed, opts.get("target_heading"), opts.get("initial_heading"))
+        obs = self._core.reset(seed, opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates"))
         self._seeded = True
         self._log_options = opts
         self._log_actions = []
@@ -455,10 +497,10 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             return
         opts = st["options"]
         if rng[0] == "seed":
-            self._core.reset(int(rng[1]), opts.get("target_heading"), opts.get("initial_heading"))
+            self._core.reset(int(rng[1]), opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates"))
         else:
             self._core.set_rng_state(list(rng[0]), rng[1])
-            self._core.reset(None, opts.get("target_heading"), opts.get("initial_heading"))
+            self._core.reset(None, opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates"))
         self._log_rng, self._log_options = rng, opts
         self._seeded = True
         if rng[0] == "seed":

@@ -67,6 +67,7 @@ KEY_METRICS: dict[str, tuple[str, str]] = {
     "altitude": ("rmse_altitude_second_half_m", "RMS altitude error, second half [m]"),
     "gust": ("max_altitude_loss_m", "max altitude loss [m]"),
     "recovery": ("recovery_time_s_success", "recovery time of the successes [s]"),
+    "waypoints": ("gates_passed", "gates passed (of 4)"),
 }
 
 _QUANTITIES = (

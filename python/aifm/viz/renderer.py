@@ -39,6 +39,7 @@ _NAMES = {
     "altitude": "ALTITUDE",
     "gust": "GUST",
     "recovery": "RECOVERY",
+    "waypoints": "WAYPOINTS",
 }
 #: Tasks with a target heading (the heading-error gauge; the others show the airspeed).
 _HEADING_TASKS = ("heading", "altitude", "gust")
@@ -429,9 +430,9 @@ class Renderer:
             R.polyline(view, p, R.lerp_colors(LIGHT, TRAIL, age), 2)
         vx, vy = float(p[-1, 0]), float(p[-1, 1])
         R.boxed_text(view, 3, 3, "TOP VIEW", MID, BACKGROUND)
-        # target heading
-        if "target_heading_rad" in state:
-            tpsi = float(state["target_heading_rad"])
+        # target heading (waypoints: the bearing to the next gate)
+        if "target_heading_rad" in state or "target_bearing_rad" in state:
+            tpsi = float(state.get("target_heading_rad", state.get("target_bearing_rad", 0.0)))
             ln = min(vw, vh) * 0.3
             ex, ey = vx + ln * math.cos(tpsi), vy - ln * math.sin(tpsi)
             R.line(view, vx, vy, ex, ey, ACCENT, 2, dash=5)

@@ -275,6 +275,7 @@ impl Shard {
                                 .map(|x| ResetOptions {
                                     target_heading: x.target_heading,
                                     initial_heading: x.initial_heading,
+                                    ..ResetOptions::default()
                                 })
                                 .collect(),
                         )

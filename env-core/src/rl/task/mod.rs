@@ -10,7 +10,8 @@
 //! (hold altitude and airspeed in light turbulence), [`heading`] (turn to a random heading and
 //! hold altitude), [`altitude`] (track a schedule of altitude steps and ramps with the
 //! throttle), [`gust`] (hold altitude and heading through MIL-F-8785C discrete gusts),
-//! [`recovery`] (recover from a random upset).
+//! [`recovery`] (recover from a random upset), [`waypoints`] (fly through random gates in
+//! order on a GNSS-like position fix).
 
 pub mod altitude;
 pub mod cruise;
@@ -19,6 +20,7 @@ pub mod gust;
 pub mod heading;
 pub mod recovery;
 pub mod tethered;
+pub mod waypoints;
 
 use serde::{Deserialize, Serialize};
 
@@ -47,12 +49,21 @@ pub enum TaskKind {
     Gust,
     /// Free flight: recover from a random upset (bank, pitch, rates, airspeed).
     Recovery,
+    /// Free flight: fly through random gates in order on a GNSS-like position fix.
+    Waypoints,
 }
 
 impl TaskKind {
     /// Every task, in registry order.
-    pub const ALL: [TaskKind; 6] =
-        [Self::Tethered, Self::Cruise, Self::Heading, Self::Altitude, Self::Gust, Self::Recovery];
+    pub const ALL: [TaskKind; 7] = [
+        Self::Tethered,
+        Self::Cruise,
+        Self::Heading,
+        Self::Altitude,
+        Self::Gust,
+        Self::Recovery,
+        Self::Waypoints,
+    ];
 
     /// Parse a task name ([`Self::name`], case-insensitive).
     pub fn parse(s: &str) -> Option<Self> {
@@ -68,6 +79,7 @@ impl TaskKind {
             Self::Altitude => "altitude",
             Self::Gust => "gust",
             Self::Recovery => "recovery",
+            Self::Waypoints => "waypoints",
         }
     }
     /// The task names quoted and comma-separated, for error messages.
@@ -608,7 +620,8 @@ pub fn flight_obs(
 }
 
 /// The heading-error entries after the shared 20-entry flight block: `e` [rad] (target − ψ,
-/// wrapped), then its sine and cosine (`out[20..23]`; heading, gust and altitude tasks).
+/// wrapped), then its sine and cosine (`out[20..23]`; heading, gust, altitude and waypoints
+/// tasks: the last with the bearing error to the next gate).
 pub fn heading_error_obs(e: f64, out: &mut [f64]) {
     let (se, ce) = crate::math::portable::sin_cos(e);
     out[20] = e;
