@@ -210,7 +210,7 @@ fn long_way_turns(cfg: &EnvConfig) -> Vec<u64> {
         .iter()
         .enumerate()
         .map(|(j, &target)| {
-            let opts = ResetOptions { target_heading: Some(target), initial_heading: None };
+            let opts = ResetOptions { target_heading: Some(target), ..Default::default() };
             let (mut dir, mut latched) = (0.0, false);
             let seed = SEED + 100 + j as u64;
             let (d, ends) = run_alone(&cfg, seed, &opts, LONG_WAY_STEPS, |t, o, l, u0| {

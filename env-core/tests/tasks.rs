@@ -6,7 +6,9 @@
 
 use aifm_core::controller::{Baseline, FlightGains};
 use aifm_core::env::{Env, EnvConfig, ResetOptions};
+use aifm_core::fastmath;
 use aifm_core::registry::{self, Setting};
+use aifm_core::task::wrap_angle;
 use aifm_core::task::{TaskKind, MAX_METRICS, MAX_OBS, MAX_TARGETS, MAX_TERMS};
 use aifm_core::wind::Turbulence;
 
@@ -107,6 +109,13 @@ fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides_for
             assert_eq!(r.onboard.baro.noise_m, 0.25);
             assert_eq!(r.onboard.gyro.bias_sigma, 2.0 * d.onboard.gyro.bias_sigma);
             assert_eq!(r.onboard.latency_steps, 2);
+            let (rg, dg) = (&r.waypoints.gnss, &d.waypoints.gnss);
+            if spec.task == TaskKind::Waypoints {
+                assert_eq!((rg.wander_m, rg.noise_m), (2.0 * dg.wander_m, 2.0 * dg.noise_m));
+                assert_eq!(rg.latency_s, 0.2);
+            } else {
+                assert_eq!(rg, dg, "{}: only the waypoint task carries the GNSS", spec.id);
+            }
         } else {
             assert!(r.sensors.noise_scale >= 1.0 && r.sensors.bias_scale >= 1.0, "{}", spec.id);
         }
@@ -319,15 +328,11 @@ fn measured_turn_radius_and_climb_rate() -> (f64, f64) {
     let (mut dist, mut dpsi) = (0.0, 0.0);
     for w in turn.windows(2) {
         let (a, b) = (&w[0], &w[1]);
-        let bearing = (-40.0f64 - b.1[0]).hypot(1.0 - b.1[1]);
-        let err = ((1.0 - b.1[1]).atan2(-40.0 - b.1[0]) - b.2 + std::f64::consts::PI)
-            .rem_euclid(std::f64::consts::TAU)
-            - std::f64::consts::PI;
-        if a.0 > 1.0 && err.abs() > 60f64.to_radians() && bearing > 5.0 {
-            dist += (b.1[0] - a.1[0]).hypot(b.1[1] - a.1[1]);
-            let d = (b.2 - a.2 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
-            dpsi += d.abs();
+        let (dx, dy) = (-40.0 - b.1[0], 1.0 - b.1[1]);
+        let err = wrap_angle(fastmath::atan2(dy, dx) - b.2);
+        if a.0 > 1.0 && err.abs() > 60f64.to_radians() && fastmath::hypot(dx, dy) > 5.0 {
+            dist += fastmath::hypot(b.1[0] - a.1[0], b.1[1] - a.1[1]);
+            dpsi += wrap_angle(b.2 - a.2).abs();
         }
     }
     let up = [[200.0, 0.0, 8.0], [400.0, 0.0, 8.0], [600.0, 0.0, 8.0], [800.0, 0.0, 8.0]];
@@ -349,4 +354,30 @@ fn the_measured_turn_radius_and_climb_rate_hold_and_bound_the_gates() {
     let c = WaypointsConfig::default();
     assert!(c.min_leg_m >= 2.0 * r, "a leg of {} m and a turn radius of {r} m", c.min_leg_m);
     assert!(c.climb_margin * MEASURED_CLIMB_RATE_M_S <= climb);
+}
+
+#[test]
+fn the_gates_reset_option_is_checked_before_anything_moves_and_refused_on_other_tasks() {
+    let gates = [[20.0, 0.0, 0.0], [40.0, 0.0, 0.0], [60.0, 0.0, 0.0], [80.0, 0.0, 0.0]];
+    let opts = |g| ResetOptions { gates: Some(g), ..Default::default() };
+    let mut env = Env::new(v1(TaskKind::Waypoints)).unwrap();
+    let mut obs = vec![0f32; env.obs_dim()];
+    env.reset(Some(1), &ResetOptions::default(), &mut obs).unwrap();
+    let before = (env.rng_state(), *env.snapshot());
+    let mut bad = gates;
+    bad[2][2] = -30.0; // 10 m below ground
+    let e = env.reset(Some(2), &opts(bad), &mut obs).unwrap_err().to_string();
+    assert!(e.contains("gates[2][2]"), "{e}");
+    assert_eq!((env.rng_state(), *env.snapshot()), before, "a refused reset changes nothing");
+    // the first gate 20 m straight ahead: its bearing is the start heading, its altitude the
+    // start altitude
+    let o = ResetOptions { initial_heading: Some(0.5), gates: Some(gates), ..Default::default() };
+    env.reset(Some(2), &o, &mut obs).unwrap();
+    let t = env.targets();
+    assert_eq!(t[0].0, "target_bearing");
+    assert!((t[0].1 - 0.5).abs() < 1e-9 && (t[1].1 - 20.0).abs() < 1e-9, "{t:?}");
+    let mut heading = Env::new(v1(TaskKind::Heading)).unwrap();
+    let mut obs = vec![0f32; heading.obs_dim()];
+    let e = heading.reset(Some(1), &opts(gates), &mut obs).unwrap_err().to_string();
+    assert!(e.contains("waypoints"), "{e}");
 }

@@ -504,7 +504,11 @@ fn control(
         Effect::Reset { seeds, mask, options } => {
             let opts: Option<Vec<ResetOptions>> = options.as_ref().map(|o| {
                 o.iter()
-                    .map(|&(t, i)| ResetOptions { target_heading: t, initial_heading: i })
+                    .map(|&(t, i)| ResetOptions {
+                        target_heading: t,
+                        initial_heading: i,
+                        ..Default::default()
+                    })
                     .collect()
             });
             m.batch

@@ -211,7 +211,8 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
     * v1 (``AIFM/Cruise-v1``, ``AIFM/Heading-v1``, ``AIFM/Tethered-v1``, and the suite's
-      ``AIFM/Altitude-v1``, ``AIFM/Gust-v1``, ``AIFM/Recovery-v1`` from their first version,
+      ``AIFM/Altitude-v1``, ``AIFM/Gust-v1``, ``AIFM/Recovery-v1``, ``AIFM/Waypoints-v1`` from their
+      first version,
       ``docs/tasks.md``; ``version=1``): the
       free-flight observation comes from the onboard sensors and estimator
       (``observation="sensors"``: gyro and accelerometer averaged over the control step,
@@ -320,6 +321,10 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ConfigError(
                 f"unknown reset option(s) {sorted(unknown)}: expected {sorted(_RESET_OPTIONS)}"
             )
+        if "gates" in opts and self.task != "waypoints":
+            raise ConfigError(
+                f"reset option gates is an option of the waypoints task, not of {self.task!r}"
+            )
         for k, v in opts.items():
             if k == "gates":
                 opts[k] = _check_gates(v)
@@ -337,7 +342,9 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             state = self._core.rng_state()
             self._log_rng = (bytes(state[0]), state[1])
-        obs = self._core.reset(seed, opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates"))
+        obs = self._core.reset(
+            seed, opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates")
+        )
         self._seeded = True
         self._log_options = opts
         self._log_actions = []
@@ -497,10 +504,17 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             return
         opts = st["options"]
         if rng[0] == "seed":
-            self._core.reset(int(rng[1]), opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates"))
+            self._core.reset(
+                int(rng[1]),
+                opts.get("target_heading"),
+                opts.get("initial_heading"),
+                opts.get("gates"),
+            )
         else:
             self._core.set_rng_state(list(rng[0]), rng[1])
-            self._core.reset(None, opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates"))
+            self._core.reset(
+                None, opts.get("target_heading"), opts.get("initial_heading"), opts.get("gates")
+            )
         self._log_rng, self._log_options = rng, opts
         self._seeded = True
         if rng[0] == "seed":

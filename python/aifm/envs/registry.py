@@ -17,9 +17,10 @@ Version history (each registered id):
   estimator (``observation="sensors"``; ``observation="state"`` gives the true-state block),
   servo backlash and deadband, an action-rate reward term (``action_rate_scale=0.05``), the
   v1 randomisation ranges (used with ``randomization.enabled``).
-* ``AIFM/Altitude-v1``, ``AIFM/Gust-v1``, ``AIFM/Recovery-v1`` (issue 19; first version v1):
-  track an altitude schedule with the throttle, hold altitude and heading through discrete
-  gusts, recover from an upset (``docs/tasks.md``).
+* ``AIFM/Altitude-v1``, ``AIFM/Gust-v1``, ``AIFM/Recovery-v1``, ``AIFM/Waypoints-v1`` (issue
+  19; first version v1): track an altitude schedule with the throttle, hold altitude and
+  heading through discrete gusts, recover from an upset, fly through 4 gates in order on a
+  GNSS-like position fix (``docs/tasks.md``).
 
 Every id takes ``setting="robust"`` (:data:`SETTINGS`): the robust evaluation setting the core
 declares (turbulence at least moderate, domain randomisation on, worst-case sensors within

@@ -1,7 +1,8 @@
 """Example frames of every task under the baseline controller:
 ``python -m aifm.viz.examples DIR`` writes ``frame_<task>.png`` for each task's first id:
-heading and cruise after 2 s of flight, altitude and gust after 3 s, recovery after 1 s (the
-upset being flown out), waypoints after 3 s, tethered after 4.5 s (so its strip charts show a target step)."""
+heading and cruise after 2 s of flight, altitude, gust and waypoints after 3 s, recovery after
+1 s (the upset being flown out), tethered after 4.5 s (so its strip charts show a target
+step)."""
 
 from __future__ import annotations
 

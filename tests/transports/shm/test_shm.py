@@ -167,6 +167,7 @@ def same_step(r1: tuple, r2: tuple, t: int) -> None:
         ),  # the id's version reaches the server
         (3, 2, 1, AutoresetMode.SAME_STEP, "AIFM/Gust-v1"),  # the suite's tasks (issue 19)
         (2, 1, 1, AutoresetMode.NEXT_STEP, "AIFM/Recovery-v1"),
+        (2, 1, 1, AutoresetMode.SAME_STEP, "AIFM/Waypoints-v1"),
     ],
 )
 def test_bit_identical_to_the_in_process_vector_env(

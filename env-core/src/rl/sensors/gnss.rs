@@ -126,7 +126,7 @@ impl Gnss {
         self.head = (self.head + 1) % MAX_GNSS_LATENCY_STEPS;
         self.line[self.head] = xy;
         self.steps += 1;
-        if self.steps % self.fix_every == 0 {
+        if self.steps.is_multiple_of(self.fix_every) {
             let k =
                 (self.head + MAX_GNSS_LATENCY_STEPS - self.latency_steps) % MAX_GNSS_LATENCY_STEPS;
             let old = self.line[k];

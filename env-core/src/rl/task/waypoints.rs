@@ -462,13 +462,13 @@ mod tests {
             t.reset(&mut ChaCha8Rng::seed_from_u64(seed), start, 0.4);
             let (mut p, mut dir) = (start, 0.4);
             for g in t.gates {
-                let leg = ((g[0] - p[0]).powi(2) + (g[1] - p[1]).powi(2)).sqrt();
+                let leg = crate::math::portable::hypot(g[0] - p[0], g[1] - p[1]);
                 assert!((cfg.min_leg_m - 1e-9..=cfg.max_leg_m + 1e-9).contains(&leg), "{leg}");
                 let h_max =
                     cfg.max_climb_m.min(cfg.climb_margin * MEASURED_CLIMB_RATE_M_S * leg / 5.0);
                 assert!((g[2] - p[2]).abs() <= h_max + 1e-9);
                 assert!((g[2] - 20.0).abs() <= cfg.altitude_span_m + 1e-9);
-                let d = (g[1] - p[1]).atan2(g[0] - p[0]);
+                let d = crate::math::portable::atan2(g[1] - p[1], g[0] - p[0]);
                 assert!(wrap_angle(d - dir).abs() <= cfg.max_turn_deg.to_radians() + 1e-9);
                 (p, dir) = (g, d);
             }
