@@ -332,7 +332,26 @@ def testexample_frames(tmp_path: Path) -> None:
         "frame_heading.png",
         "frame_recovery.png",
         "frame_tethered.png",
+        "frame_waypoints.png",
     ]
     for p in paths:
         img = _read_png(p)
         assert img.shape == (H, W, 3) and _n_colours(img) >= 6
+
+
+def test_the_waypoints_frame_draws_its_gates_on_the_top_view() -> None:
+    env = gym.make("AIFM/Waypoints-v1", render_mode="rgb_array")
+    env.reset(seed=0)
+    u = env.unwrapped
+    gates, passed = u._core.gates()
+    assert len(gates) == 4 and passed == 0
+    assert gym.make("AIFM/Heading-v1").unwrapped._core.gates() is None
+    frame = env.render()
+    # the same state without the overlay's keys: the gates are what differs
+    bare = Renderer("waypoints").draw(u._core.state(), list(u._trail))
+    assert frame.shape == bare.shape
+    diff = (frame != bare).any(axis=2)
+    assert diff.sum() > 50, "the gates are drawn"
+    # the next gate in the accent colour
+    assert (frame[diff] == ACCENT).all(axis=1).any()
+    env.close()

@@ -188,6 +188,13 @@ impl Env {
         serde_json::to_string(self.env.config()).unwrap_or_default()
     }
 
+    /// The waypoint task's gate centres (world frame [m]) and the number passed (None for the
+    /// other tasks).
+    #[allow(clippy::type_complexity)]
+    fn gates(&self) -> Option<(Vec<[f64; 3]>, usize)> {
+        self.env.gates().map(|(g, passed)| (g.to_vec(), passed))
+    }
+
     /// The free-flight trim as JSON (None for the tethered task).
     fn trim_json(&self) -> Option<String> {
         self.env.trim().and_then(|t| serde_json::to_string(t).ok())

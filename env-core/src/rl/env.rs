@@ -681,6 +681,15 @@ impl Env {
         self.rng.set_word_pos(word_pos);
     }
 
+    /// The waypoint task's gate centres (world frame [m]) and how many are passed (None for
+    /// the other tasks): what the renderer draws.
+    pub fn gates(&self) -> Option<(&[[f64; 3]; waypoints_task::GATES], usize)> {
+        match &self.task {
+            Task::Waypoints(t) => Some((&t.gates, t.passed)),
+            _ => None,
+        }
+    }
+
     /// Task targets: (name, value, unit) for the state readout ([`target_key`] names them).
     pub fn targets(&self) -> [(&'static str, f64, &'static str); MAX_TARGETS] {
         match &self.task {

@@ -207,7 +207,9 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     ``AifmEnv(task, max_episode_steps=N)`` (no Gymnasium wrappers) sets the core's limit.
 
     ``metadata["render_fps"]`` is the control rate (one ``render()`` frame per step; 50 by
-    default), so video recorders play in real time.
+    default), so video recorders play in real time.  Waypoints frames draw the gates on the top view
+    (passed ones light, the next one in the accent colour, later ones outlined) and the bearing
+    to the next gate as a dashed line.
 
     ## Version History
     * v1 (``AIFM/Cruise-v1``, ``AIFM/Heading-v1``, ``AIFM/Tethered-v1``, and the suite's
@@ -474,7 +476,12 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.task)
-        frame = self._renderer.draw(self._core.state(), list(self._trail))
+        state = self._core.state()
+        gates = self._core.gates()
+        if gates is not None:  # the waypoint task's overlay: its gates on the top view
+            state["gates_m"], state["gates_passed"] = gates
+            state["gate_radius_m"] = self.config["waypoints"]["gate_radius_m"]
+        frame = self._renderer.draw(state, list(self._trail))
         if self.render_mode == "human":
             self._renderer.show(frame)
             return None

@@ -402,7 +402,11 @@ class Renderer:
         psi = float(state.get("heading_rad", 0.0))
         pts = np.asarray(trail, dtype=np.float64).reshape(-1, 3)[:, :2]
         pts = np.vstack([pts[np.isfinite(pts).all(axis=1)], [pos[:2]]])
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        # waypoints: the gates (world [m]) and how many are passed; the view holds them all
+        gates = np.asarray(state.get("gates_m", []), dtype=np.float64).reshape(-1, 3)[:, :2]
+        passed = int(state.get("gates_passed", 0))
+        both = np.vstack([pts, gates]) if gates.size else pts
+        lo, hi = both.min(axis=0), both.max(axis=0)
         centre = (lo + hi) / 2
         margin = 28.0
         ext = np.maximum(hi - lo, 1e-6)
@@ -423,6 +427,16 @@ class Renderer:
         gy = np.rint(oy - ky * g * ppm).astype(np.intp)
         view[:, gx[(gx >= 0) & (gx < vw)]] = GRID
         view[gy[(gy >= 0) & (gy < vh)], :] = GRID
+        # gates: spheres of `gate_radius_m` (drawn at least 4 px); passed ones light, the next
+        # one the accent colour, later ones outlined
+        if gates.size:
+            r = max(float(state.get("gate_radius_m", 2.0)) * ppm, 4.0)
+            for k, (cx, cy) in enumerate(to_px(gates)):
+                color = LIGHT if k < passed else ACCENT if k == passed else MID
+                R.fill_circle(view, float(cx), float(cy), r, color)
+                if k > passed:
+                    R.fill_circle(view, float(cx), float(cy), max(r - 2.0, 1.0), BACKGROUND)
+                R.text(view, int(cx + r + 2), int(cy - 4), str(k + 1), color, 1)
         # trail, fading with age
         p = to_px(pts)
         if p.shape[0] >= 2:
