@@ -112,7 +112,7 @@ fn the_robust_setting_is_one_option_on_every_id_applied_before_the_overrides_for
             let (rg, dg) = (&r.waypoints.gnss, &d.waypoints.gnss);
             if spec.task == TaskKind::Waypoints {
                 assert_eq!((rg.wander_m, rg.noise_m), (2.0 * dg.wander_m, 2.0 * dg.noise_m));
-                assert_eq!(rg.latency_s, 0.2);
+                assert_eq!(rg.latency_s, 0.22);
             } else {
                 assert_eq!(rg, dg, "{}: only the waypoint task carries the GNSS", spec.id);
             }

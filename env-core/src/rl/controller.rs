@@ -122,7 +122,7 @@ impl FlightGains {
     /// Gust (K_z = 0.10 /m: the Cruise-tuned 0.20 loses more altitude through the gusts, 0
     /// of 20 seeds against 1), Recovery (K_θ = 0.5 /rad: 13 of 20 seeds against 8 at 0) and
     /// Waypoints (K_ψ = 2, φ_max = 20°, K_z = 0.10 /m: 17 of 20 seeds and no crash; the
-    /// defaults 11 of 20 with 3 crashes).
+    /// defaults 12 of 20 with 3 crashes).
     pub fn for_task(task: TaskKind) -> Self {
         let d = Self::default();
         match task {

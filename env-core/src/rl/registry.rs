@@ -111,7 +111,7 @@ pub enum Setting {
     ///   0.10 m), gyro and accelerometer turn-on biases at twice their 1σ calibration residual
     ///   (the 2σ corner of the part-to-part spread), two physics steps of sensor latency, and
     ///   on the waypoint task the GNSS-like fix's wander and noise doubled and its latency
-    ///   0.2 s (a NEO-M8N-class receiver, [`crate::rl::sensors::gnss`]); the
+    ///   0.22 s (ArduPilot's u-blox 5/6 lag, [`crate::rl::sensors::gnss`]); the
     ///   true-state observation (v0) and the tethered bed's instruments with their nominal
     ///   noise and a per-episode bias of 1σ (`sensors.noise_scale`, `sensors.bias_scale` at
     ///   least 1).
@@ -154,7 +154,7 @@ impl Setting {
                 let g = &mut c.waypoints.gnss;
                 g.wander_m *= 2.0;
                 g.noise_m *= 2.0;
-                g.latency_s = g.latency_s.max(0.2);
+                g.latency_s = g.latency_s.max(0.22);
             }
         } else {
             c.sensors.noise_scale = c.sensors.noise_scale.max(1.0);

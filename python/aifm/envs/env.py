@@ -76,7 +76,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``waypoints`` (``AIFM/Waypoints-v1``): free flight in light turbulence through 4 random
       gates in order (spheres of radius 2 m, legs of 15-40 m, turns up to 90°, altitude
       changes up to 5 m within the measured 0.9 m/s climb rate; the measured turn radius is
-      6.1 m), navigating on a GNSS-like position fix (10 Hz, 0.1 s late, 0.5 m wander and
+      6.1 m), navigating on a GNSS-like position fix (10 Hz, 0.12 s late, 0.5 m wander and
       0.2 m noise per axis). Success: every gate passed in order within 60 s, no crash.
 
     docs/tasks.md describes each task (why it is hard, observation, reward, baseline figures).
@@ -196,7 +196,7 @@ class AifmEnv(gym.Env[np.ndarray, np.ndarray]):
     randomisation on (the version's ranges), worst-case sensors within their datasheet ranges
     (v1 onboard sensors: barometer σ 0.25 m (BMP390 ±3 Pa), gyro and accelerometer turn-on
     biases at 2σ, two physics steps of latency; waypoints: the GNSS-like fix's wander and noise
-    doubled, 0.2 s latency; v0 and the tethered bed: nominal noise plus a
+    doubled, 0.22 s latency; v0 and the tethered bed: nominal noise plus a
     1σ bias). ``aifm evaluate --setting robust`` evaluates in it.
 
     The episode length: ``gymnasium.make(id, max_episode_steps=N)`` (Gymnasium's own keyword,

@@ -13,16 +13,17 @@
 //! * rate 10 Hz: u-blox MAX-M10S datasheet (UBX-20035208), maximum navigation update rate
 //!   10 Hz with four concurrent constellations (18 Hz with one); the NEO-M8N's is 10 Hz
 //!   (UBX-15031086) — both within a 15 g MAV's mass budget (the MAX-M10S is 0.3 g);
-//! * latency 0.1 s: one navigation epoch at 10 Hz plus the UART transfer of the fix
-//!   (assumption: u-blox gives no latency figure; ArduPilot's `GPS_DELAY_MS` default for
-//!   u-blox receivers is 100–200 ms);
+//! * latency 0.12 s: the lag ArduPilot's EKF budgets for u-blox 7/M8 and later receivers
+//!   (`AP_GPS_UBLOX::get_lag`: "based on flight logs the 7 and 8 series seem to produce about
+//!   120ms lag"; 0.22 s for the u-blox 5/6 generation); u-blox's datasheets give no figure;
 //! * error: the datasheets' absolute accuracy (MAX-M10S 1.5 m CEP, NEO-M8N 2.5 m CEP, 24 h
 //!   static, open sky) is dominated by slowly varying common-mode errors (ionosphere,
 //!   ephemeris) that cancel when the gates are surveyed with the same kind of receiver on the
 //!   day; what remains over a 60 s flight is a slow wander and per-fix noise. Defaults σ_e =
 //!   0.5 m, τ = 20 s, σ_w = 0.2 m per axis (assumptions within the CEP: a wander of a third
 //!   of the 1.5 m CEP over a minute, the per-fix scatter of a receiver in a moving platform);
-//!   the robust setting doubles both σ and the latency (NEO-M8N class).
+//!   the robust setting doubles both σ and takes ArduPilot's 0.22 s (the older generation's
+//!   lag, and NEO-M8N-class error).
 //!
 //! Determinism: draws from the caller's stream, one normal pair per fix (wander and noise of
 //! x) and one more (y), a fixed count per control step whether a fix is due or not — so
@@ -56,7 +57,7 @@ pub struct GnssParams {
 
 impl Default for GnssParams {
     fn default() -> Self {
-        Self { rate_hz: 10.0, latency_s: 0.1, wander_m: 0.5, wander_tau_s: 20.0, noise_m: 0.2 }
+        Self { rate_hz: 10.0, latency_s: 0.12, wander_m: 0.5, wander_tau_s: 20.0, noise_m: 0.2 }
     }
 }
 
@@ -166,13 +167,14 @@ mod tests {
         let p = GnssParams { wander_m: 0.0, noise_m: 0.0, ..GnssParams::default() };
         let dt = 0.02;
         let mut g = Gnss::new(&p, dt);
-        assert_eq!((g.latency_steps(), g.fix_every()), (5, 5));
+        assert_eq!((g.latency_steps(), g.fix_every()), (6, 5));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         g.reset(&p, [0.0, 0.0], &mut rng);
         for k in 1..=40 {
             g.step(&p, [k as f64, -(k as f64)], &mut rng);
+            // the fix of step 5m is the position of step 5m − 6 (the start before step 6)
             let last_fix = (k / 5) * 5;
-            let expect = if last_fix == 0 { 0.0 } else { (last_fix - 5).max(0) as f64 };
+            let expect = if last_fix < 6 { 0.0 } else { (last_fix - 6) as f64 };
             assert_eq!(g.fix(), [expect, -expect], "step {k}");
         }
     }

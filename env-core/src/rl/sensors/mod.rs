@@ -7,7 +7,7 @@
 //! * [`magnetometer`], [`baro`], [`pitot`]: heading reference, altitude, airspeed, sampled at
 //!   the control rate (50 Hz);
 //! * [`encoder`]: crank phase and flapping frequency, motor current and battery voltage;
-//! * [`gnss`]: a GNSS-like horizontal position fix (10 Hz, 0.1 s late), used by the waypoint
+//! * [`gnss`]: a GNSS-like horizontal position fix (10 Hz, 0.12 s late), used by the waypoint
 //!   task only (it owns the sensor and its stream, so no other task's draws move);
 //! * [`estimator`]: Mahony attitude/heading and baro/accelerometer altitude and climb rate at
 //!   the IMU rate.

@@ -4,7 +4,7 @@
 //! Why it is hard: the vehicle turns only through the gearbox offset (yaw, then roll through
 //! the dihedral) and climbs only with the throttle (non-minimum-phase: more throttle first
 //! pitches the nose down); the gates are spheres of radius 2 m, a few turn radii apart, with
-//! altitude changes of up to 5 m; the position is a 10 Hz fix 0.1 s old with a slow wander
+//! altitude changes of up to 5 m; the position is a 10 Hz fix 0.12 s old with a slow wander
 //! ([`crate::rl::sensors::gnss`]), so the last metres to a gate are flown on a position that
 //! is off by about the gate's size.
 //!
@@ -55,10 +55,12 @@ use crate::rl::sensors::gnss::{Gnss, GnssParams};
 pub const GATES: usize = 4;
 /// Random draws of a reset (3 per gate), then one `next_u64` seeding the GNSS stream.
 pub const DRAWS: usize = 3 * GATES;
-/// The vehicle's turn radius at the baseline's 30° bank limit and trim speed [m], measured
+/// The vehicle's turn radius at the free-flight loops' default 30° bank limit and trim speed
+/// [m], measured
 /// (`docs/tasks.md`; checked by `env-core/tests/tasks.rs`).
 pub const MEASURED_TURN_RADIUS_M: f64 = 6.1;
-/// The vehicle's sustained climb rate at the baseline's throttle limit (trim + 0.35) [m/s],
+/// The vehicle's sustained climb rate at the free-flight loops' throttle limit (trim + 0.35)
+/// [m/s],
 /// measured as [`MEASURED_TURN_RADIUS_M`].
 pub const MEASURED_CLIMB_RATE_M_S: f64 = 0.9;
 
