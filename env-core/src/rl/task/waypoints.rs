@@ -2,8 +2,8 @@
 //! position fix.
 //!
 //! Why it is hard: the vehicle turns only through the gearbox offset (yaw, then roll through
-//! the dihedral) and climbs only with the throttle (non-minimum-phase: more throttle first
-//! pitches the nose down); the gates are spheres of radius 2 m, a few turn radii apart, with
+//! the dihedral) and climbs only with the throttle (non-minimum-phase, as in
+//! [`super::altitude`]); the gates are spheres of radius 2 m, a few turn radii apart, with
 //! altitude changes of up to 5 m; the position is a 10 Hz fix 0.12 s old with a slow wander
 //! ([`crate::rl::sensors::gnss`]), so the last metres to a gate are flown on a position that
 //! is off by about the gate's size.
@@ -17,9 +17,10 @@
 //! envelope: every leg is at least [`MEASURED_TURN_RADIUS_M`] × 2 long, so a gate in any
 //! direction is reachable from the previous one by a turn no tighter than the measured
 //! radius, and each leg's climb is at most 80 % (`climb_margin`) of what the measured climb
-//! rate gives over the leg at trim speed (so ±5 m only on legs of 35 m and more). Both figures are measured by
-//! `env-core/tests/tasks.rs` (`the_measured_turn_radius_and_climb_rate_hold_and_bound_the_gates`)
-//! and `docs/tasks.md` gives the measurement.
+//! rate gives over the leg at trim speed (so ±5 m only on legs of 35 m and more). Both
+//! figures are measured by `env-core/tests/tasks.rs`
+//! (`the_measured_turn_radius_and_climb_rate_hold_and_bound_the_gates`) and `docs/tasks.md`
+//! gives the measurement.
 //!
 //! A gate is passed when the true CG comes within `gate_radius_m` (2 m) of its centre (the
 //! closest point of the straight segment flown over the control step), only the next gate
@@ -56,12 +57,10 @@ pub const GATES: usize = 4;
 /// Random draws of a reset (3 per gate), then one `next_u64` seeding the GNSS stream.
 pub const DRAWS: usize = 3 * GATES;
 /// The vehicle's turn radius at the free-flight loops' default 30° bank limit and trim speed
-/// [m], measured
-/// (`docs/tasks.md`; checked by `env-core/tests/tasks.rs`).
+/// [m], measured (`docs/tasks.md`; checked by `env-core/tests/tasks.rs`).
 pub const MEASURED_TURN_RADIUS_M: f64 = 6.1;
 /// The vehicle's sustained climb rate at the free-flight loops' throttle limit (trim + 0.35)
-/// [m/s],
-/// measured as [`MEASURED_TURN_RADIUS_M`].
+/// [m/s], measured as [`MEASURED_TURN_RADIUS_M`].
 pub const MEASURED_CLIMB_RATE_M_S: f64 = 0.9;
 
 /// Settings of the waypoint task.
