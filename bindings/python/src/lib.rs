@@ -188,21 +188,29 @@ impl Env {
         serde_json::to_string(self.env.config()).unwrap_or_default()
     }
 
+    /// The waypoint task's gate centres (world frame [m]) and the number passed (None for the
+    /// other tasks).
+    #[allow(clippy::type_complexity)]
+    fn gates(&self) -> Option<(Vec<[f64; 3]>, usize)> {
+        self.env.gates().map(|(g, passed)| (g.to_vec(), passed))
+    }
+
     /// The free-flight trim as JSON (None for the tethered task).
     fn trim_json(&self) -> Option<String> {
         self.env.trim().and_then(|t| serde_json::to_string(t).ok())
     }
 
     /// Start an episode; returns the observation (float32).
-    #[pyo3(signature = (seed=None, target_heading=None, initial_heading=None))]
+    #[pyo3(signature = (seed=None, target_heading=None, initial_heading=None, gates=None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seed: Option<u64>,
         target_heading: Option<f64>,
         initial_heading: Option<f64>,
+        gates: Option<[[f64; 3]; aifm_core::task::waypoints::GATES]>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let options = ResetOptions { target_heading, initial_heading };
+        let options = ResetOptions { target_heading, initial_heading, gates };
         let n = self.env.obs_dim();
         let mut obs = [0f32; MAX_OBS];
         let env = &mut self.env;

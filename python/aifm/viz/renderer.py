@@ -39,6 +39,7 @@ _NAMES = {
     "altitude": "ALTITUDE",
     "gust": "GUST",
     "recovery": "RECOVERY",
+    "waypoints": "WAYPOINTS",
 }
 #: Tasks with a target heading (the heading-error gauge; the others show the airspeed).
 _HEADING_TASKS = ("heading", "altitude", "gust")
@@ -401,7 +402,11 @@ class Renderer:
         psi = float(state.get("heading_rad", 0.0))
         pts = np.asarray(trail, dtype=np.float64).reshape(-1, 3)[:, :2]
         pts = np.vstack([pts[np.isfinite(pts).all(axis=1)], [pos[:2]]])
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        # waypoints: the gates (world [m]) and how many are passed; the view holds them all
+        gates = np.asarray(state.get("gates_m", []), dtype=np.float64).reshape(-1, 3)[:, :2]
+        passed = int(state.get("gates_passed", 0))
+        both = np.vstack([pts, gates]) if gates.size else pts
+        lo, hi = both.min(axis=0), both.max(axis=0)
         centre = (lo + hi) / 2
         margin = 28.0
         ext = np.maximum(hi - lo, 1e-6)
@@ -422,6 +427,16 @@ class Renderer:
         gy = np.rint(oy - ky * g * ppm).astype(np.intp)
         view[:, gx[(gx >= 0) & (gx < vw)]] = GRID
         view[gy[(gy >= 0) & (gy < vh)], :] = GRID
+        # gates: spheres of `gate_radius_m` (drawn at least 4 px); passed ones light, the next
+        # one the accent colour, later ones outlined
+        if gates.size:
+            r = max(float(state.get("gate_radius_m", 2.0)) * ppm, 4.0)
+            for k, (cx, cy) in enumerate(to_px(gates)):
+                color = LIGHT if k < passed else ACCENT if k == passed else MID
+                R.fill_circle(view, float(cx), float(cy), r, color)
+                if k > passed:
+                    R.fill_circle(view, float(cx), float(cy), max(r - 2.0, 1.0), BACKGROUND)
+                R.text(view, int(cx + r + 2), int(cy - 4), str(k + 1), color, 1)
         # trail, fading with age
         p = to_px(pts)
         if p.shape[0] >= 2:
@@ -429,9 +444,9 @@ class Renderer:
             R.polyline(view, p, R.lerp_colors(LIGHT, TRAIL, age), 2)
         vx, vy = float(p[-1, 0]), float(p[-1, 1])
         R.boxed_text(view, 3, 3, "TOP VIEW", MID, BACKGROUND)
-        # target heading
-        if "target_heading_rad" in state:
-            tpsi = float(state["target_heading_rad"])
+        # target heading (waypoints: the bearing to the next gate)
+        if "target_heading_rad" in state or "target_bearing_rad" in state:
+            tpsi = float(state.get("target_heading_rad", state.get("target_bearing_rad", 0.0)))
             ln = min(vw, vh) * 0.3
             ex, ey = vx + ln * math.cos(tpsi), vy - ln * math.sin(tpsi)
             R.line(view, vx, vy, ex, ey, ACCENT, 2, dash=5)
