@@ -62,17 +62,30 @@ TINY_RUNS = {
     "ppo": ({"n_steps": 128, "batch_size": 128, "n_epochs": 2}, 2048, 4),
     "sac": ({"learning_starts": 256, "buffer_size": 4096, "batch_size": 64}, 1024, 2),
     "td3": ({"learning_starts": 256, "buffer_size": 4096, "batch_size": 64}, 1024, 2),
+    # the shipped v1 entries' kind of policy: gSDE exploration, CAPS smoothness terms
+    "ppo-gsde": (
+        {
+            "n_steps": 128,
+            "batch_size": 128,
+            "n_epochs": 2,
+            "use_sde": True,
+            "ent_coef": 1e-4,
+            "smoothness": {"coef": 5.0, "temporal": 2.0},
+        },
+        2048,
+        4,
+    ),
 }
 
 
 @pytest.fixture(scope="session", params=list(TINY_RUNS))
 def tiny_run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A run folder of ``aifm train`` on AIFM/Heading-v0 (PPO, SAC, TD3), seed 5, no
-    evaluations (its model is ``model.zip``)."""
+    """A run folder of ``aifm train`` on AIFM/Heading-v0 (PPO, SAC, TD3, PPO with gSDE and the
+    smoothness terms), seed 5, no evaluations (its model is ``model.zip``)."""
     from aifm.train import train
 
-    algo = request.param
-    hp, steps, n_envs = TINY_RUNS[algo]
+    algo = request.param.split("-")[0]
+    hp, steps, n_envs = TINY_RUNS[request.param]
     out = tmp_path_factory.mktemp(algo) / "run"
     train(
         algo,

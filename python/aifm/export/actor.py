@@ -149,8 +149,15 @@ def actor_from_model(
     space = policy.action_space
     if not isinstance(space, spaces.Box):
         raise ConfigError(f"{algo}: only Box action spaces can be exported, not {space}")
-    if getattr(policy, "use_sde", False):
-        raise ConfigError(f"{algo}: policies with gSDE (use_sde) are not supported")
+    # gSDE changes the exploration noise only: PPO's and A2C's deterministic action is still
+    # action_net(latent), unless the distribution squashes it (squash_output)
+    if getattr(policy, "use_sde", False) and (
+        algo not in ("ppo", "a2c") or getattr(policy, "squash_output", False)
+    ):
+        raise ConfigError(
+            f"{algo}: policies with gSDE (use_sde) are supported for PPO and A2C without "
+            "squash_output only"
+        )
     if algo in ("ppo", "a2c"):
         extractor = policy.pi_features_extractor
         mods = [*policy.mlp_extractor.policy_net, policy.action_net]
