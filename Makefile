@@ -150,12 +150,12 @@ bench: develop develop-ray $(VENV)/.bench ## core criterion benchmarks, memory p
 	$(VPY) bench/bench_shm.py --task heading
 	$(RAY_VENV)/bin/python bench/bench_ray.py --task heading
 
-TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v0
+TRAIN_RUN ?= $(RUNS)/ppo/AIFM-Heading-v1
 
-TRAIN_CMD = $(VPY) -m aifm train --algo ppo --env AIFM/Heading-v0 --out $(TRAIN_RUN) --force
+TRAIN_CMD = $(VPY) -m aifm train --algo ppo --env AIFM/Heading-v1 --out $(TRAIN_RUN) --force
 EVAL_CMD = $(VPY) -m aifm evaluate $(TRAIN_RUN) --compare pid --episodes 100
 
-train: develop ## main job: train PPO on AIFM/Heading-v0 (shipped config, ~7 min on 2 cores), then its report vs the PID
+train: develop ## main job: train PPO on AIFM/Heading-v1 (shipped config: gSDE, CAPS smoothness; 1 M steps), then its report vs the PID
 	$(TRAIN_CMD)
 	$(EVAL_CMD)
 

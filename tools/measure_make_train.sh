@@ -32,8 +32,8 @@ phase() { # phase NAME COMMAND...: run it, print its wall time
 if make -n venv-train > /dev/null 2>&1; then install=venv-train; else install=venv; fi
 train_cmd=$(make -s print-TRAIN_CMD 2> /dev/null || true)
 eval_cmd=$(make -s print-EVAL_CMD 2> /dev/null || true)
-: "${train_cmd:=.venv/bin/python -m aifm train --algo ppo --env AIFM/Heading-v0 --out runs/ppo/AIFM-Heading-v0 --force}"
-: "${eval_cmd:=.venv/bin/python -m aifm evaluate runs/ppo/AIFM-Heading-v0 --compare pid --episodes 100}"
+: "${train_cmd:=.venv/bin/python -m aifm train --algo ppo --env AIFM/Heading-v1 --out runs/ppo/AIFM-Heading-v1 --force}"
+: "${eval_cmd:=.venv/bin/python -m aifm evaluate runs/ppo/AIFM-Heading-v1 --compare pid --episodes 100}"
 
 phase install make "$install"
 phase build make develop

@@ -46,18 +46,26 @@ AIFM/Cruise-v0:
 AIFM/Tethered-v0:
   <<: *ppo-defaults
 
-# Tuned 2026-12-18 (issue 17, core of 060523e, `aifm benchmark --env AIFM/Heading-v1
-# --seeds 0,1,2`, 100 held-out seeds): 93 / 77 / 91 % success (median 91 %; PID 93 %), energy
-# 0.98x the PID's, motor current > 0 throughout; but mean_abs_action_change 0.46 (PID 0.011):
-# the actions chatter (see docs/training.md, "v1"). Robust setting 18 % (PID 53 %).
-# The v0 settings reach 0 % here (return 513 vs the PID's 751: the policy under-throttles and
-# sinks), log_std_init -2 alone 0 %; gSDE (state-dependent exploration, Raffin et al. 2021, as
-# rl-baselines3-zoo's PyBullet entries) is what makes v1 learnable.
+# Tuned 2026-12-18 (issue 17, aifm-core of 232c4dd, `aifm train --seed 0|1|2`, 100 held-out
+# seeds each, best model): 91 / 88 / 93 % success (median 91 %; PID 93 %), mean_abs_action_change
+# 0.016 / 0.019 / 0.018 (PID 0.011), energy 6.60-6.79 J (0.98-1.01x the PID's 6.72 J), motor
+# current >= 0 (the unidirectional ESC); robust setting: see docs/training.md, "v1". 1.0 M steps,
+# 1292 s on the 2-core machine shared with four other trainings (777 steps/s).
+# gSDE (state-dependent exploration, Raffin et al. 2021, as rl-baselines3-zoo's PyBullet
+# entries) makes v1 learnable: the v0 settings reach 0 % here (the policy under-throttles and
+# sinks). Without the CAPS smoothness terms the same entry reaches 93 / 77 / 91 % with actions
+# that chatter (action change 0.41-0.54); spatial 10 + temporal 10 give 82 / 85 / 84 % at
+# 0.006-0.008 (too smooth to turn in time); spatial 5 + temporal 2 meet both targets.
 AIFM/Heading-v1:
   <<: *ppo-defaults
   gamma: 0.995
   use_sde: true
   sde_sample_freq: 4
+  ent_coef: 1.0e-4
+  smoothness:
+    coef: 5.0
+    sigma: 0.2
+    temporal: 2.0
   policy_kwargs:
     log_std_init: -2.0
     net_arch: [64, 64]
