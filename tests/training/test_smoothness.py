@@ -154,9 +154,11 @@ def test_smoothness_makes_the_trained_policy_smoother_and_reloads(tmp_path: Path
         progress_bar=False,
         verbose=0,
     )
-    hp = dict(TINY, ent_coef=1e-4, learning_rate=3e-3, use_sde=True)
+    # the shipped Heading-v1 entry sets both terms: each run sets both here
+    off = {"coef": 0.0, "temporal": 0.0}
+    hp = dict(TINY, ent_coef=1e-4, learning_rate=3e-3, use_sde=True, smoothness=off)
     train("ppo", "AIFM/Heading-v1", out=tmp_path / "plain", hyperparams=hp, **common)
-    smooth = dict(hp, smoothness={"coef": 100.0, "sigma": 0.2})
+    smooth = dict(hp, smoothness={"coef": 100.0, "sigma": 0.2, "temporal": 0.0})
     train("ppo", "AIFM/Heading-v1", out=tmp_path / "smooth", hyperparams=smooth, **common)
     _, model, _ = load_run(tmp_path / "smooth", "final")
     pol = model.policy
@@ -165,7 +167,7 @@ def test_smoothness_makes_the_trained_policy_smoother_and_reloads(tmp_path: Path
     assert pol.smoothness_temporal == 0.0
     plain, smoothed = _lipschitz(tmp_path / "plain"), _lipschitz(tmp_path / "smooth")
     assert smoothed < 0.5 * plain, (plain, smoothed)
-    temporal = dict(hp, smoothness={"temporal": 100.0})
+    temporal = dict(hp, smoothness={"coef": 0.0, "temporal": 100.0})
     train("ppo", "AIFM/Heading-v1", out=tmp_path / "temporal", hyperparams=temporal, **common)
     changes = {k: _action_change(tmp_path / k) for k in ("plain", "smooth", "temporal")}
     assert changes["temporal"] < 0.5 * changes["plain"], changes
