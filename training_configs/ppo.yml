@@ -49,8 +49,9 @@ AIFM/Tethered-v0:
 # Tuned 2026-12-18 (issue 17, aifm-core of 232c4dd, `aifm train --seed 0|1|2`, 100 held-out
 # seeds each, best model): 91 / 88 / 93 % success (median 91 %; PID 93 %), mean_abs_action_change
 # 0.016 / 0.019 / 0.018 (PID 0.011), energy 6.60-6.79 J (0.98-1.01x the PID's 6.72 J), motor
-# current >= 0 (the unidirectional ESC); robust setting: see docs/training.md, "v1". 1.0 M steps,
-# 1292 s on the 2-core machine shared with four other trainings (777 steps/s).
+# current >= 0 (the unidirectional ESC); robust setting: see docs/training.md, "v1". 1.0 M steps:
+# 240 s on the idle 2-core machine (`make train`, seed 0, the same model bit for bit), 1292 s
+# shared with four other trainings.
 # gSDE (state-dependent exploration, Raffin et al. 2021, as rl-baselines3-zoo's PyBullet
 # entries) makes v1 learnable: the v0 settings reach 0 % here (the policy under-throttles and
 # sinks). Without the CAPS smoothness terms the same entry reaches 93 / 77 / 91 % with actions
